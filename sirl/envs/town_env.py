@@ -1,0 +1,479 @@
+"""``sirl/Town-v0``: drive a route through the town with lights, pedestrians, obstacles and traffic."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from highway_env.envs.common.abstract import AbstractEnv
+from highway_env.road.road import Road
+from highway_env.vehicle.kinematics import Vehicle
+
+from sirl.envs import observation as ob
+from sirl.envs.agents import (
+    NPC_LENGTH,
+    NPC_WIDTH,
+    PARKED_LENGTH,
+    PARKED_WIDTH,
+    PED_SIZE,
+    Obstacles,
+    Pedestrians,
+    Traffic,
+    route_slots,
+)  # fmt: skip
+from sirl.envs.config import (
+    OBSTACLES_PER_M,
+    PEDESTRIANS_PER_M,
+    RED_LIGHT_RUNNER_SHARE,
+    TRAFFIC,
+    WEATHERS,
+    resolve_count,
+    validate_config,
+)  # fmt: skip
+from sirl.envs.dynamics import GREEN, RED, EgoParams, driving_score, ego_step, light_states
+from sirl.envs.geometry import rectangle_corners, rectangles_overlap, wrap_to_pi
+from sirl.envs.town import Route, TownMap, default_town
+
+METRIC_KEYS = (
+    "total_reward", "route_completion", "outside_route_lanes", "collisions", "collisions_vehicle",
+    "collisions_pedestrian", "collisions_static", "red_lights", "driving_score", "distance_m", "steps",
+)  # fmt: skip
+
+
+class EgoVehicle(Vehicle):
+    """The ego as a highway-env ``Vehicle`` (for rendering and highway-env tooling).
+
+    Its state is written by :class:`TownEnv`; it has no behaviour of its own.
+    """
+
+    LENGTH, WIDTH = EgoParams.length, EgoParams.width
+
+    def act(self, action=None) -> None:  # the env drives it
+        pass
+
+    def step(self, dt: float) -> None:
+        pass
+
+
+class TownEnv(AbstractEnv):
+    """Drive a route of the town with continuous (steer, throttle) actions.
+
+    See the README for the config keys, the observation table, the reward and the
+    metrics. ``info["metrics"]`` holds the running episode metrics at every step.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(self, config: dict | None = None, render_mode: str | None = None, town: TownMap | None = None):
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(
+                f"render_mode: bad value {render_mode!r}; allowed: {[None, *self.metadata['render_modes']]}"
+            )
+        self.town = town or default_town()
+        self.ego_params = EgoParams()
+        self._renderer = None
+        super().__init__(config, render_mode)
+
+    # -- configuration and spaces -------------------------------------------------------
+    @classmethod
+    def default_config(cls) -> dict:
+        from sirl.envs.config import default_config
+
+        return default_config()
+
+    def configure(self, config: dict | None) -> None:
+        self.config = validate_config({**self.config, **(config or {})})
+
+    def define_spaces(self) -> None:
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(ob.OBS_SIZE,), dtype=np.float32)
+        self.action_space = spaces.Box(np.array([-1.0, 0.0], dtype=np.float32), np.array([1.0, 1.0], dtype=np.float32))
+
+    # -- episode ------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        gym.Env.reset(self, seed=seed)
+        if options and "config" in options:
+            self.configure(options["config"])
+        self.time = 0.0
+        self.steps = 0
+        self.done = False
+        self._reset()
+        obs = self._observe()
+        info = self._info()
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def _reset(self) -> None:
+        c, rng = self.config, self.np_random
+        self.route: Route = self.town.named_route(c["route"], rng)
+        wname = c["weather"] if c["weather"] != "random" else list(WEATHERS)[rng.integers(len(WEATHERS))]
+        self.weather_name, self.weather = wname, WEATHERS[wname]
+        self.dt = 1.0 / c["simulation_frequency"]
+        self.frames = c["simulation_frequency"] // c["policy_frequency"]
+        n_j = len(self.route.junctions)
+        self.time_limit = c["time_limit_s"] or 30.0 + 30.0 * n_j + self.route.length / 5.0
+        # lights
+        cycle = (c["light_green_s"] + c["light_amber_s"] + c["light_all_red_s"]) * self.town.junction_arms
+        self.light_offsets = rng.uniform(0.0, 1.0, len(cycle)) * cycle
+        self.lights = self._lights()
+        # ego at the route start
+        (xy,), (h,) = self.route.polyline.at(np.array([0.0]))
+        self.ego = np.array([xy[0], xy[1], h, 0.0])
+        self.last_action = np.zeros(2)
+        self.road = Road(network=self.town.network, vehicles=[], road_objects=[], np_random=rng)
+        self.vehicle = EgoVehicle(None, xy, h, 0.0)
+        self.vehicle.road = self.road
+        self.road.vehicles.append(self.vehicle)
+        self._hint, self.route_s, self.lateral, self.heading_error = 0, 0.0, 0.0, 0.0
+        self.progress = 0.0
+        self._next_stop = 0
+        # static obstacles and pedestrians along the route
+        self._place_obstacles_and_pedestrians()
+        # traffic
+        n_npc = TRAFFIC[c["traffic"]]
+        n_run = resolve_count(c["red_light_runners"], n_npc, RED_LIGHT_RUNNER_SHARE, minimum=1 if n_npc else 0)
+        self.traffic = Traffic(self.town, rng, n_npc, n_run)
+        self.traffic.add_nudges(self.obstacles)
+        if n_npc:
+            avoid = self.route.polyline.at(np.linspace(0.0, 40.0, 9))[0]
+            self.traffic.place(np.arange(n_npc), self.ego[:2], 20.0, Traffic.ACTIVE_RADIUS, avoid)
+        # metrics
+        self.m = dict.fromkeys(METRIC_KEYS, 0)
+        self.m.update(
+            total_reward=0.0, route_completion=0.0, outside_route_lanes=0.0, driving_score=0.0, distance_m=0.0
+        )
+        self._outside_m = 0.0
+        self._contact_npc = np.zeros(n_npc, dtype=bool)
+        self._contact_obs = np.zeros(len(self.obstacles), dtype=bool)
+        self.step_events: dict[str, int] = {}
+
+    def _place_obstacles_and_pedestrians(self) -> None:
+        c, rng, r = self.config, self.np_random, self.route
+        w = self.town.layout.lane_width
+        n_block = resolve_count(c["obstacles"], r.length, OBSTACLES_PER_M)
+        n_ped = resolve_count(c["pedestrians"], r.length, PEDESTRIANS_PER_M, minimum=2)
+        ox, oy, oh, ob_ = [], [], [], []
+        block_s = route_slots(r, self.town, n_block, rng, 60.0, [])
+        for s in block_s:
+            (p,), (h,) = r.polyline.at(np.array([s]))
+            protrusion = rng.uniform(0.8, 1.6)  # [m] into the lane, from the kerb
+            lat = w / 2 - protrusion + PARKED_WIDTH / 2
+            ox.append(p[0] - np.sin(h) * lat)
+            oy.append(p[1] + np.cos(h) * lat)
+            oh.append(h + rng.normal(0, 0.05))
+            ob_.append(True)
+        kinds = ["occluded", "midblock", "crosswalk"]
+        ped_kind = [kinds[k] for k in rng.choice(3, size=n_ped, p=[0.4, 0.3, 0.3])]
+        n_cross = sum(k == "crosswalk" for k in ped_kind)
+        cross_s = route_slots(r, self.town, n_cross, rng, 30.0, [], near_junction=True)
+        mid_s = route_slots(r, self.town, n_ped - len(cross_s), rng, 35.0, block_s)
+        slots = [*cross_s, *mid_s]
+        ped_kind = ["crosswalk"] * len(cross_s) + [k for k in ped_kind if k != "crosswalk"][: len(mid_s)]
+        ped_kind += ["midblock"] * (len(slots) - len(ped_kind))
+        starts, ends, speeds, triggers = [], [], [], []
+        right_kerb, left_kerb = w / 2 + 1.5, -1.5 * w - 1.5
+        for s, kind in zip(slots, ped_kind, strict=True):
+            (p,), (h,) = r.polyline.at(np.array([s]))
+            normal = np.array([-np.sin(h), np.cos(h)])
+            from_right = kind == "occluded" or rng.random() < 0.5
+            a, b = (right_kerb, left_kerb) if from_right else (left_kerb, right_kerb)
+            starts.append(p + a * normal)
+            ends.append(p + b * normal)
+            speeds.append(rng.uniform(1.0, 1.8))
+            triggers.append(s - rng.uniform(15.0, 35.0))
+            if kind == "occluded":  # a parked car at the kerb between the ego and the pedestrian
+                (q,), (hq,) = r.polyline.at(np.array([s - PARKED_LENGTH / 2 - 1.2]))
+                lat = w / 2 + PARKED_WIDTH / 2 + 0.2
+                ox.append(q[0] - np.sin(hq) * lat)
+                oy.append(q[1] + np.cos(hq) * lat)
+                oh.append(hq)
+                ob_.append(False)
+        self.obstacles = Obstacles(np.array(ox), np.array(oy), np.array(oh), np.array(ob_, dtype=bool))
+        self.peds = Pedestrians(
+            np.array(starts).reshape(-1, 2),
+            np.array(ends).reshape(-1, 2),
+            np.array(speeds),
+            np.array(triggers),
+            ped_kind,
+        )
+
+    # -- dynamics -----------------------------------------------------------------------
+    def _lights(self) -> np.ndarray:
+        c = self.config
+        return light_states(
+            self.time,
+            self.light_offsets,
+            self.town.junction_arms,
+            c["light_green_s"],
+            c["light_amber_s"],
+            c["light_all_red_s"],
+        )
+
+    def _ego_for_traffic(self) -> dict:
+        on_route = abs(self.lateral) < self.town.layout.lane_width / 2
+        lane, lane_s = -1, 0.0
+        if on_route:
+            k = int(np.searchsorted(self.route.lane_start_s, self.route_s, side="right")) - 1
+            lane, lane_s = self.route.lane_ids[k], self.route_s - self.route.lane_start_s[k]
+        _, _, h, v = self.ego
+        return {
+            "xy": self.ego[:2], "velocity": np.array([v * np.cos(h), v * np.sin(h)]), "speed": v, "lane": lane,
+            "lane_s": lane_s, "length": self.ego_params.length, "width": self.ego_params.width,
+            "respawn_min": max(70.0, self.weather.sensing_range + 10.0), "avoid": self.ego[:2][None, :],
+        }  # fmt: skip
+
+    def _track_route(self) -> None:
+        s, lat, _, self._hint = self.route.polyline.project(self.ego[:2], self._hint)
+        (_,), (h,) = self.route.polyline.at(np.array([s]))
+        self.route_s, self.lateral = s, lat
+        self.heading_error = float(wrap_to_pi(self.ego[2] - h))
+        self.progress = max(self.progress, s)
+
+    def _collisions(self) -> None:
+        p = self.ego_params
+        ego_rect = rectangle_corners(self.ego[0], self.ego[1], self.ego[2], p.length, p.width)
+        ev = self.step_events
+        # vehicles
+        if self.traffic.n:
+            self._contact_npc &= ~self.traffic.respawned
+            near = np.linalg.norm(self.traffic.xy - self.ego[:2], axis=1) < 6.0
+            contact = np.zeros(self.traffic.n, dtype=bool)
+            if near.any():
+                t = self.traffic
+                rects = rectangle_corners(t.xy[near, 0], t.xy[near, 1], t.heading[near], NPC_LENGTH, NPC_WIDTH)
+                contact[near] = rectangles_overlap(ego_rect[None], rects)
+            new = contact & ~self._contact_npc
+            if new.any():
+                ev["collisions_vehicle"] = ev.get("collisions_vehicle", 0) + int(new.sum())
+                self.ego[3] = 0.0
+                self.traffic.v[new] = 0.0
+            self._contact_npc = contact
+        # pedestrians
+        live = self.peds.state != Pedestrians.HIT
+        if len(self.peds) and live.any():
+            near = live & (np.linalg.norm(self.peds.pos - self.ego[:2], axis=1) < 4.0)
+            if near.any():
+                rects = rectangle_corners(self.peds.pos[near, 0], self.peds.pos[near, 1], 0.0, PED_SIZE, PED_SIZE)
+                hit = np.zeros(len(self.peds), dtype=bool)
+                hit[near] = rectangles_overlap(ego_rect[None], rects)
+                if hit.any():
+                    ev["collisions_pedestrian"] = ev.get("collisions_pedestrian", 0) + int(hit.sum())
+                    self.peds.state[hit] = Pedestrians.HIT
+        # static obstacles
+        if len(self.obstacles):
+            o = self.obstacles
+            near = np.hypot(o.x - self.ego[0], o.y - self.ego[1]) < 6.0
+            contact = np.zeros(len(o), dtype=bool)
+            if near.any():
+                rects = rectangle_corners(o.x[near], o.y[near], o.heading[near], o.length, o.width)
+                contact[near] = rectangles_overlap(ego_rect[None], rects)
+            new = contact & ~self._contact_obs
+            if new.any():
+                ev["collisions_static"] = ev.get("collisions_static", 0) + int(new.sum())
+                self.ego[3] = 0.0
+            self._contact_obs = contact
+
+    def _check_red_light(self, s_before: float) -> None:
+        stops = self.route.stop_lines
+        while self._next_stop < len(stops) and stops[self._next_stop][0] <= self.route_s:
+            s_stop, j, arm = stops[self._next_stop]
+            self._next_stop += 1
+            near_route = abs(self.lateral) < self.town.layout.lane_width
+            jid = self.town.junction_names.index(j)
+            if s_before < s_stop and near_route and self.lights[jid, arm] == RED:
+                self.step_events["red_lights"] = self.step_events.get("red_lights", 0) + 1
+
+    def _simulate(self, action: np.ndarray) -> None:
+        steer, throttle = float(action[0]), float(action[1])
+        w = self.weather
+        for _ in range(self.frames):
+            before = self.ego[:2].copy()
+            s_before = self.route_s
+            self.ego = ego_step(self.ego, steer, throttle, self.dt, self.ego_params, w.friction, w.brake_decel)
+            self.time += self.dt
+            self.lights = self._lights()
+            self._track_route()
+            self.peds.step(self.dt, self.progress)
+            walking = self.peds.state == Pedestrians.WALKING
+            self.traffic.step(
+                self.dt, self.lights, self._ego_for_traffic(), self.peds.pos[walking], self.peds.velocity[walking]
+            )
+            self._collisions()
+            self._check_red_light(s_before)
+            moved = float(np.hypot(*(self.ego[:2] - before)))
+            self.m["distance_m"] += moved
+            if abs(self.lateral) > self.town.layout.lane_width / 2:
+                self._outside_m += moved
+            self.steps += 1
+
+    def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (2,):
+            raise ValueError(f"action: expected shape (2,) (steer, throttle), got {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action: must be finite, got {a.tolist()}")
+        a = np.clip(a, self.action_space.low, self.action_space.high)
+        self.last_action = a
+        self.step_events = {}
+        self._simulate(a)
+        for k, v in self.step_events.items():
+            self.m[k] += v
+        self.m["collisions"] = (
+            self.m["collisions_vehicle"] + self.m["collisions_pedestrian"] + self.m["collisions_static"]
+        )
+        c = self.config
+        deviates = (
+            abs(self.lateral) > c["deviation_threshold_m"] or abs(self.heading_error) > c["heading_threshold_rad"]
+        )
+        reward = -c["deviation_penalty"] if deviates else 0.0
+        arrived = self.progress >= self.route.length - 0.5
+        if arrived:
+            reward += c["completion_bonus"]
+        terminated = bool(
+            arrived or abs(self.lateral) > c["termination_deviation_m"]
+            or (c["terminate_on_collision"] and self.m["collisions"] > 0)
+        )  # fmt: skip
+        truncated = bool(not terminated and self.time >= self.time_limit - 1e-9)
+        self.m["total_reward"] += reward
+        self.m["steps"] += 1
+        self._sync_vehicle()
+        obs = self._observe()
+        info = self._info()
+        info["deviates"] = deviates
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(reward), terminated, truncated, info
+
+    # -- observation, info --------------------------------------------------------------
+    def _observe(self) -> np.ndarray:
+        _, _, h, v = self.ego
+        r, rng, w = self.route, self.np_random, self.weather
+        L = max(r.length, 1e-6)
+        head = [
+            v / ob.SPEED_SCALE,
+            self.lateral / 5.0,
+            self.heading_error / np.pi,
+            *self.last_action,
+            self.progress / L,
+        ]
+        ahead, _ = r.polyline.at(self.route_s + np.asarray(ob.ROUTE_LOOKAHEAD_M))
+        geo = ob.to_ego_frame(ahead, self.ego[:2], h) / ob.POS_SCALE
+        # next light on the route
+        light = [0.0, 0.0, 0.0, 0.0, 1.0]
+        for s_stop, j, arm in r.stop_lines[self._next_stop :]:
+            d = s_stop - self.route_s
+            if 0 <= d <= ob.LIGHT_RANGE:
+                state = self.lights[self.town.junction_names.index(j), arm]
+                light = [1.0, float(state == GREEN), float(state == 1), float(state == RED), d / ob.LIGHT_RANGE]
+            break
+        noise = w.position_noise
+        # vehicles
+        t = self.traffic
+        rel = ob.to_ego_frame(t.xy, self.ego[:2], h) if t.n else np.zeros((0, 2))
+        rel = rel + rng.normal(0.0, noise, rel.shape)
+        vis = np.einsum("ij,ij->i", rel, rel) <= w.sensing_range**2
+        vel = np.stack([t.v * np.cos(t.heading), t.v * np.sin(t.heading)], 1) if t.n else np.zeros((0, 2))
+        rel_v = ob.vel_to_ego_frame(vel, h) - np.array([v, 0.0])
+        veh = ob.agent_block(
+            rel, rel_v, wrap_to_pi(t.heading - h), ob.nearest_slots(rel, vis, ob.N_VEHICLES), ob.N_VEHICLES, True, True
+        )
+        # pedestrians, behind occluders or not
+        p = self.peds
+        live = p.state != Pedestrians.HIT
+        rel_p = ob.to_ego_frame(p.pos, self.ego[:2], h) + rng.normal(0.0, noise, (len(p), 2))
+        vis_p = live & (np.einsum("ij,ij->i", rel_p, rel_p) <= w.sensing_range**2)
+        if vis_p.any():
+            occ = self._occluders()
+            idx = np.flatnonzero(vis_p)
+            vis_p[idx] = ob.line_of_sight(self.ego[:2], p.pos[idx], occ)
+        rel_pv = ob.vel_to_ego_frame(p.velocity, h) - np.array([v, 0.0])
+        ped = ob.agent_block(
+            rel_p, rel_pv, None, ob.nearest_slots(rel_p, vis_p, ob.N_PEDESTRIANS), ob.N_PEDESTRIANS, True, False
+        )
+        # static obstacles
+        o = self.obstacles
+        rel_o = ob.to_ego_frame(np.stack([o.x, o.y], 1), self.ego[:2], h) if len(o) else np.zeros((0, 2))
+        rel_o = rel_o + rng.normal(0.0, noise, rel_o.shape)
+        vis_o = np.einsum("ij,ij->i", rel_o, rel_o) <= w.sensing_range**2
+        obs_ = ob.agent_block(
+            rel_o,
+            None,
+            wrap_to_pi(o.heading - h),
+            ob.nearest_slots(rel_o, vis_o, ob.N_OBSTACLES),
+            ob.N_OBSTACLES,
+            False,
+            True,
+        )
+        vec = np.concatenate([head, geo.ravel(), light, veh, ped, obs_])
+        return np.clip(vec, -1.0, 1.0).astype(np.float32)
+
+    def _occluders(self) -> tuple:
+        o, t = self.obstacles, self.traffic
+        near = np.linalg.norm(t.xy - self.ego[:2], axis=1) < self.weather.sensing_range if t.n else np.zeros(0, bool)
+        return (
+            np.concatenate([o.x, t.xy[near, 0]]), np.concatenate([o.y, t.xy[near, 1]]),
+            np.concatenate([o.heading, t.heading[near]]),
+            np.concatenate([np.full(len(o), o.length), np.full(int(near.sum()), NPC_LENGTH)]),
+            np.concatenate([np.full(len(o), o.width), np.full(int(near.sum()), NPC_WIDTH)]),
+        )  # fmt: skip
+
+    def pedestrian_visible(self) -> np.ndarray:
+        """Which pedestrians the ego can see now (range and line of sight; no noise)."""
+        p = self.peds
+        d = np.linalg.norm(p.pos - self.ego[:2], axis=1)
+        vis = (p.state != Pedestrians.HIT) & (d <= self.weather.sensing_range)
+        if vis.any():
+            idx = np.flatnonzero(vis)
+            vis[idx] = ob.line_of_sight(self.ego[:2], p.pos[idx], self._occluders())
+        return vis
+
+    def _info(self, obs=None, action=None) -> dict:
+        m = self.m
+        L = max(self.route.length - 0.5, 1e-6)
+        m["route_completion"] = float(min(100.0, 100.0 * self.progress / L))
+        m["outside_route_lanes"] = float(100.0 * self._outside_m / m["distance_m"]) if m["distance_m"] > 0 else 0.0
+        m["driving_score"] = driving_score(
+            m["route_completion"],
+            m["collisions_pedestrian"],
+            m["collisions_vehicle"],
+            m["collisions_static"],
+            m["red_lights"],
+        )
+        return {
+            "metrics": dict(m),
+            "route": self.route.name,
+            "weather": self.weather_name,
+            "lateral_error_m": float(self.lateral),
+            "heading_error_rad": float(self.heading_error),
+            "speed": float(self.ego[3]),
+            "events": dict(self.step_events),
+        }
+
+    # -- rendering ----------------------------------------------------------------------
+    def _sync_vehicle(self) -> None:
+        self.vehicle.position = self.ego[:2].copy()
+        self.vehicle.heading = float(self.ego[2])
+        self.vehicle.speed = float(self.ego[3])
+        self.vehicle.action = {"steering": float(self.last_action[0]) * self.ego_params.max_steer, "acceleration": 0.0}
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to gymnasium.make")
+            return None
+        from sirl.envs.render import TownRenderer
+
+        if self._renderer is None:
+            self._renderer = TownRenderer(self)
+        self._sync_vehicle()
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # keep gymnasium's checker and copies happy
+    def __deepcopy__(self, memo: dict[int, Any]):
+        raise TypeError("TownEnv is not meant to be deep-copied; make a new env with the same config and seed")
