@@ -43,8 +43,8 @@ for _k in range(N_VEHICLES):
             ("present", "-", "1 if observed"),
             ("x", "m", "/ 50, ego frame"),
             ("y", "m", "/ 50, ego frame"),
-            ("vx", "m/s", "/ 15, ego frame"),
-            ("vy", "m/s", "/ 15, ego frame"),
+            ("vx", "m/s", "/ 15, velocity relative to the ego, ego frame"),
+            ("vy", "m/s", "/ 15, relative, ego frame"),
             ("sin_heading", "-", "relative heading"),
             ("cos_heading", "-", "relative heading"),
         )
@@ -56,8 +56,8 @@ for _k in range(N_PEDESTRIANS):
             ("present", "-", "1 if observed"),
             ("x", "m", "/ 50, ego frame"),
             ("y", "m", "/ 50, ego frame"),
-            ("vx", "m/s", "/ 15, ego frame"),
-            ("vy", "m/s", "/ 15, ego frame"),
+            ("vx", "m/s", "/ 15, velocity relative to the ego, ego frame"),
+            ("vy", "m/s", "/ 15, relative, ego frame"),
         )
     ]
 for _k in range(N_OBSTACLES):

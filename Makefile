@@ -1,0 +1,53 @@
+# sirl: set-up, tests, lint, reproduction. Everything installs from this repo's own files.
+SHELL := /bin/bash
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+PROFILE ?= quick
+FIND_LINKS := $(if $(wildcard /opt/wheels),--find-links /opt/wheels,)
+export PYGAME_HIDE_SUPPORT_PROMPT := 1
+
+.PHONY: setup test test-all lint format bench quickstart reproduce lock clean
+
+setup: $(STAMP)
+
+$(STAMP): environment.lock pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet $(FIND_LINKS) -r environment.lock
+	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .
+	@touch $(STAMP)
+
+# pytest exits 5 when it collects no tests: that is a broken suite, so it fails loudly.
+test: setup
+	@$(BIN)/python -m pytest -q -n 2 tests; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
+
+test-all: setup
+	$(BIN)/python -m pytest -q -n 2 -m "slow or not slow" tests
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: setup
+	$(BIN)/ruff check --fix .
+	$(BIN)/ruff format .
+
+bench: setup
+	$(BIN)/python bench/env_speed.py
+
+# The main job. Until the notebooks land, `reproduce` runs the quickstart: the five routes, a drive, a GIF.
+quickstart: setup
+	$(BIN)/sirl drive --route route00 --driver random --episodes 3 --seed 0
+	$(BIN)/python -m sirl.plots town-map --out figures/town_routes.png
+	$(BIN)/sirl render --route route00 --driver random --seed 0 --seconds 20 --out figures/route00_random.gif
+
+reproduce: quickstart
+
+lock:
+	$(BIN)/pip freeze --exclude-editable | grep -v '^sirl' | sed 's/^torch==2.13.0+cpu$$/torch==2.13.0/' \
+		| { echo "# Exact pins of everything the project installs (made with: make lock). torch stays at 2.13.0 (CPU build)."; cat; } > environment.lock
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache

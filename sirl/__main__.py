@@ -1,0 +1,5 @@
+import sys
+
+from sirl.cli import main
+
+sys.exit(main())

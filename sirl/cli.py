@@ -1,0 +1,178 @@
+"""The ``sirl`` command line (also ``python -m sirl``).
+
+Bad arguments exit with code 2 and a one-line message naming the argument and
+what is allowed; a run that fails exits with 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+
+import numpy as np
+
+from sirl.envs.config import TRAFFIC, WEATHERS
+from sirl.envs.town import NAMED_ROUTES
+
+DRIVERS_LATER = ("dense-expert", "sparse-expert")
+ROUTES = [*NAMED_ROUTES, "random"]
+
+
+class UsageError(Exception):
+    """A bad command-line argument (exit code 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        raise UsageError(message)
+
+
+def _positive_int(name: str) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 1, got {text!r}") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 1, got {text!r}")
+        return value
+
+    return parse
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be an integer >= 0, got {text!r}")
+    return value
+
+
+def _route(text: str) -> str | list[str]:
+    if text in ROUTES:
+        return text
+    if "," in text:  # a list of node names, checked by the env
+        return [n.strip() for n in text.split(",")]
+    raise argparse.ArgumentTypeError(f"invalid route {text!r}; allowed: {ROUTES} or comma-separated node names")
+
+
+def _driver(text: str) -> str:
+    if text == "random":
+        return text
+    if text in DRIVERS_LATER:
+        raise argparse.ArgumentTypeError(f"driver {text!r} is not available in this version; allowed: ['random']")
+    raise argparse.ArgumentTypeError(f"invalid driver {text!r}; allowed: ['random']")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="sirl", description="Sparse Imitation RL on a highway-env town.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def scenario(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--route", type=_route, default="route00", help=f"one of {ROUTES} or comma-separated nodes")
+        q.add_argument("--driver", type=_driver, default="random", help="who drives: random")
+        q.add_argument("--seed", type=_seed, default=0, help="seed of the first episode (episode i uses seed + i)")
+        q.add_argument("--traffic", choices=list(TRAFFIC), default="light")
+        q.add_argument("--weather", choices=[*WEATHERS, "random"], default="clear")
+
+    d = sub.add_parser("drive", help="drive episodes and print their metrics")
+    scenario(d)
+    d.add_argument("--episodes", type=_positive_int("--episodes"), default=1)
+    d.add_argument("--json", action="store_true", help="one JSON object of metrics per episode")
+
+    r = sub.add_parser("render", help="drive one episode and write it as a GIF")
+    scenario(r)
+    r.add_argument("--out", required=True, help="output file, .gif")
+    r.add_argument("--seconds", type=_positive_int("--seconds"), default=30, help="at most this many seconds")
+    r.add_argument("--view", choices=["ego", "town"], default="ego")
+    r.add_argument("--fps", type=_positive_int("--fps"), default=10)
+    return p
+
+
+def _make_env(args, render_mode=None, extra=None):
+    import gymnasium as gym
+
+    import sirl  # noqa: F401  (registers the env)
+
+    config = {"route": args.route, "traffic": args.traffic, "weather": args.weather, **(extra or {})}
+    return gym.make("sirl/Town-v0", config=config, render_mode=render_mode)
+
+
+def _policy(args, env, seed: int):
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    return lambda obs: rng.uniform(low, high)
+
+
+def drive(args) -> int:
+    env = _make_env(args)
+    rows = []
+    for ep in range(args.episodes):
+        seed = args.seed + ep
+        obs, info = env.reset(seed=seed)
+        act = _policy(args, env, seed)
+        done = False
+        while not done:
+            obs, _, term, trunc, info = env.step(act(obs))
+            done = term or trunc
+        row = {"episode": ep, "seed": seed, "route": info["route"], "weather": info["weather"], **info["metrics"]}
+        rows.append(row)
+        if args.json:
+            print(json.dumps(row), flush=True)
+    env.close()
+    if not args.json:
+        import pandas as pd
+
+        with pd.option_context("display.width", 200, "display.max_columns", 30, "display.precision", 2):
+            print(pd.DataFrame(rows).set_index("episode").to_string())
+    return 0
+
+
+def render(args) -> int:
+    import imageio.v2 as imageio
+
+    if not args.out.lower().endswith(".gif"):
+        raise UsageError(f"argument --out: expected a .gif file, got {args.out!r}")
+    env = _make_env(args, "rgb_array", {"render_view": args.view})
+    obs, info = env.reset(seed=args.seed)
+    act = _policy(args, env, args.seed)
+    frames = [env.render()]
+    steps = args.seconds * env.unwrapped.config["policy_frequency"]
+    for _ in range(steps):
+        obs, _, term, trunc, info = env.step(act(obs))
+        frames.append(env.render())
+        if term or trunc:
+            break
+    env.close()
+    from pathlib import Path
+
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(args.out).with_suffix(".tmp.gif")
+    imageio.mimsave(tmp, frames, duration=1000 / args.fps, loop=0)
+    tmp.replace(args.out)  # atomic: a half-written GIF is never left under the final name
+    print(f"wrote {args.out}: {len(frames)} frames, metrics {json.dumps(info['metrics'])}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return {"drive": drive, "render": render}[args.command](args)
+    except UsageError as e:
+        print(f"sirl: error: {e}", file=sys.stderr)
+        return 2
+    except ValueError as e:  # bad values the env rejects (e.g. unknown nodes in a route)
+        print(f"sirl: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sirl: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
