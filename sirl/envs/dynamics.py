@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sirl.envs.geometry import wrap_to_pi
+
 GREEN, AMBER, RED = 0, 1, 2
 LIGHT_NAMES = {GREEN: "green", AMBER: "amber", RED: "red"}
 BRAKE_THRESHOLD = 0.005  # the paper: brake when throttle < 0.005
@@ -62,7 +64,7 @@ def ego_step(
     x += v_mid * np.cos(h + beta) * dt
     y += v_mid * np.sin(h + beta) * dt
     h += v_mid * np.sin(beta) / (params.wheelbase / 2) * dt
-    return np.array([x, y, (h + np.pi) % (2 * np.pi) - np.pi, v_new])
+    return np.array([x, y, float(wrap_to_pi(h)), v_new])
 
 
 @dataclass(frozen=True)

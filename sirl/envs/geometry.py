@@ -13,7 +13,9 @@ import numpy as np
 
 def wrap_to_pi(angle: np.ndarray | float) -> np.ndarray | float:
     """Wrap angles [rad] to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+    w = (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+    # the modulo of a tiny negative number can round up to exactly 2 pi
+    return np.where(w >= np.pi, w - 2 * np.pi, w)
 
 
 def to_local(dx: np.ndarray, dy: np.ndarray, heading: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
@@ -98,13 +100,14 @@ class Polyline:
         seg = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
         self.s = np.concatenate([[0.0], np.cumsum(seg)])
         self.length = float(self.s[-1])
+        self._heading_unwrapped = np.unwrap(self.heading)
 
     def at(self, s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """Position ``(..., 2)`` and heading at arc lengths ``s`` (clipped to the ends)."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
         x = np.interp(s, self.s, self.points[:, 0])
         y = np.interp(s, self.s, self.points[:, 1])
-        h = np.interp(s, self.s, np.unwrap(self.heading))
+        h = np.interp(s, self.s, self._heading_unwrapped)
         return np.stack([x, y], axis=-1), wrap_to_pi(h)
 
     def project(
@@ -136,3 +139,23 @@ class Polyline:
         heading = float(np.arctan2(ab[1], ab[0]))
         lateral = float(-rel[0] * np.sin(heading) + rel[1] * np.cos(heading))
         return s, lateral, heading, i
+
+    def project_many(self, points: np.ndarray, s_lo: float, s_hi: float) -> tuple[np.ndarray, np.ndarray]:
+        """Route-frame coordinates of many points, searching samples with ``s_lo <= s <= s_hi``.
+
+        Returns ``(s, lateral)`` per point (nearest sample, so ``s`` is within half a
+        sample step); lateral is signed, positive to the right. Empty window: NaNs.
+        """
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        lo, hi = np.searchsorted(self.s, [s_lo, s_hi])
+        hi = min(max(hi, lo + 1), len(self.s))
+        if not len(points) or lo >= len(self.s):
+            return np.full(len(points), np.nan), np.full(len(points), np.nan)
+        win = self.points[lo:hi]
+        d2 = ((points[:, None, :] - win[None, :, :]) ** 2).sum(-1)
+        k = np.argmin(d2, axis=1)
+        h = self.heading[lo + k]
+        rel = points - win[k]
+        lateral = -rel[:, 0] * np.sin(h) + rel[:, 1] * np.cos(h)
+        along = rel[:, 0] * np.cos(h) + rel[:, 1] * np.sin(h)
+        return self.s[lo + k] + along, lateral
