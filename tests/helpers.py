@@ -1,0 +1,70 @@
+"""Test helpers: env factories and a privileged route-following controller."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sirl.envs import TownEnv
+from sirl.envs.dynamics import RED
+
+QUIET = {"traffic": "none", "pedestrians": False, "obstacles": False}
+# with green = 1000 s a junction's cycle is 3 * 1005 s: arm k is green on [1005 k, 1005 k + 1000) s
+LONG_GREEN = {"light_green_s": 1000.0, "light_amber_s": 3.0, "light_all_red_s": 2.0}
+LONG_PERIOD = 1005.0
+
+
+def make_env(seed: int = 0, **config) -> TownEnv:
+    env = TownEnv(config=config)
+    env.reset(seed=seed)
+    return env
+
+
+def force_light(env: TownEnv, junction: str, arm: int, green: bool) -> None:
+    """With :data:`LONG_GREEN` timings, hold ``arm`` of ``junction`` green (or red) for ~1000 s."""
+    jid = env.town.junction_names.index(junction)
+    n_arms = int(env.town.junction_arms[jid])
+    active = arm if green else (arm + 1) % n_arms  # another arm's green phase keeps this arm red
+    env.light_offsets[jid] = (active * LONG_PERIOD - env.time) % (LONG_PERIOD * n_arms)
+    env.lights = env._lights()
+    assert (env.lights[jid, arm] == RED) != green
+
+
+def pursuit_action(env: TownEnv, target_speed: float = 10.0, offset: float = 0.0, curve_speed: float = 6.0):
+    """Pure pursuit along the route centre line shifted ``offset`` m to the right, plus a speed controller.
+
+    Slows to ``curve_speed`` where the route turns within the next 20 m. Returns ``(steer, throttle)``.
+    """
+    x, y, h, v = env.ego
+    route = env.route
+    look = max(4.0, 0.9 * v)
+    (p,), (hp,) = route.polyline.at(np.array([env.route_s + look]))
+    p = p + offset * np.array([-np.sin(hp), np.cos(hp)])
+    dx, dy = p[0] - x, p[1] - y
+    alpha = np.arctan2(dy, dx) - h
+    alpha = (alpha + np.pi) % (2 * np.pi) - np.pi
+    ld = max(np.hypot(dx, dy), 1e-3)
+    wb = env.ego_params.wheelbase
+    delta = np.arctan2(2.0 * wb * np.sin(alpha), ld)
+    steer = float(np.clip(delta / env.ego_params.max_steer, -1.0, 1.0))
+    _, hs = route.polyline.at(env.route_s + np.array([0.0, 10.0, 20.0]))
+    turning = np.max(np.abs((hs - hs[0] + np.pi) % (2 * np.pi) - np.pi)) > 0.2
+    vt = min(target_speed, curve_speed) if turning else target_speed
+    if v > vt + 1.0:
+        throttle = 0.0
+    else:
+        throttle = float(np.clip(vt / 15.0 + 0.3 * (vt - v), 0.01, 1.0))
+    return np.array([steer, throttle])
+
+
+def drive(env: TownEnv, until, max_steps: int = 2000, **kw):
+    """Step with :func:`pursuit_action` until ``until(env, info)`` or the episode ends.
+
+    Returns the list of ``(reward, terminated, truncated, info)`` of every step.
+    """
+    out = []
+    for _ in range(max_steps):
+        _, r, term, trunc, info = env.step(pursuit_action(env, **kw))
+        out.append((r, term, trunc, info))
+        if term or trunc or until(env, info):
+            break
+    return out
