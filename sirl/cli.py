@@ -16,7 +16,7 @@ import numpy as np
 from sirl.envs.config import TRAFFIC, WEATHERS
 from sirl.envs.town import NAMED_ROUTES
 
-DRIVERS_LATER = ("dense-expert", "sparse-expert")
+DRIVERS = ("dense-expert", "sparse-expert", "random")
 ROUTES = [*NAMED_ROUTES, "random"]
 
 
@@ -61,11 +61,22 @@ def _route(text: str) -> str | list[str]:
 
 
 def _driver(text: str) -> str:
-    if text == "random":
+    if text in DRIVERS:
         return text
-    if text in DRIVERS_LATER:
-        raise argparse.ArgumentTypeError(f"driver {text!r} is not available in this version; allowed: ['random']")
-    raise argparse.ArgumentTypeError(f"invalid driver {text!r}; allowed: ['random']")
+    raise argparse.ArgumentTypeError(f"invalid driver {text!r}; allowed: {list(DRIVERS)}")
+
+
+def _positive_float(name: str) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number > 0, got {text!r}") from None
+        if not (np.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{name} must be a number > 0, got {text!r}")
+        return value
+
+    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,10 +85,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     def scenario(q: argparse.ArgumentParser) -> None:
         q.add_argument("--route", type=_route, default="route00", help=f"one of {ROUTES} or comma-separated nodes")
-        q.add_argument("--driver", type=_driver, default="random", help="who drives: random")
+        q.add_argument("--driver", type=_driver, default="dense-expert", help=f"who drives: one of {list(DRIVERS)}")
         q.add_argument("--seed", type=_seed, default=0, help="seed of the first episode (episode i uses seed + i)")
         q.add_argument("--traffic", choices=list(TRAFFIC), default="light")
         q.add_argument("--weather", choices=[*WEATHERS, "random"], default="clear")
+        q.add_argument("--interval-m", type=_positive_float("--interval-m"), default=5.0, help="sparse expert")
+        q.add_argument("--mode", choices=["hold", "gap"], default="hold", help="sparse expert between queries")
+        q.add_argument("--n-samples", type=_positive_int("--n-samples"), default=8, help="sparse expert MC samples")
 
     d = sub.add_parser("drive", help="drive episodes and print their metrics")
     scenario(d)
@@ -103,9 +117,18 @@ def _make_env(args, render_mode=None, extra=None):
 
 
 def _policy(args, env, seed: int):
-    rng = np.random.default_rng(seed)
-    low, high = env.action_space.low, env.action_space.high
-    return lambda obs: rng.uniform(low, high)
+    """A fresh driver for one episode: ``obs -> action``."""
+    if args.driver == "random":
+        rng = np.random.default_rng(seed)
+        low, high = env.action_space.low, env.action_space.high
+        return lambda obs: rng.uniform(low, high)
+    from sirl.experts import DenseExpert, SparseExpert
+
+    if args.driver == "dense-expert":
+        expert = DenseExpert(env)
+    else:
+        expert = SparseExpert(env, interval_m=args.interval_m, mode=args.mode, n_samples=args.n_samples, seed=seed)
+    return lambda obs: expert.act()
 
 
 def drive(args) -> int:

@@ -427,7 +427,7 @@ def test_time_limit_truncates_with_frame_skip():
 
 def test_default_time_limit():
     env = make_env(0, route="route00", **QUIET)
-    assert env.time_limit == pytest.approx(30.0 + 30.0 * 3 + env.route.length / 5.0)
+    assert env.time_limit == pytest.approx(60.0 + 45.0 * 3 + env.route.length / 5.0)
 
 
 def test_reset_with_seed_reproduces_and_random_route_varies():

@@ -259,6 +259,13 @@ class Traffic:
         to_end = t.lane_length[self.lane] - self.s
         can_stop = to_end - NPC_LENGTH / 2 > self.v**2 / (2 * self.idm.comfort_decel)
         stop = signalled & ~self.runner & ((state == RED) | ((state == AMBER) & can_stop))
+        # do not block the junction: wait at the line while the exit road has no room just after it
+        exit_lane = t.succ[self.next_lane, 0]
+        first_on_exit = first[exit_lane]
+        exit_s = np.where(first_on_exit >= 0, a_s[np.maximum(first_on_exit, 0)], np.inf)
+        exit_v = np.where(first_on_exit >= 0, a_v[np.maximum(first_on_exit, 0)], np.inf)
+        no_room = (exit_s < NPC_LENGTH + 5.0) & (exit_v < 2.0)
+        stop |= signalled & ~self.runner & no_room & can_stop
         g_stop = to_end - NPC_LENGTH / 2 - 0.5
         closer = stop & (g_stop < gap)
         gap[closer], lead_v[closer] = g_stop[closer], 0.0
@@ -278,6 +285,9 @@ class Traffic:
             lon, lat = to_local(dx, dy, self.heading[:, None])
             hit = (lon > 0) & (lon < self.CONE_LENGTH) & (np.abs(lat) < (NPC_WIDTH + twid[None, :]) / 2 + 0.3)
             hit[np.arange(n), np.arange(n)] = False
+            # two NPCs in each other's cone (meeting at a merge): only the higher index yields
+            mutual = hit[:, :n] & hit[:, :n].T
+            hit[:, :n] &= ~(mutual & (np.arange(n)[:, None] < np.arange(n)[None, :]))
             g = np.where(hit, lon - (NPC_LENGTH + tlen[None, :]) / 2, np.inf)
             k = np.argmin(g, axis=1)
             gmin = g[np.arange(n), k]

@@ -60,7 +60,7 @@ def default_config() -> dict[str, Any]:
         # timing
         "simulation_frequency": 10,  # [Hz]
         "policy_frequency": 10,  # [Hz]
-        "time_limit_s": None,  # [s]; None: 30 s + 30 s per junction + route length at 5 m/s
+        "time_limit_s": None,  # [s]; None: 60 s + 45 s per junction + route length at 5 m/s
         # reward (the paper: -0.01 per step off the desired pose, +20 at 100% route completion)
         "deviation_threshold_m": 1.0,  # [m] lateral distance from the route's centre line
         "heading_threshold_rad": 0.3,  # [rad] heading error against the route

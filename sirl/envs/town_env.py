@@ -33,7 +33,7 @@ from sirl.envs.config import (
     validate_config,
 )  # fmt: skip
 from sirl.envs.dynamics import GREEN, RED, EgoParams, driving_score, ego_step, light_states
-from sirl.envs.geometry import rectangle_corners, rectangles_overlap, wrap_to_pi
+from sirl.envs.geometry import rectangle_corners, rectangles_overlap, to_local, wrap_to_pi
 from sirl.envs.town import Route, TownMap, default_town
 
 METRIC_KEYS = (
@@ -113,7 +113,7 @@ class TownEnv(AbstractEnv):
         self.dt = 1.0 / c["simulation_frequency"]
         self.frames = c["simulation_frequency"] // c["policy_frequency"]
         n_j = len(self.route.junctions)
-        self.time_limit = c["time_limit_s"] or 30.0 + 30.0 * n_j + self.route.length / 5.0
+        self.time_limit = c["time_limit_s"] or 60.0 + 45.0 * n_j + self.route.length / 5.0
         # lights
         cycle = (c["light_green_s"] + c["light_amber_s"] + c["light_all_red_s"]) * self.town.junction_arms
         self.light_offsets = rng.uniform(0.0, 1.0, len(cycle)) * cycle
@@ -148,6 +148,7 @@ class TownEnv(AbstractEnv):
         self._contact_npc = np.zeros(n_npc, dtype=bool)
         self._contact_obs = np.zeros(len(self.obstacles), dtype=bool)
         self.step_events: dict[str, int] = {}
+        self.collision_log: list[dict] = []  # one entry per counted collision, for explaining them
 
     def _place_obstacles_and_pedestrians(self) -> None:
         c, rng, r = self.config, self.np_random, self.route
@@ -247,6 +248,9 @@ class TownEnv(AbstractEnv):
             new = contact & ~self._contact_npc
             if new.any():
                 ev["collisions_vehicle"] = ev.get("collisions_vehicle", 0) + int(new.sum())
+                t = self.traffic
+                for k in np.flatnonzero(new):
+                    self._log_collision("vehicle", t.xy[k], t.v[k], runner=bool(t.runner[k]))
                 self.ego[3] = 0.0
                 self.traffic.v[new] = 0.0
             self._contact_npc = contact
@@ -260,6 +264,10 @@ class TownEnv(AbstractEnv):
                 hit[near] = rectangles_overlap(ego_rect[None], rects)
                 if hit.any():
                     ev["collisions_pedestrian"] = ev.get("collisions_pedestrian", 0) + int(hit.sum())
+                    for k in np.flatnonzero(hit):
+                        self._log_collision(
+                            "pedestrian", self.peds.pos[k], self.peds.speed[k], scenario=self.peds.kind[k]
+                        )
                     self.peds.state[hit] = Pedestrians.HIT
         # static obstacles
         if len(self.obstacles):
@@ -272,8 +280,20 @@ class TownEnv(AbstractEnv):
             new = contact & ~self._contact_obs
             if new.any():
                 ev["collisions_static"] = ev.get("collisions_static", 0) + int(new.sum())
+                for k in np.flatnonzero(new):
+                    self._log_collision("static", np.array([o.x[k], o.y[k]]), 0.0, blocking=bool(o.blocking[k]))
                 self.ego[3] = 0.0
             self._contact_obs = contact
+
+    def _log_collision(self, kind: str, xy: np.ndarray, other_speed: float, **extra) -> None:
+        """Record who hit whom: the other agent's position in the ego's frame tells front, rear or side."""
+        lon, lat = to_local(xy[0] - self.ego[0], xy[1] - self.ego[1], self.ego[2])
+        where = "front" if lon > 1.5 else "rear" if lon < -1.5 else "side"
+        self.collision_log.append({
+            "time_s": round(float(self.time), 2), "kind": kind, "where": where, "ego_speed": float(self.ego[3]),
+            "other_speed": float(other_speed), "rel_x": float(lon), "rel_y": float(lat), "route_s": float(self.route_s),
+            **extra,
+        })  # fmt: skip
 
     def _check_red_light(self, s_before: float) -> None:
         stops = self.route.stop_lines

@@ -1,0 +1,216 @@
+"""Evaluating drivers on the town: episodes in parallel, cached per episode, summarised with pandas.
+
+``python -m sirl.evaluation experts`` makes the experts table of the README (``data/experts/``):
+the dense and the sparse expert on every named route over many seeds, plus the dense expert on
+random routes, with every episode's metrics, the per-step deviation distribution and each collision
+explained. Results are cached one JSON file per episode (written atomically), so an interrupted run
+resumes where it stopped and a rerun only computes what is missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+LAT_BINS = np.round(np.arange(0.0, 5.05, 0.05), 2)  # [m] |lateral deviation| histogram edges
+HEAD_BINS = np.round(np.arange(0.0, 0.505, 0.005), 3)  # [rad] |heading error| histogram edges
+THRESHOLD_GRID = ((0.3, 0.1), (0.5, 0.15), (1.0, 0.3))  # (lateral m, heading rad) alternatives reported
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One evaluation episode: who drives where, with which seed and env config."""
+
+    driver: str  # "dense-expert" or "sparse-expert"
+    route: str | tuple[str, ...]
+    seed: int
+    config: dict = field(default_factory=dict)
+    expert: dict = field(default_factory=dict)  # SparseExpert keyword arguments
+
+    def key(self) -> str:
+        blob = json.dumps(asdict(self), sort_keys=True, default=list)
+        route = self.route if isinstance(self.route, str) else "custom"
+        return f"{self.driver}_{route}_{self.seed}_{hashlib.sha1(blob.encode()).hexdigest()[:10]}"
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    """Write JSON to ``path`` via a temp file and a rename: a half-written file is never seen."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(obj))
+    tmp.replace(path)
+
+
+def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
+    """Drive one episode and return its metrics, deviation histograms and collision log."""
+    import gymnasium as gym
+
+    import sirl  # noqa: F401
+    from sirl.experts import DenseExpert, SparseExpert
+
+    env = gym.make("sirl/Town-v0", config={"route": spec.route, **spec.config})
+    env.reset(seed=spec.seed)
+    u = env.unwrapped
+    if spec.driver == "dense-expert":
+        expert = DenseExpert(env)
+    elif spec.driver == "sparse-expert":
+        expert = SparseExpert(env, seed=spec.seed, **spec.expert)
+    else:
+        raise ValueError(f"driver: bad value {spec.driver!r}; allowed: ['dense-expert', 'sparse-expert']")
+    lat, head, reasons = [], [], {}
+    while True:
+        action = expert.act()
+        why = getattr(expert, "reason", None) or getattr(getattr(expert, "dense", None), "reason", "")
+        _, _, term, trunc, info = env.step(action)
+        lat.append(abs(info["lateral_error_m"]))
+        head.append(abs(info["heading_error_rad"]))
+        reasons[why] = reasons.get(why, 0) + 1
+        if term or trunc:
+            break
+    lat, head = np.asarray(lat), np.asarray(head)
+    out = {
+        "driver": spec.driver, "route": u.route.name if isinstance(spec.route, str) else "custom",
+        "route_nodes": list(u.route.nodes), "route_length_m": u.route.length, "seed": spec.seed,
+        "weather": u.weather_name, "terminated": bool(term), "truncated": bool(trunc), **info["metrics"],
+        "lat_hist": np.histogram(np.minimum(lat, LAT_BINS[-1]), LAT_BINS)[0].tolist(),
+        "head_hist": np.histogram(np.minimum(head, HEAD_BINS[-1]), HEAD_BINS)[0].tolist(),
+        "collision_log": u.collision_log, "speed_limited_by": reasons,
+    }  # fmt: skip
+    for lt, ht in THRESHOLD_GRID:
+        out[f"deviating_steps_{lt}m_{ht}rad"] = int(np.sum((lat > lt) | (head > ht)))
+    if spec.driver == "sparse-expert":
+        out["mean_query_interval_m"] = expert.mean_query_interval()
+        out["distance_queries"] = len(expert.query_odometer)
+        out["standstill_queries"] = expert.standstill_queries
+    env.close()
+    return out
+
+
+def _cached(spec: EpisodeSpec, cache: Path) -> dict[str, Any]:
+    path = cache / f"{spec.key()}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    result = run_episode(spec)
+    write_json_atomic(path, result)
+    return result
+
+
+def run_episodes(specs: list[EpisodeSpec], cache: Path, workers: int | None = None, progress: bool = True) -> list:
+    """Run (or load from ``cache``) every episode, ``workers`` processes at a time (default: one per core)."""
+    from tqdm.auto import tqdm
+
+    workers = workers or os.cpu_count() or 1
+    results: list[dict | None] = [None] * len(specs)
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(_cached, s, cache): i for i, s in enumerate(specs)}
+        from concurrent.futures import as_completed
+
+        for f in tqdm(as_completed(futures), total=len(futures), disable=not progress, desc="episodes"):
+            results[futures[f]] = f.result()
+    return results
+
+
+def expert_specs(seeds: int, random_routes: int, traffic: str = "dense", n_samples: int = 8) -> list[EpisodeSpec]:
+    from sirl.envs.town import NAMED_ROUTES
+
+    config = {"traffic": traffic, "pedestrians": True, "obstacles": True, "red_light_runners": True}
+    sparse = {"interval_m": 5.0, "mode": "hold", "n_samples": n_samples}
+    specs = [
+        EpisodeSpec(driver, route, seed, config, sparse if driver == "sparse-expert" else {})
+        for route in NAMED_ROUTES
+        for driver in ("dense-expert", "sparse-expert")
+        for seed in range(seeds)
+    ]
+    specs += [EpisodeSpec("dense-expert", "random", 1000 + k, config) for k in range(random_routes)]
+    return specs
+
+
+def summarise(rows: list[dict]):
+    """Per (driver, route): mean, std, min and max over seeds of the main metrics."""
+    import pandas as pd
+
+    df = pd.DataFrame([{k: v for k, v in r.items() if not isinstance(v, list | dict)} for r in rows])
+    df["route_group"] = np.where(df["route"] == "random", "random (50 routes)", df["route"])
+    cols = ["total_reward", "route_completion", "collisions", "red_lights", "outside_route_lanes", "driving_score",
+            "steps"]  # fmt: skip
+    g = df.groupby(["driver", "route_group"])[cols]
+    summary = g.agg(["mean", "std", "min", "max"])
+    summary.columns = [f"{a}_{b}" for a, b in summary.columns]
+    summary["episodes"] = g.size()
+    return df, summary.reset_index()
+
+
+def experts_main(args) -> int:
+    import pandas as pd
+
+    out = Path(args.out)
+    specs = expert_specs(args.seeds, args.random_routes, args.traffic, args.n_samples)
+    rows = run_episodes(specs, out / "episodes", args.workers)
+    df, summary = summarise(rows)
+    df.drop(columns=["route_group"]).to_csv(out / "episodes.csv.tmp", index=False)
+    (out / "episodes.csv.tmp").replace(out / "episodes.csv")
+    summary.to_csv(out / "summary.csv.tmp", index=False)
+    (out / "summary.csv.tmp").replace(out / "summary.csv")
+    hist = []
+    for driver in ("dense-expert", "sparse-expert"):
+        sel = [r for r in rows if r["driver"] == driver and r["route"] != "random"]
+        hist.append(pd.DataFrame({"driver": driver, "kind": "lateral_m", "bin_lo": LAT_BINS[:-1],
+                                  "steps": np.sum([r["lat_hist"] for r in sel], 0)}))  # fmt: skip
+        hist.append(pd.DataFrame({"driver": driver, "kind": "heading_rad", "bin_lo": HEAD_BINS[:-1],
+                                  "steps": np.sum([r["head_hist"] for r in sel], 0)}))  # fmt: skip
+    pd.concat(hist).to_csv(out / "deviation_hist.csv", index=False)
+    collisions = [{"driver": r["driver"], "route": r["route"], "seed": r["seed"], **c} for r in rows
+                  for c in r["collision_log"]]  # fmt: skip
+    pd.DataFrame(collisions).to_csv(out / "collisions.csv", index=False)
+    if args.figure:
+        from sirl.plots import deviation_figure, save_figure
+
+        save_figure(deviation_figure(out / "deviation_hist.csv"), args.figure)
+    print(markdown_table(summary))
+    return 0
+
+
+def markdown_table(summary) -> str:
+    """The README's experts table: mean ± std over seeds."""
+    header = "| route | driver | episodes | TR | RC [%] | collisions | red lights | outside lanes [%] | driving score |"
+    lines = [header + " steps |", "| --- " * 10 + "|"]
+    for _, r in summary.sort_values(["route_group", "driver"]).iterrows():
+
+        def cell(c: str, f: str = ".2f", r=r) -> str:
+            return f"{r[c + '_mean']:{f}} ± {r[c + '_std']:{f}}"
+
+        lines.append(
+            f"| {r['route_group']} | {r['driver']} | {r['episodes']} | {cell('total_reward')} | "
+            f"{cell('route_completion', '.1f')} | {cell('collisions')} | {cell('red_lights')} | "
+            f"{cell('outside_route_lanes')} | {cell('driving_score', '.1f')} | {cell('steps', '.0f')} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m sirl.evaluation")
+    sub = p.add_subparsers(dest="command", required=True)
+    e = sub.add_parser("experts", help="the experts table (data/experts/)")
+    e.add_argument("--seeds", type=int, default=20)
+    e.add_argument("--random-routes", type=int, default=50)
+    e.add_argument("--traffic", default="dense")
+    e.add_argument("--n-samples", type=int, default=8)
+    e.add_argument("--workers", type=int, default=None)
+    e.add_argument("--out", default="data/experts")
+    e.add_argument("--figure", default="figures/expert_deviation.png")
+    args = p.parse_args(argv)
+    if args.seeds < 1 or args.random_routes < 0:
+        p.error(f"--seeds must be >= 1 and --random-routes >= 0, got {args.seeds} and {args.random_routes}")
+    return experts_main(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

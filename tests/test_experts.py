@@ -1,0 +1,200 @@
+"""The experts: the dense expert stops for red lights and pedestrians, the sparse expert's query points,
+hold vs gap, the Monte Carlo prior and the prior wrapper."""
+
+from __future__ import annotations
+
+import itertools
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from sirl.envs.agents import Obstacles, Pedestrians
+from sirl.experts import DenseExpert, PriorInfoWrapper, SparseExpert
+from tests.helpers import LONG_GREEN, QUIET, force_light, make_env
+
+
+def _run(env, expert, steps: int, until=None) -> list[dict]:
+    infos = []
+    for _ in range(steps):
+        _, _, term, trunc, info = env.step(expert.act())
+        infos.append(info)
+        if term or trunc or (until and until(env, info)):
+            break
+    return infos
+
+
+def test_dense_expert_stops_at_the_stop_line_on_red_and_goes_on_green():
+    env = make_env(0, route="route00", **QUIET, **LONG_GREEN)
+    s_stop, junction, arm = env.route.stop_lines[0]
+    force_light(env, junction, arm, green=False)
+    expert = DenseExpert(env)
+    infos = _run(env, expert, 400)
+    front = env.route_s + env.ego_params.length / 2
+    assert env.ego[3] < 0.05, "the ego should stand still at a red light"
+    assert s_stop - 4.0 < front <= s_stop, f"stopped with its front at {front:.2f}, stop line at {s_stop:.2f}"
+    assert expert.reason == "light"
+    assert infos[-1]["metrics"]["red_lights"] == 0
+    force_light(env, junction, arm, green=True)
+    _run(env, expert, 200, until=lambda e, i: e.route_s > s_stop + 10)
+    assert env.route_s > s_stop + 10 and env.m["red_lights"] == 0
+
+
+def _pedestrian_behind_parked_car(env, s_ped: float, trigger_ahead: float) -> None:
+    """Replace the scenario: one pedestrian stepping out from behind a parked car at route s_ped."""
+    r, w = env.route, env.town.layout.lane_width
+    (p,), (h,) = r.polyline.at(np.array([s_ped]))
+    n = np.array([-np.sin(h), np.cos(h)])
+    env.peds = Pedestrians(
+        (p + (w / 2 + 1.5) * n)[None], (p - (1.5 * w + 1.5) * n)[None], np.array([1.6]),
+        np.array([s_ped - trigger_ahead]), ["occluded"],
+    )  # fmt: skip
+    (q,), (hq,) = r.polyline.at(np.array([s_ped - 3.5]))
+    lat = w / 2 + 1.15
+    car = q + lat * np.array([-np.sin(hq), np.cos(hq)])
+    env.obstacles = Obstacles(np.array([car[0]]), np.array([car[1]]), np.array([hq]), np.array([False]))
+    env._contact_obs = np.zeros(1, dtype=bool)
+
+
+def test_pedestrian_behind_a_parked_car_is_hidden_until_in_line_of_sight():
+    env = make_env(0, route="route01", **QUIET)
+    _pedestrian_behind_parked_car(env, s_ped=45.0, trigger_ahead=10.0)  # within the 60 m sensing range
+    assert not env.pedestrian_visible()[0], "hidden behind the parked car from the route start"
+    assert env._observe()[55] == 0.0, "a hidden pedestrian is not in the observation"
+    env.obstacles.y[0] += 50.0  # take the parked car away: now in line of sight
+    assert env.pedestrian_visible()[0]
+    assert env._observe()[55] == 1.0
+    env.obstacles.y[0] -= 50.0
+    env.peds.pos[0] = env.route.polyline.at(np.array([45.0]))[0][0]  # stepped out into the lane
+    assert env.pedestrian_visible()[0]
+
+
+@pytest.mark.parametrize("trigger_ahead", [18.0, 28.0])
+def test_dense_expert_yields_to_a_pedestrian_stepping_out(trigger_ahead):
+    env = make_env(1, route="route01", **QUIET, **LONG_GREEN)
+    s_ped = 90.0
+    _pedestrian_behind_parked_car(env, s_ped, trigger_ahead)
+    expert = DenseExpert(env)
+    fronts_while_in_lane = []
+    half_road = env.town.layout.lane_width / 2 + 1.0
+    for _ in range(600):
+        _, _, term, trunc, info = env.step(expert.act())
+        _, lat = env.route.polyline.project_many(env.peds.pos, s_ped - 5, s_ped + 5)
+        if abs(lat[0]) < half_road:  # the pedestrian is in (or at the edge of) the ego's lane
+            fronts_while_in_lane.append(env.route_s + env.ego_params.length / 2)
+        if env.route_s > s_ped + 20 or term or trunc:
+            break
+    assert info["metrics"]["collisions_pedestrian"] == 0
+    assert fronts_while_in_lane, "the pedestrian crossed the ego's lane during the run"
+    assert max(fronts_while_in_lane) < s_ped - 1.0, "the expert waits before the crossing point"
+    assert env.route_s > s_ped + 20, "and drives on once the pedestrian has crossed"
+
+
+def test_dense_expert_passes_a_blocking_obstacle_without_touching_it():
+    env = make_env(3, route="route00", traffic="none", pedestrians=False, obstacles=1)
+    assert env.obstacles.blocking.sum() == 1
+    s_obs = float(env.route.polyline.project_many(np.c_[env.obstacles.x, env.obstacles.y], 0, 1e4)[0][0])
+    infos = _run(DenseExpert(env).env, DenseExpert(env), 1500, until=lambda e, i: e.route_s > s_obs + 15)
+    assert env.route_s > s_obs + 15
+    assert infos[-1]["metrics"]["collisions_static"] == 0
+
+
+def _prior_trace(mode: str, steps: int = 250, n_samples: int = 1):
+    env = gym.make("sirl/Town-v0", config={"route": "route00", **QUIET, **LONG_GREEN})
+    prior = SparseExpert(env, interval_m=5.0, mode=mode, n_samples=n_samples, seed=0)
+    env = PriorInfoWrapper(env, prior)
+    _, info = env.reset(seed=0)
+    u = env.unwrapped
+    force_light(u, u.route.stop_lines[0][1], u.route.stop_lines[0][2], green=True)
+    trace = [info["prior"]]
+    for _ in range(steps):
+        _, _, term, trunc, info = env.step(trace[-1]["mean"])  # drive with the prior's mean
+        trace.append(info["prior"])
+        if term or trunc:
+            break
+    return prior, trace
+
+
+def test_fresh_is_true_exactly_at_query_points_and_hold_holds():
+    prior, trace = _prior_trace("hold")
+    fresh = np.array([t["fresh"] for t in trace])
+    assert fresh[0], "the first call queries"
+    # one query per distance-triggered query point plus the standstill re-queries, no more
+    assert fresh.sum() == len(prior.query_odometer) + prior.standstill_queries
+    q = np.diff(prior.query_odometer)
+    assert np.all(q >= 5.0 - 1e-9) and np.all(q < 5.0 + 1.5), "queries are 5 m apart (plus < one step)"
+    for prev, cur in itertools.pairwise(trace):
+        if not cur["fresh"]:
+            np.testing.assert_array_equal(cur["mean"], prev["mean"])  # held
+        assert np.all(np.isfinite(cur["std"])) and np.all(cur["std"] == prior.sigma)
+
+
+def test_gap_mode_gives_no_prior_between_queries_and_hold_does():
+    _, hold = _prior_trace("hold")
+    _, gap = _prior_trace("gap")
+    assert [t["fresh"] for t in hold] == [t["fresh"] for t in gap], "same query points"
+    for h, g in zip(hold, gap, strict=True):
+        np.testing.assert_array_equal(h["mean"], g["mean"])
+        if g["fresh"]:
+            assert np.all(g["std"] == h["std"])
+        else:
+            assert np.all(np.isinf(g["std"])), "gap: no prior (infinite std) between queries"
+            assert np.all(np.isfinite(h["std"]))
+    assert not all(t["fresh"] for t in gap)
+
+
+def test_mean_query_interval_is_within_10_percent_while_moving():
+    prior, _ = _prior_trace("hold", steps=400)
+    assert abs(prior.mean_query_interval() - 5.0) <= 0.5
+
+
+def test_monte_carlo_prior_mean_and_spread():
+    env = make_env(0, route="route00", traffic="dense", weather="fog")
+    for _ in range(30):
+        env.step(DenseExpert(env).act())
+    exact = DenseExpert(env).plan(__import__("sirl.experts", fromlist=["Perception"]).Perception.from_env(env))
+    mc = SparseExpert(env, n_samples=32, seed=0)
+    mean, std = mc.query()
+    assert np.all(std >= 0) and std[0] > 0, "noisy measurements spread the steering"
+    assert abs(mean[0] - exact[0]) < 0.2
+    no_noise = SparseExpert(env, n_samples=32, noise_scale=0.0, seed=0)
+    m0, s0 = no_noise.query()
+    np.testing.assert_allclose(m0, exact, atol=1e-6)
+    assert np.all(s0 == 0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"interval_m": 0.0}, "interval_m"),
+        ({"interval_m": -1}, "interval_m"),
+        ({"interval_m": float("nan")}, "interval_m"),
+        ({"n_samples": 0}, "n_samples"),
+        ({"n_samples": 2.5}, "n_samples"),
+        ({"mode": "sometimes"}, "mode"),
+        ({"sigma": 0.0}, "sigma"),
+        ({"noise_scale": -1.0}, "noise_scale"),
+    ],
+)
+def test_sparse_expert_rejects_bad_parameters(kwargs, name):
+    env = make_env(0, **QUIET)
+    with pytest.raises(ValueError, match=name) as e:
+        SparseExpert(env, **kwargs)
+    assert repr(next(iter(kwargs.values())))[:3] in str(e.value)
+
+
+def test_prior_wrapper_works_with_any_env_and_callable():
+    calls = []
+
+    def prior():
+        calls.append(1)
+        return {"mean": np.zeros(1), "std": np.ones(1), "fresh": len(calls) % 2 == 1}
+
+    env = PriorInfoWrapper(gym.make("Pendulum-v1"), prior)
+    _, info = env.reset(seed=0)
+    assert info["prior"]["fresh"] is True
+    _, _, _, _, info = env.step(np.zeros(1))
+    assert info["prior"]["fresh"] is False and np.all(info["prior"]["std"] == 1)
+    bad = PriorInfoWrapper(gym.make("Pendulum-v1"), lambda: {"mean": np.zeros(1)})
+    with pytest.raises(ValueError, match="std"):
+        bad.reset(seed=0)
