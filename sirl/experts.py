@@ -35,8 +35,8 @@ class ExpertParams:
     lateral_accel: float = 2.0  # [m/s^2] comfortable in curves
     comfort_decel: float = 2.5  # [m/s^2] planned braking
     max_accel: float = 2.0  # [m/s^2]
-    lookahead_time: float = 0.55  # [s] pure pursuit look-ahead per m/s
-    lookahead_min: float = 3.5  # [m]
+    lookahead_time: float = 0.9  # [s] pure pursuit look-ahead per m/s
+    lookahead_min: float = 4.5  # [m]
     stop_margin: float = 1.5  # [m] front bumper to stop line
     min_gap: float = 3.0  # [m] to a leader at standstill
     time_headway: float = 1.2  # [s]
@@ -46,7 +46,6 @@ class ExpertParams:
     caution_speed: float = 6.0  # [m/s] near pedestrians waiting at the kerb
     obstacle_clearance: float = 0.6  # [m] side clearance when passing an obstacle
     bypass_view: float = 90.0  # [m] oncoming lane that must be clear to go around an obstacle
-    crossing_horizon: float = 3.0  # [s] prediction horizon for crossing cars
     horizon: float = 60.0  # [m] how far ahead the planner looks
 
 
@@ -127,208 +126,243 @@ class DenseExpert:
 
     # -- planning -----------------------------------------------------------------------
     def plan(self, z: Perception) -> np.ndarray:
-        u, p = self.env.unwrapped, self.params
-        route = u.route
-        ego = u.ego_params
-        s0 = float(route.polyline.project(z.ego_xy, u._hint)[0])
-        v = z.speed
-        cruise = min(p.cruise_speed, np.sqrt(2 * z.brake_decel * 9.0))
-        # 1. obstacles: a lateral offset profile, or a stop when the oncoming lane is busy
-        offset_fn, stop_obstacle = self._obstacle_plan(z, s0, route)
-        # 2. steering: pure pursuit to the (offset) centre line
-        look = max(p.lookahead_min, p.lookahead_time * v)
-        (target,), (th,) = route.polyline.at(np.array([s0 + look]))
-        target = target + offset_fn(s0 + look) * np.array([-np.sin(th), np.cos(th)])
-        lon, lat = to_local(target[0] - z.ego_xy[0], target[1] - z.ego_xy[1], z.ego_heading)
-        dist2 = max(lon * lon + lat * lat, 1e-6)
-        delta = np.arctan2(2.0 * ego.wheelbase * lat, dist2)
-        steer = float(np.clip(delta / ego.max_steer, -1.0, 1.0))
-        # 3. speed: curves ahead, then every reason to slow down or stop as IDM leaders
-        ds = np.arange(0.0, 45.0, 2.5)
-        _, hs = route.polyline.at(s0 + ds)
-        kappa = np.abs(wrap_to_pi(np.diff(hs))) / 2.5
-        v_curve = np.sqrt(np.minimum(p.lateral_accel, 0.5 * z.friction * 9.81) / np.maximum(kappa, 1e-4))
-        v_allowed = np.sqrt(v_curve**2 + 2 * p.comfort_decel * ds[:-1])
-        v_des = float(min(cruise, v_allowed.min()))
-        self.reason = "cruise" if v_des >= cruise - 1e-9 else "curve"
-        leaders: list[tuple[float, float, str]] = []  # (gap [m], leader speed [m/s], why)
-        if stop_obstacle is not None:
-            leaders.append((stop_obstacle, 0.0, "obstacle"))
-        leaders += self._light_leaders(u, s0, v, z)
-        leaders += self._vehicle_leaders(z, s0, route, offset_fn)
-        ped_gaps, caution = self._pedestrian_leaders(z, s0, route, offset_fn, v)
-        leaders += ped_gaps
-        if caution and v_des > p.caution_speed:
-            v_des, self.reason = p.caution_speed, "caution"
-        leaders += self._crossing_leaders(z, s0, route, offset_fn, v)
-        acc = p.max_accel * (1.0 - (v / max(v_des, 0.1)) ** 4)
-        free = acc
-        for gap, vl, why in leaders:
-            if why in ("light", "obstacle", "pedestrian", "crossing"):
-                # a stop point: approach no faster than a comfortable stop allows, then hold the brake
-                a = -10.0 if gap < 0.3 else min(free, 1.5 * (np.sqrt(2 * p.comfort_decel * gap) - v))
-            else:  # a car ahead: IDM
-                brake_term = v * (v - vl) / (2 * np.sqrt(p.max_accel * p.comfort_decel))
-                s_star = p.min_gap + max(0.0, v * p.time_headway + brake_term)
-                a = p.max_accel * (1.0 - (v / max(v_des, 0.1)) ** 4 - (s_star / max(gap, 0.05)) ** 2)
-            if a < acc:
-                acc, self.reason = a, why
-        return np.array([steer, self._throttle(acc, v, z)], dtype=np.float32)
+        """The action ``[steer, throttle]`` for perception ``z``; sets :attr:`reason`."""
+        return self.plan_batch([z])[0]
 
-    def _throttle(self, acc: float, v: float, z: Perception) -> float:
-        """Map a wanted acceleration to the env's throttle (brake below 0.005)."""
+    def plan_batch(self, zs: list[Perception]) -> np.ndarray:
+        """Actions ``(k, 2)`` for ``k`` perceptions of the same scene (e.g. Monte Carlo samples), vectorised.
+
+        Every sample is planned independently; :attr:`reason` tells what limited the speed of the first.
+        """
+        u, p = self.env.unwrapped, self.params
+        ego, poly = u.ego_params, u.route.polyline
+        k = len(zs)
+        z0 = zs[0]
+        ego_xy = np.stack([z.ego_xy for z in zs])
+        ego_h = np.array([z.ego_heading for z in zs])
+        v = np.array([z.speed for z in zs])
+        s0, _ = poly.project_many(ego_xy, z0.route_s - 10.0, z0.route_s + 10.0)
+        # the same nearby agents for every sample, chosen around the first sample's ego
+        r2 = (p.horizon + 10.0) ** 2
+        npc = np.flatnonzero(((z0.npc_xy - z0.ego_xy) ** 2).sum(1) < r2) if len(z0.npc_xy) else np.zeros(0, int)
+        live = (z0.ped_state == Pedestrians.WALKING) | (z0.ped_state == Pedestrians.WAITING)
+        ped = np.flatnonzero(live & (((z0.ped_xy - z0.ego_xy) ** 2).sum(1) < r2)) if len(z0.ped_xy) else npc[:0]
+        obs = np.flatnonzero(z0.obstacle_blocking)
+        n1, n2 = len(npc), len(npc) + len(ped)
+        sc = {
+            "k": k, "s0": s0, "v": v, "npc": npc, "ped": ped,
+            "npc_xy": np.stack([z.npc_xy[npc] for z in zs]).reshape(k, n1, 2),
+            "npc_heading": np.stack([z.npc_heading[npc] for z in zs]).reshape(k, n1),
+            "npc_speed": np.stack([z.npc_speed[npc] for z in zs]).reshape(k, n1),
+            "npc_lane_s": np.stack([z.npc_s[npc] for z in zs]).reshape(k, n1),
+            "ped_xy": np.stack([z.ped_xy[ped] for z in zs]).reshape(k, len(ped), 2),
+            "obs_xy": np.stack([z.obstacle_xy[obs] for z in zs]).reshape(k, len(obs), 2),
+        }  # fmt: skip
+        pts = np.concatenate([sc["npc_xy"], sc["ped_xy"], sc["obs_xy"]], axis=1)
+        s_lo, s_hi = float(s0.min()) - 15.0, float(s0.max()) + p.horizon + 25.0
+        S, D = poly.project_many(pts.reshape(-1, 2), s_lo, s_hi, max_distance=12.0)  # NaN: not near our path
+        S, D = S.reshape(k, -1), D.reshape(k, -1)
+        look = np.maximum(p.lookahead_min, p.lookahead_time * v)
+        s_ego = s0[:, None] + np.maximum(v, 3.0)[:, None] * _CROSSING_TS[None, :]
+        nd, nt = len(_CURVE_DS), len(_CROSSING_TS)
+        queries = np.concatenate([(s0 + look)[:, None], s0[:, None] + _CURVE_DS, s_ego, np.nan_to_num(S)], axis=1)
+        at_xy, at_h = poly.at(queries)
+        k0 = 1 + nd + nt
+        H = at_h[:, k0:]
+        sc.update(
+            npc_s=S[:, :n1], npc_d=D[:, :n1], npc_h=H[:, :n1], ped_s=S[:, n1:n2], ped_d=D[:, n1:n2],
+            ped_h=H[:, n1:n2], obs_s=S[:, n2:], obs_d=D[:, n2:], s_ego=s_ego,
+            ego_path_xy=at_xy[:, 1 + nd : k0], ego_path_h=at_h[:, 1 + nd : k0], ego_xy=ego_xy, ego_h=ego_h,
+        )  # fmt: skip
+        # 1. obstacles: a lateral offset profile, or a stop when the oncoming lane is busy
+        offset, gap_obstacle = self._obstacle_plan(z0, sc)
+        # 2. steering: pure pursuit to the (offset) centre line
+        th = at_h[:, 0]
+        target = at_xy[:, 0] + offset((s0 + look)[:, None])[:, 0, None] * np.stack([-np.sin(th), np.cos(th)], 1)
+        lon, lat = to_local(target[:, 0] - ego_xy[:, 0], target[:, 1] - ego_xy[:, 1], ego_h)
+        delta = np.arctan2(2.0 * ego.wheelbase * lat, np.maximum(lon * lon + lat * lat, 1e-6))
+        steer = np.clip(delta / ego.max_steer, -1.0, 1.0)
+        # 3. speed: curves ahead, caution near waiting pedestrians
+        kappa = np.abs(wrap_to_pi(np.diff(at_h[:, 1 : 1 + nd], axis=1))) / 2.5
+        v_curve = np.sqrt(min(p.lateral_accel, 0.5 * z0.friction * 9.81) / np.maximum(kappa, 1e-4))
+        v_allowed = np.sqrt(v_curve**2 + 2 * p.comfort_decel * _CURVE_DS[None, :-1]).min(axis=1)
+        cruise = min(p.cruise_speed, np.sqrt(2 * z0.brake_decel * 9.0))
+        v_des = np.minimum(cruise, v_allowed)
+        gap_ped, caution = self._pedestrian_gaps(z0, sc, offset)
+        reason0 = "cruise" if v_des[0] >= cruise - 1e-9 else "curve"
+        if caution[0] and v_des[0] > p.caution_speed:
+            reason0 = "caution"
+        v_des = np.where(caution, np.minimum(v_des, p.caution_speed), v_des)
+        a_free = p.max_accel * (1.0 - (v / np.maximum(v_des, 0.1)) ** 4)
+
+        # 4. every reason to slow down or stop: stop points, and cars to follow (IDM)
+        def stop_accel(gap: np.ndarray) -> np.ndarray:  # approach no faster than a comfortable stop allows
+            vv = v.reshape(-1, *([1] * (gap.ndim - 1)))
+            a = np.minimum(a_free.reshape(vv.shape), 1.5 * (np.sqrt(2 * p.comfort_decel * np.maximum(gap, 0.0)) - vv))
+            return np.where(gap < 0.3, -10.0, a)
+
+        gap_v, v_lead = self._vehicle_gaps(z0, sc, offset)
+        brake_term = v[:, None] * (v[:, None] - v_lead) / (2 * np.sqrt(p.max_accel * p.comfort_decel))
+        s_star = p.min_gap + np.maximum(0.0, v[:, None] * p.time_headway + brake_term)
+        a_idm = p.max_accel * (
+            1.0 - (v / np.maximum(v_des, 0.1))[:, None] ** 4 - (s_star / np.maximum(gap_v, 0.05)) ** 2
+        )
+        candidates = {
+            "obstacle": stop_accel(gap_obstacle),
+            "light": stop_accel(self._light_gaps(u, s0, v, z0)),
+            "vehicle": np.where(np.isfinite(gap_v), a_idm, np.inf).min(axis=1, initial=np.inf),
+            "pedestrian": stop_accel(gap_ped).min(axis=1, initial=np.inf),
+            "crossing": stop_accel(self._crossing_gaps(sc, offset, u.town, z0)),
+        }
+        acc = a_free.copy()
+        self.reason = reason0
+        for why, a in candidates.items():
+            if a[0] < acc[0]:
+                self.reason = why
+            acc = np.minimum(acc, a)
+        return np.stack([steer, self._throttle(acc, v)], axis=1).astype(np.float32)
+
+    def _throttle(self, acc: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Map wanted accelerations to the env's throttle (brake, i.e. 0, below 0.005)."""
         ego = self.env.unwrapped.ego_params
         drag = ego.max_accel / ego.max_speed
-        if acc < -max(1.2, drag * v + 0.5) or (v < 0.2 and acc < 0.0):
-            return 0.0  # brake
-        return float(np.clip((acc + drag * v) / ego.max_accel, BRAKE_THRESHOLD, 1.0))
+        brake = (acc < -np.maximum(1.2, drag * v + 0.5)) | ((v < 0.2) & (acc < 0.0))
+        return np.where(brake, 0.0, np.clip((acc + drag * v) / ego.max_accel, BRAKE_THRESHOLD, 1.0))
 
-    def _light_leaders(self, u, s0: float, v: float, z: Perception) -> list:
+    def _light_gaps(self, u, s0: np.ndarray, v: np.ndarray, z: Perception) -> np.ndarray:
+        """Gap [m] to the next stop line of the route when its light says stop (inf otherwise)."""
         p = self.params
-        out = []
+        gap_out = np.full(len(s0), np.inf)
+        pending = np.ones(len(s0), dtype=bool)
         for s_stop, j, arm in u.route.stop_lines:
             gap = s_stop - s0 - u.ego_params.length / 2 - p.stop_margin
-            if s_stop < s0 - 0.5 or gap > p.horizon:
+            here = pending & ~((s_stop < s0 - 0.5) | (gap > p.horizon))
+            if not here.any():
                 continue
             state = u.lights[u.town.junction_names.index(j), arm]
-            if state == RED or (state == AMBER and gap > v * v / (2 * 0.8 * z.brake_decel) - 1.0):
-                if gap > -u.ego_params.length / 2:  # not yet past it
-                    out.append((gap, 0.0, "light"))
-            break
-        return out
+            stop = (state == RED) | ((state == AMBER) & (gap > v * v / (2 * 0.8 * z.brake_decel) - 1.0))
+            stop &= here & (gap > -u.ego_params.length / 2)  # not yet past it
+            gap_out = np.where(stop, gap, gap_out)
+            pending &= ~here
+            if not pending.any():
+                break
+        return gap_out
 
-    def _vehicle_leaders(self, z: Perception, s0: float, route, offset_fn) -> list:
+    def _vehicle_gaps(self, z: Perception, sc: dict, offset) -> tuple[np.ndarray, np.ndarray]:
+        """Gaps (k, n) to cars ahead in our lane (also the exit lane after a turn) and their speeds."""
         p = self.params
-        if not len(z.npc_xy):
-            return []
-        near = np.linalg.norm(z.npc_xy - z.ego_xy, axis=1) < p.horizon + 10
-        if not near.any():
-            return []
-        s, d = route.polyline.project_many(z.npc_xy[near], s0, s0 + p.horizon)
-        _, hr = route.polyline.at(s)
-        rel_h = wrap_to_pi(z.npc_heading[near] - hr)
-        ahead = s - s0 > 0.5
-        in_lane = np.abs(d - offset_fn(s)) < p.vehicle_corridor
-        same_way = np.cos(rel_h) > -0.3  # not an oncoming car in its own lane
-        k = ahead & in_lane & same_way
-        gaps = s[k] - s0 - (self.env.unwrapped.ego_params.length + NPC_LENGTH) / 2
-        vl = z.npc_speed[near][k] * np.maximum(np.cos(rel_h[k]), 0.0)
-        return [(float(g), float(w), "vehicle") for g, w in zip(gaps, vl, strict=True)]
+        s, d, s0 = sc["npc_s"], sc["npc_d"], sc["s0"][:, None]
+        cos_rel = np.cos(sc["npc_heading"] - sc["npc_h"])
+        ok = (s - s0 > 0.5) & (np.abs(d - offset(s)) < p.vehicle_corridor) & (cos_rel > -0.3)
+        gaps = np.where(ok, s - s0 - (self.env.unwrapped.ego_params.length + NPC_LENGTH) / 2, np.inf)
+        return gaps, sc["npc_speed"] * np.maximum(cos_rel, 0.0)
 
-    def _pedestrian_leaders(self, z: Perception, s0: float, route, offset_fn, v: float) -> tuple[list, bool]:
+    def _pedestrian_gaps(self, z: Perception, sc: dict, offset) -> tuple[np.ndarray, np.ndarray]:
+        """Gaps (k, m) to stop before pedestrians in or entering our path; caution (k,) near waiting ones."""
         p = self.params
-        live = (z.ped_state == Pedestrians.WALKING) | (z.ped_state == Pedestrians.WAITING)
-        if not live.any():
-            return [], False
-        idx = np.flatnonzero(live & (np.linalg.norm(z.ped_xy - z.ego_xy, axis=1) < p.horizon + 10))
+        idx, s, hr, s0 = sc["ped"], sc["ped_s"], sc["ped_h"], sc["s0"][:, None]
         if not len(idx):
-            return [], False
-        s, d = route.polyline.project_many(z.ped_xy[idx], s0 - 5.0, s0 + p.horizon)
-        _, hr = route.polyline.at(s)
-        vel = z.ped_velocity[idx]
-        vd = -vel[:, 0] * np.sin(hr) + vel[:, 1] * np.cos(hr)  # lateral speed in the route frame
-        rel = d - offset_fn(s)
-        ahead = s - s0 > -2.0
-        walking = z.ped_state[idx] == Pedestrians.WALKING
-        t_arrive = np.maximum(s - s0, 0.0) / max(v, 1.0)
-        rel_future = rel + vd * (t_arrive + 1.5)
-        inside = np.abs(rel) < p.corridor + 0.8
-        entering = (np.sign(rel) != np.sign(rel_future)) | (np.abs(rel_future) < p.corridor + 0.8)
+            return np.full((sc["k"], 0), np.inf), np.zeros(sc["k"], dtype=bool)
+        vel = z.ped_velocity[idx][None]
+        vd = -vel[..., 0] * np.sin(hr) + vel[..., 1] * np.cos(hr)  # lateral speed in the route frame
+        rel = sc["ped_d"] - offset(s)
+        ahead = (s - s0 > -2.0) & (s - s0 < p.horizon)
+        walking = (z.ped_state[idx] == Pedestrians.WALKING)[None]
+        rel_future = rel + vd * (np.maximum(s - s0, 0.0) / np.maximum(sc["v"], 1.0)[:, None] + 1.5)
+        half = p.corridor + 0.8
+        entering = (np.sign(rel) != np.sign(rel_future)) | (np.abs(rel_future) < half)
         not_left = ~((np.abs(rel) > p.corridor) & (rel * vd > 0))  # walking away on the far side
-        yield_ = ahead & walking & (inside | entering) & not_left
-        gaps = s[yield_] - s0 - self.env.unwrapped.ego_params.length / 2 - p.ped_stop_gap
-        caution = bool(np.any(ahead & ~walking & (np.abs(rel) < 9.0) & (s - s0 < 40.0)))
-        return [(float(g), 0.0, "pedestrian") for g in gaps], caution
+        yield_ = ahead & walking & ((np.abs(rel) < half) | entering) & not_left
+        gaps = np.where(yield_, s - s0 - self.env.unwrapped.ego_params.length / 2 - p.ped_stop_gap, np.inf)
+        caution = np.any(ahead & ~walking & (np.abs(rel) < 9.0) & (s - s0 < 40.0), axis=1)
+        return gaps, caution
 
-    def _crossing_leaders(self, z: Perception, s0: float, route, offset_fn, v: float) -> list:
-        """Cars whose predicted path meets ours within the horizon (red-light runners, cars in junctions).
+    def _crossing_gaps(self, sc: dict, offset, town, z: Perception) -> np.ndarray:
+        """Gap (k,) to where a car's predicted path meets ours within 3 s (red-light runners, junctions).
 
         Each NPC is predicted along its own lanes (the one it is on and the next it will take) at
         constant speed; the ego along its path at its current speed (at least 3 m/s). Cars following
         in our lane are left to the IDM; cars behind us are ignored.
         """
-        p = self.params
-        town = self.env.unwrapped.town
-        if not len(z.npc_xy):
-            return []
-        lon, _ = to_local(z.npc_xy[:, 0] - z.ego_xy[0], z.npc_xy[:, 1] - z.ego_xy[1], z.ego_heading)
-        near = np.flatnonzero((np.linalg.norm(z.npc_xy - z.ego_xy, axis=1) < 40.0) & (lon > -2.0))
-        if not len(near):
-            return []
-        s_r, d_r = route.polyline.project_many(z.npc_xy[near], s0 - 5.0, s0 + 45.0)
-        _, h_r = route.polyline.at(s_r)
-        following = (np.abs(d_r - offset_fn(s_r)) < p.vehicle_corridor) & (
-            np.cos(wrap_to_pi(z.npc_heading[near] - h_r)) > 0.8
+        p, k, idx = self.params, sc["k"], sc["npc"]
+        if not len(idx):
+            return np.full(k, np.inf)
+        xy, exy = sc["npc_xy"], sc["ego_xy"][:, None, :]
+        lon, _ = to_local(xy[..., 0] - exy[..., 0], xy[..., 1] - exy[..., 1], sc["ego_h"][:, None])
+        dist = np.hypot(xy[..., 0] - exy[..., 0], xy[..., 1] - exy[..., 1])
+        following = (np.abs(sc["npc_d"] - offset(sc["npc_s"])) < p.vehicle_corridor) & (
+            np.cos(sc["npc_heading"] - sc["npc_h"]) > 0.8
         )
-        near = near[~following]
-        if not len(near):
-            return []
-        ts = np.linspace(0.0, p.crossing_horizon, 13)
-        s_ego = s0 + max(v, 3.0) * ts
-        pe, he = route.polyline.at(s_ego)
-        pe = pe + offset_fn(s_ego)[:, None] * np.stack([-np.sin(he), np.cos(he)], 1)
-        lane = np.repeat(z.npc_lane[near][:, None], len(ts), 1)
-        sn = z.npc_s[near][:, None] + z.npc_speed[near][:, None] * ts[None, :]
+        keep = (dist < 40.0) & (lon > -2.0) & ~following  # (k, n)
+        if not keep.any():
+            return np.full(k, np.inf)
+        cols = np.flatnonzero(keep.any(axis=0))
+        keep = keep[:, cols]
+        he = sc["ego_path_h"]
+        pe = sc["ego_path_xy"] + offset(sc["s_ego"])[..., None] * np.stack([-np.sin(he), np.cos(he)], -1)
+        lane = np.broadcast_to(z.npc_lane[idx[cols]][None, :, None], (k, len(cols), len(_CROSSING_TS)))
+        sn = sc["npc_lane_s"][:, cols, None] + sc["npc_speed"][:, cols, None] * _CROSSING_TS
         over = sn > town.lane_length[lane]
         sn = np.where(over, sn - town.lane_length[lane], sn)
-        lane = np.where(over, z.npc_next[near][:, None], lane)
+        lane = np.where(over, z.npc_next[idx[cols]][None, :, None], lane)
         pn, _ = town.pose(lane.ravel(), sn.ravel())
-        dist = np.linalg.norm(pn.reshape(len(near), len(ts), 2) - pe[None], axis=2)
-        hit = (dist < 2.7).any(axis=0)  # cars pass 3.5 m apart in opposite lanes
-        if not hit.any():
-            return []
-        k = int(np.argmax(hit))
-        return [(max(0.0, float(s_ego[k] - s0) - 7.0), 0.0, "crossing")]
+        gap = np.linalg.norm(pn.reshape(*lane.shape, 2) - pe[:, None], axis=-1)  # (k, n, t)
+        hit = ((gap < 2.7) & keep[..., None]).any(axis=1)  # cars pass 3.5 m apart in opposite lanes
+        first = np.argmax(hit, axis=1)
+        reach = sc["s_ego"][np.arange(k), first] - sc["s0"]
+        return np.where(hit.any(axis=1), np.maximum(0.0, reach - 7.0), np.inf)
 
-    def _obstacle_plan(self, z: Perception, s0: float, route) -> tuple[Callable, float | None]:
-        """Lateral offset profile around blocking obstacles ahead, or the gap to stop behind one."""
-        p = self.params
-        u = self.env.unwrapped
-        none = (lambda s: np.zeros_like(np.asarray(s, dtype=float)), None)
-        blocking = np.flatnonzero(z.obstacle_blocking)
-        if not len(blocking):
-            return none
-        s, d = route.polyline.project_many(z.obstacle_xy[blocking], s0 - 15.0, s0 + p.horizon + 20)
+    def _obstacle_plan(self, z: Perception, sc: dict):
+        """Lateral offset profile around the next blocking obstacle, or the gap (k,) to stop behind it."""
+        p, u, k = self.params, self.env.unwrapped, sc["k"]
+        s0 = sc["s0"]
         length, width = z.obstacle_size
-        ok = (s - s0 > -length) & (s - s0 < p.horizon) & np.isfinite(s)
+        s, d = sc["obs_s"], sc["obs_d"]
+        ok = np.isfinite(s) & (s - s0[:, None] > -length) & (s - s0[:, None] < p.horizon)
+        none = np.full(k, np.inf)
         if not ok.any():
-            return none
-        k = int(np.argmin(np.where(ok, s, np.inf)))
-        s_obs, d_obs = float(s[k]), float(d[k])
+            return _no_offset, none
+        j = np.argmin(np.where(ok, s, np.inf), axis=1)
+        s_obs, d_obs = s[np.arange(k), j], d[np.arange(k), j]
         inner = d_obs - width / 2  # the obstacle's edge nearest the route's centre line
-        need = min(0.0, inner - u.ego_params.width / 2 - p.obstacle_clearance)
+        need = np.where(ok.any(axis=1), np.minimum(0.0, inner - u.ego_params.width / 2 - p.obstacle_clearance), 0.0)
+        # go when already alongside, when the swerve stays clear of the oncoming lane's cars, or when
+        # no oncoming car reaches the passing zone before we are through; otherwise wait behind it
+        stays_clear = need - u.ego_params.width / 2 > -(u.town.layout.lane_width - NPC_WIDTH / 2) + 0.4
+        committed = s0 > s_obs - length / 2 - 4.0
+        go = committed | stays_clear | self._oncoming_clear(sc, s_obs + length / 2 + 6.0)
+        gap = np.where((need < 0) & ~go, s_obs - length / 2 - s0 - u.ego_params.length / 2 - 4.0, np.inf)
+        need = np.where(go, need, 0.0)
         start, end = s_obs - length / 2 - 14.0, s_obs + length / 2 + 8.0
+        if not np.any(need < 0):
+            return _no_offset, gap
 
         def offset(q):
             q = np.asarray(q, dtype=float)
-            ramp_in = np.clip((q - start) / 10.0, 0.0, 1.0)
-            ramp_out = np.clip((end + 8.0 - q) / 8.0, 0.0, 1.0)
-            return need * np.minimum(ramp_in, ramp_out)
+            shape = (k,) + (1,) * (q.ndim - 1)
+            a, b, n = start.reshape(shape), end.reshape(shape), need.reshape(shape)
+            return n * np.minimum(np.clip((q - a) / 10.0, 0.0, 1.0), np.clip((b + 8.0 - q) / 8.0, 0.0, 1.0))
 
-        if need == 0.0:
-            return none
-        # go when already alongside, when the swerve stays clear of the oncoming lane's cars, or when
-        # no oncoming car reaches the passing zone before we are through; otherwise wait behind it
-        lane_w = u.town.layout.lane_width
-        stays_clear = need - u.ego_params.width / 2 > -(lane_w - NPC_WIDTH / 2) + 0.4
-        committed = s0 > s_obs - length / 2 - 4.0
-        if committed or stays_clear or self._oncoming_clear(z, s0, s_obs + length / 2 + 6.0, route):
-            return offset, None
-        gap = s_obs - length / 2 - s0 - u.ego_params.length / 2 - 4.0
-        return none[0], gap
+        return offset, gap
 
-    def _oncoming_clear(self, z: Perception, s0: float, s_end: float, route) -> bool:
-        """No oncoming car is in, or reaches, the stretch ``[s0, s_end]`` before we are through it."""
-        p = self.params
-        if not len(z.npc_xy):
-            return True
-        s, d = route.polyline.project_many(z.npc_xy, s0 - 5.0, s0 + p.bypass_view + 20)
-        _, hr = route.polyline.at(s)
-        oncoming = (d < -1.0) & (d > -6.5) & (np.cos(wrap_to_pi(z.npc_heading - hr)) < 0)
-        t_pass = (s_end - s0) / max(z.speed, 4.0) + 2.0
-        reach = s - z.npc_speed * t_pass  # where each car will be when we are through
-        conflict = oncoming & np.isfinite(s) & (reach < s_end + 5.0) & (s > s0 - 5.0)
-        return not bool(np.any(conflict))
+    def _oncoming_clear(self, sc: dict, s_end: np.ndarray) -> np.ndarray:
+        """(k,) No oncoming car is in, or reaches, ``[s0, s_end]`` before we are through it."""
+        if not len(sc["npc"]):
+            return np.ones(sc["k"], dtype=bool)
+        s, d, s0 = sc["npc_s"], sc["npc_d"], sc["s0"][:, None]
+        oncoming = (d < -1.0) & (d > -6.5) & (np.cos(sc["npc_heading"] - sc["npc_h"]) < 0)
+        t_pass = (s_end - sc["s0"]) / np.maximum(sc["v"], 4.0) + 2.0
+        reach = s - sc["npc_speed"] * t_pass[:, None]  # where each car will be when we are through
+        conflict = oncoming & np.isfinite(s) & (reach < s_end[:, None] + 5.0) & (s > s0 - 5.0)
+        return ~conflict.any(axis=1)
+
+
+_CURVE_DS = np.arange(0.0, 45.0, 2.5)  # [m] where the speed profile samples the route's curvature
+_CROSSING_TS = np.linspace(0.0, 3.0, 13)  # [s] prediction times of the crossing check
+
+
+def _no_offset(q):
+    return np.zeros_like(np.asarray(q, dtype=float))
 
 
 class ControlPrior(Protocol):
@@ -400,7 +434,7 @@ class SparseExpert:
             a = self.dense.plan(z)
             return a.astype(np.float32), np.zeros(2, dtype=np.float32)
         std = self.noise_scale * self.env.unwrapped.weather.position_noise
-        acts = np.array([self.dense.plan(z.noisy(self.rng, std)) for _ in range(self.n_samples)])
+        acts = self.dense.plan_batch([z.noisy(self.rng, std) for _ in range(self.n_samples)])
         return acts.mean(0).astype(np.float32), acts.std(0, ddof=1).astype(np.float32)
 
     def update(self) -> bool:

@@ -77,3 +77,27 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def deviation_figure(hist_csv) -> plt.Figure:
+    """Per-step |lateral deviation| and |heading error| distributions of the experts, with the reward's thresholds."""
+    import pandas as pd
+
+    from sirl.envs.config import default_config
+
+    df = pd.read_csv(hist_csv)
+    c = default_config()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), layout="constrained")
+    for ax, kind, thr, unit in ((axes[0], "lateral_m", c["deviation_threshold_m"], "m"),
+                                (axes[1], "heading_rad", c["heading_threshold_rad"], "rad")):  # fmt: skip
+        for driver, g in df[df["kind"] == kind].groupby("driver"):
+            share = g["steps"].to_numpy() / max(g["steps"].sum(), 1)
+            ax.step(g["bin_lo"], 1.0 - np.cumsum(share) + share, where="post", label=driver)
+        ax.axvline(thr, color="k", ls="--", lw=1, label=f"threshold {thr} {unit}")
+        ax.set_yscale("log")
+        ax.set_xlabel(f"|{kind.split('_')[0]} deviation| [{unit}]")
+        ax.set_ylabel("share of steps at or above")
+        ax.set_xlim(0, 2.0 if kind == "lateral_m" else 0.5)
+        ax.legend(fontsize=8)
+    fig.suptitle("Per-step deviation from the route's desired pose (all named routes, dense traffic)")
+    return fig

@@ -62,8 +62,8 @@ def default_config() -> dict[str, Any]:
         "policy_frequency": 10,  # [Hz]
         "time_limit_s": None,  # [s]; None: 60 s + 45 s per junction + route length at 5 m/s
         # reward (the paper: -0.01 per step off the desired pose, +20 at 100% route completion)
-        "deviation_threshold_m": 1.0,  # [m] lateral distance from the route's centre line
-        "heading_threshold_rad": 0.3,  # [rad] heading error against the route
+        "deviation_threshold_m": 0.3,  # [m] lateral distance from the route's centre line
+        "heading_threshold_rad": 0.1,  # [rad] heading error against the route
         "deviation_penalty": 0.01,
         "completion_bonus": 20.0,
         "termination_deviation_m": 5.0,  # [m] episode ends past this lateral deviation

@@ -140,22 +140,28 @@ class Polyline:
         lateral = float(-rel[0] * np.sin(heading) + rel[1] * np.cos(heading))
         return s, lateral, heading, i
 
-    def project_many(self, points: np.ndarray, s_lo: float, s_hi: float) -> tuple[np.ndarray, np.ndarray]:
+    def project_many(
+        self, points: np.ndarray, s_lo: float, s_hi: float, max_distance: float = np.inf
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Route-frame coordinates of many points, searching samples with ``s_lo <= s <= s_hi``.
 
-        Returns ``(s, lateral)`` per point (nearest sample, so ``s`` is within half a
-        sample step); lateral is signed, positive to the right. Empty window: NaNs.
+        Returns ``(s, lateral)`` per point: the nearest sample's arc length refined along its
+        tangent (by at most one sample step) and the signed lateral offset, positive to the right.
+        Points farther than ``max_distance`` [m] from every sample of the window are NaN.
         """
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         lo, hi = np.searchsorted(self.s, [s_lo, s_hi])
         hi = min(max(hi, lo + 1), len(self.s))
-        if not len(points) or lo >= len(self.s):
-            return np.full(len(points), np.nan), np.full(len(points), np.nan)
+        lo = min(lo, len(self.s) - 1)
+        if not len(points):
+            return np.zeros(0), np.zeros(0)
         win = self.points[lo:hi]
         d2 = ((points[:, None, :] - win[None, :, :]) ** 2).sum(-1)
         k = np.argmin(d2, axis=1)
         h = self.heading[lo + k]
         rel = points - win[k]
         lateral = -rel[:, 0] * np.sin(h) + rel[:, 1] * np.cos(h)
-        along = rel[:, 0] * np.cos(h) + rel[:, 1] * np.sin(h)
-        return self.s[lo + k] + along, lateral
+        step = self.length / max(len(self.s) - 1, 1)
+        along = np.clip(rel[:, 0] * np.cos(h) + rel[:, 1] * np.sin(h), -step, step)
+        far = d2[np.arange(len(points)), k] > max_distance**2
+        return np.where(far, np.nan, self.s[lo + k] + along), np.where(far, np.nan, lateral)
