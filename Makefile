@@ -8,7 +8,7 @@ PROFILE ?= quick
 FIND_LINKS := $(if $(wildcard /opt/wheels),--find-links /opt/wheels,)
 export PYGAME_HIDE_SUPPORT_PROMPT := 1
 
-.PHONY: setup test test-all lint format bench quickstart reproduce lock clean
+.PHONY: setup test test-all lint format bench experts-table quickstart reproduce lock clean
 
 setup: $(STAMP)
 
@@ -36,12 +36,21 @@ format: setup
 
 bench: setup
 	$(BIN)/python bench/env_speed.py
+	$(BIN)/python bench/expert_cost.py
 
-# The main job. Until the notebooks land, `reproduce` runs the quickstart: the five routes, a drive, a GIF.
+# The experts on every route (20 seeds, dense traffic) and on 50 random routes: data/experts/, README table.
+# Cached per episode: an interrupted run resumes.
+experts-table: setup
+	$(BIN)/python -m sirl.evaluation experts --seeds 20 --random-routes 50 --out data/experts \
+		--figure figures/expert_deviation.png
+
+# The main job. Until the notebooks land, `reproduce` runs the quickstart: the town map, the experts driving, a GIF.
 quickstart: setup
-	$(BIN)/sirl drive --route route00 --driver random --episodes 3 --seed 0
 	$(BIN)/python -m sirl.plots town-map --out figures/town_routes.png
-	$(BIN)/sirl render --route route00 --driver random --seed 0 --seconds 20 --out figures/route00_random.gif
+	$(BIN)/sirl drive --route route00 --driver dense-expert --traffic dense --episodes 2 --seed 0
+	$(BIN)/sirl drive --route route00 --driver sparse-expert --traffic dense --episodes 2 --seed 0
+	$(BIN)/sirl render --route route00 --driver dense-expert --traffic dense --seed 0 --seconds 60 --every 3 \
+		--size 360 --out figures/route00_dense_expert.gif
 
 reproduce: quickstart
 

@@ -104,6 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seconds", type=_positive_int("--seconds"), default=30, help="at most this many seconds")
     r.add_argument("--view", choices=["ego", "town"], default="ego")
     r.add_argument("--fps", type=_positive_int("--fps"), default=10)
+    r.add_argument("--every", type=_positive_int("--every"), default=1, help="keep every n-th frame")
+    r.add_argument("--size", type=_positive_int("--size"), default=600, help="frame width and height [px]")
     return p
 
 
@@ -160,14 +162,16 @@ def render(args) -> int:
 
     if not args.out.lower().endswith(".gif"):
         raise UsageError(f"argument --out: expected a .gif file, got {args.out!r}")
-    env = _make_env(args, "rgb_array", {"render_view": args.view})
+    extra = {"render_view": args.view, "screen_width": args.size, "screen_height": args.size}
+    env = _make_env(args, "rgb_array", extra)
     obs, info = env.reset(seed=args.seed)
     act = _policy(args, env, args.seed)
     frames = [env.render()]
     steps = args.seconds * env.unwrapped.config["policy_frequency"]
-    for _ in range(steps):
+    for k in range(1, steps + 1):
         obs, _, term, trunc, info = env.step(act(obs))
-        frames.append(env.render())
+        if k % args.every == 0 or term or trunc:
+            frames.append(env.render())
         if term or trunc:
             break
     env.close()
@@ -175,7 +179,7 @@ def render(args) -> int:
 
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(args.out).with_suffix(".tmp.gif")
-    imageio.mimsave(tmp, frames, duration=1000 / args.fps, loop=0)
+    imageio.mimsave(tmp, frames, duration=1000 * args.every / args.fps, loop=0)
     tmp.replace(args.out)  # atomic: a half-written GIF is never left under the final name
     print(f"wrote {args.out}: {len(frames)} frames, metrics {json.dumps(info['metrics'])}")
     return 0

@@ -142,11 +142,12 @@ class DenseExpert:
         ego_h = np.array([z.ego_heading for z in zs])
         v = np.array([z.speed for z in zs])
         s0, _ = poly.project_many(ego_xy, z0.route_s - 10.0, z0.route_s + 10.0)
-        # the same nearby agents for every sample, chosen around the first sample's ego
+        # agents near any sample's ego; each sample then only sees those near its own ego
         r2 = (p.horizon + 10.0) ** 2
-        npc = np.flatnonzero(((z0.npc_xy - z0.ego_xy) ** 2).sum(1) < r2) if len(z0.npc_xy) else np.zeros(0, int)
+        npc_near = np.stack([((z.npc_xy - z.ego_xy) ** 2).sum(1) < r2 for z in zs]).reshape(k, -1)
         live = (z0.ped_state == Pedestrians.WALKING) | (z0.ped_state == Pedestrians.WAITING)
-        ped = np.flatnonzero(live & (((z0.ped_xy - z0.ego_xy) ** 2).sum(1) < r2)) if len(z0.ped_xy) else npc[:0]
+        ped_near = np.stack([live & (((z.ped_xy - z.ego_xy) ** 2).sum(1) < r2) for z in zs]).reshape(k, -1)
+        npc, ped = np.flatnonzero(npc_near.any(0)), np.flatnonzero(ped_near.any(0))
         obs = np.flatnonzero(z0.obstacle_blocking)
         n1, n2 = len(npc), len(npc) + len(ped)
         sc = {
@@ -162,6 +163,9 @@ class DenseExpert:
         s_lo, s_hi = float(s0.min()) - 15.0, float(s0.max()) + p.horizon + 25.0
         S, D = poly.project_many(pts.reshape(-1, 2), s_lo, s_hi, max_distance=12.0)  # NaN: not near our path
         S, D = S.reshape(k, -1), D.reshape(k, -1)
+        seen = np.concatenate([npc_near[:, npc], ped_near[:, ped], np.ones((k, len(obs)), bool)], axis=1)
+        seen &= (S >= s0[:, None] - 15.0) & (S <= s0[:, None] + p.horizon + 25.0)  # each sample's own window
+        S, D = np.where(seen, S, np.nan), np.where(seen, D, np.nan)
         look = np.maximum(p.lookahead_min, p.lookahead_time * v)
         s_ego = s0[:, None] + np.maximum(v, 3.0)[:, None] * _CROSSING_TS[None, :]
         nd, nt = len(_CURVE_DS), len(_CROSSING_TS)
@@ -323,9 +327,11 @@ class DenseExpert:
         if not ok.any():
             return _no_offset, none
         j = np.argmin(np.where(ok, s, np.inf), axis=1)
-        s_obs, d_obs = s[np.arange(k), j], d[np.arange(k), j]
+        has = ok.any(axis=1)  # samples that see an obstacle ahead
+        s_obs = np.where(has, s[np.arange(k), j], s0 + 1e3)
+        d_obs = np.where(has, d[np.arange(k), j], 0.0)
         inner = d_obs - width / 2  # the obstacle's edge nearest the route's centre line
-        need = np.where(ok.any(axis=1), np.minimum(0.0, inner - u.ego_params.width / 2 - p.obstacle_clearance), 0.0)
+        need = np.where(has, np.minimum(0.0, inner - u.ego_params.width / 2 - p.obstacle_clearance), 0.0)
         # go when already alongside, when the swerve stays clear of the oncoming lane's cars, or when
         # no oncoming car reaches the passing zone before we are through; otherwise wait behind it
         stays_clear = need - u.ego_params.width / 2 > -(u.town.layout.lane_width - NPC_WIDTH / 2) + 0.4

@@ -198,3 +198,21 @@ def test_prior_wrapper_works_with_any_env_and_callable():
     bad = PriorInfoWrapper(gym.make("Pendulum-v1"), lambda: {"mean": np.zeros(1)})
     with pytest.raises(ValueError, match="std"):
         bad.reset(seed=0)
+
+
+def test_batched_plan_equals_planning_each_sample_alone():
+    from sirl.experts import Perception
+
+    env = make_env(4, route="route02", traffic="dense", weather="fog")
+    expert, rng = DenseExpert(env), np.random.default_rng(0)
+    checked = 0
+    for step in range(400):
+        if step % 20 == 0:
+            z = Perception.from_env(env)
+            zs = [z.noisy(rng, 2.0) for _ in range(6)]  # large noise: samples disagree on what they see
+            batch = expert.plan_batch(zs)
+            assert np.all(np.isfinite(batch))
+            np.testing.assert_allclose(batch, np.stack([expert.plan(q) for q in zs]), atol=1e-5)
+            checked += 1
+        env.step(expert.act())
+    assert checked == 20

@@ -1,0 +1,60 @@
+"""The command line: drivers, JSON output, GIFs, and exit code 2 with a one-line message for bad arguments."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from sirl.cli import main
+
+
+def test_drive_json_gives_one_object_of_metrics_per_episode(capsys):
+    rc = main(["drive", "--route", "route03", "--driver", "random", "--episodes", "2", "--seed", "5", "--json"])
+    assert rc == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r["seed"] for r in rows] == [5, 6]
+    from sirl.envs import METRIC_KEYS
+
+    assert all(set(METRIC_KEYS) <= set(r) for r in rows)
+
+
+def test_drive_table_and_same_seed_same_numbers(capsys):
+    args = ["drive", "--route", "route00", "--driver", "random", "--episodes", "1", "--seed", "3"]
+    assert main(args) == 0
+    first = capsys.readouterr().out
+    assert main(args) == 0
+    assert capsys.readouterr().out == first
+    assert "route_completion" in first
+
+
+def test_render_writes_a_gif(tmp_path, capsys):
+    out = tmp_path / "clip.gif"
+    rc = main(["render", "--route", "test", "--driver", "dense-expert", "--seconds", "2", "--out", str(out)])
+    assert rc == 0 and out.stat().st_size > 1000
+    import imageio.v2 as imageio
+
+    frames = imageio.mimread(out)
+    assert len(frames) == 21 and frames[0].std() > 0, "frames are drawn, not blank"
+
+
+@pytest.mark.parametrize(
+    ("args", "names"),
+    [
+        (["drive", "--route", "route99"], ["--route", "route99"]),
+        (["drive", "--driver", "autopilot"], ["--driver", "autopilot"]),
+        (["drive", "--episodes", "0"], ["--episodes", "0"]),
+        (["drive", "--seed", "-1"], ["--seed", "-1"]),
+        (["drive", "--traffic", "jam"], ["--traffic", "jam"]),
+        (["drive", "--interval-m", "0"], ["--interval-m", "0"]),
+        (["drive", "--route", "A1,C1"], ["A1", "C1"]),
+        (["render", "--out", "clip.mp4"], ["--out", "clip.mp4"]),
+        (["fly"], ["fly"]),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(args, names, capsys):
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    for n in names:
+        assert n in err
