@@ -106,7 +106,55 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--fps", type=_positive_int("--fps"), default=10)
     r.add_argument("--every", type=_positive_int("--every"), default=1, help="keep every n-th frame")
     r.add_argument("--size", type=_positive_int("--size"), default=600, help="frame width and height [px]")
+    t = sub.add_parser("train", help="train a method; writes DIR/episodes.csv and DIR/model.zip")
+    t.add_argument("--method", choices=["sirl", "sac", "residual"], default="sirl")
+    t.add_argument("--route", type=_route, default="route00")
+    t.add_argument("--steps", type=_positive_int("--steps"), required=True, help="env steps")
+    t.add_argument("--seed", type=_seed, default=0)
+    t.add_argument("--out", required=True, help="run directory")
+    t.add_argument("--sigma-prior", type=_positive_float("--sigma-prior"), default=0.01)
+    t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=3, help="SIRL's ensemble size")
+    t.add_argument("--traffic", choices=list(TRAFFIC), default="dense")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    e = sub.add_parser("evaluate", help="drive episodes with a trained model")
+    e.add_argument("run_dir", help="a directory written by sirl train")
+    e.add_argument("--route", type=_route, default="route00")
+    e.add_argument("--episodes", type=_positive_int("--episodes"), default=1)
+    e.add_argument("--seed", type=_seed, default=1000)
+    e.add_argument("--mode", choices=["fused", "rl-only"], default="fused")
+    e.add_argument("--traffic", choices=list(TRAFFIC), default=None)
+    e.add_argument("--json", action="store_true")
     return p
+
+
+def train_cmd(args) -> int:
+    from sirl.training import train
+
+    _, rows = train(args.method, args.route, args.steps, args.seed, args.out, sigma_prior=args.sigma_prior,
+                    traffic=args.traffic, progress_bar=not args.no_progress,
+                    **({"n_agents": args.n_agents} if args.method == "sirl" else {}))  # fmt: skip
+    print(f"wrote {args.out}/model.zip and {args.out}/episodes.csv ({len(rows)} episodes)")
+    return 0
+
+
+def evaluate_cmd(args) -> int:
+    from sirl.training import evaluate
+
+    rows = evaluate(args.run_dir, args.route, args.episodes, args.seed, args.mode, args.traffic)
+    _print_rows(rows, args.json)
+    return 0
+
+
+def _print_rows(rows: list[dict], as_json: bool) -> None:
+    if as_json:
+        for row in rows:
+            print(json.dumps(row), flush=True)
+        return
+    import pandas as pd
+
+    with pd.option_context("display.width", 200, "display.max_columns", 30, "display.precision", 2):
+        print(pd.DataFrame(rows).set_index("episode").to_string())
 
 
 def _make_env(args, render_mode=None, extra=None):
@@ -146,14 +194,8 @@ def drive(args) -> int:
             done = term or trunc
         row = {"episode": ep, "seed": seed, "route": info["route"], "weather": info["weather"], **info["metrics"]}
         rows.append(row)
-        if args.json:
-            print(json.dumps(row), flush=True)
     env.close()
-    if not args.json:
-        import pandas as pd
-
-        with pd.option_context("display.width", 200, "display.max_columns", 30, "display.precision", 2):
-            print(pd.DataFrame(rows).set_index("episode").to_string())
+    _print_rows(rows, args.json)
     return 0
 
 
@@ -189,7 +231,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return {"drive": drive, "render": render}[args.command](args)
+        commands = {"drive": drive, "render": render, "train": train_cmd, "evaluate": evaluate_cmd}
+        return commands[args.command](args)
     except UsageError as e:
         print(f"sirl: error: {e}", file=sys.stderr)
         return 2

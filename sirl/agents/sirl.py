@@ -1,0 +1,253 @@
+"""SIRL on stable-baselines3: an ensemble of SAC learners fused with a control prior (Section III-C).
+
+- ``n_agents`` SAC learners (one batched network, :mod:`sirl.agents.networks`) share one replay buffer;
+  each trains with SAC's own losses on its own minibatch (no fusion in the critic target, as BCF).
+- The behaviour policy is the composite phi: the ensemble's pre-tanh Gaussians are moment matched
+  into one (:func:`sirl.fusion.mixture`), fused with the prior's Gaussian (:func:`sirl.fusion.fuse`),
+  sampled and squashed with tanh. The very first actions come from phi too, never from uniform noise.
+- The prior is read from ``info["prior"]`` (``{"mean", "std", "fresh"}``, the env's action units), as
+  :class:`sirl.experts.PriorInfoWrapper` puts it there. Its mean is mapped into pre-tanh space by
+  ``atanh`` of the clipped normalised action; its std is ``sigma_prior`` (the paper's sigma_psi, in
+  normalised action units) wherever the prior gives one, and infinite where it gives none (``gap``
+  mode between queries), so that phi is then the RL policy alone.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from gymnasium import spaces
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.utils import polyak_update
+
+from sirl.agents.networks import EnsembleActor, EnsembleCritic, squashed_sample
+from sirl.fusion import fuse, fusion_weight, mixture, prior_to_pretanh
+
+MODES = ("fused", "rl-only")
+
+
+class SIRLPolicy(BasePolicy):
+    """The ensemble's actor and critics (and target critics) for :class:`SIRL`."""
+
+    def __init__(self, observation_space: spaces.Box, action_space: spaces.Box, lr_schedule, n_agents: int = 3,
+                 net_arch: tuple[int, ...] = (256, 256), n_critics: int = 2, **kwargs) -> None:  # fmt: skip
+        kwargs.pop("use_sde", None)  # passed by OffPolicyAlgorithm; SIRL has no gSDE
+        super().__init__(observation_space, action_space, squash_output=True, **kwargs)
+        obs_dim, act_dim = int(np.prod(observation_space.shape)), int(np.prod(action_space.shape))
+        self.n_agents, self.net_arch, self.n_critics = n_agents, tuple(net_arch), n_critics
+        self.actor = EnsembleActor(n_agents, obs_dim, act_dim, self.net_arch)
+        self.critic = EnsembleCritic(n_agents, obs_dim, act_dim, n_critics, self.net_arch)
+        self.critic_target = EnsembleCritic(n_agents, obs_dim, act_dim, n_critics, self.net_arch)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.critic.optimizer = self.optimizer_class(
+            self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(n_agents=self.n_agents, net_arch=self.net_arch, n_critics=self.n_critics)
+        return data
+
+    def rl_distribution(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The ensemble moment matched into one pre-tanh Gaussian: ``(mu_pi, sigma_pi)``, shape ``(B, A)``."""
+        mu, sigma = self.actor(obs.float())
+        return mixture(mu, sigma)
+
+    def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        mu, sigma = self.rl_distribution(observation)
+        return torch.tanh(mu) if deterministic else torch.tanh(mu + sigma * torch.randn_like(mu))
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.actor.train(mode)
+        self.critic.train(mode)
+        self.training = mode
+
+
+class SIRL(OffPolicyAlgorithm):
+    """Sparse Imitation RL: SAC ensemble x control prior, with stable-baselines3's interface.
+
+    :param sigma_prior: the prior's std sigma_psi in normalised action units (the paper's best: 0.01);
+        ``None`` uses the std the prior itself reports.
+    :param n_agents: SAC learners in the ensemble (the paper: 3).
+    :param use_prior: ``False`` trains the ensemble alone (the behaviour policy is then the mixture).
+    Other parameters as stable-baselines3's ``SAC`` (defaults: the paper's lr 1e-3 and gamma 0.99,
+    BCF's batch of 100 and 256x256 networks).
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": SIRLPolicy}
+    policy: SIRLPolicy
+
+    def __init__(self, policy: str | type[SIRLPolicy], env, sigma_prior: float | None = 0.01, n_agents: int = 3,
+                 use_prior: bool = True, learning_rate: float = 1e-3, buffer_size: int = 1_000_000,
+                 learning_starts: int = 100, batch_size: int = 100, tau: float = 0.005, gamma: float = 0.99,
+                 train_freq: int = 1, gradient_steps: int = 1, target_entropy: str | float = "auto",
+                 policy_kwargs: dict | None = None, tensorboard_log: str | None = None, verbose: int = 0,
+                 seed: int | None = None, device: str = "cpu", _init_setup_model: bool = True) -> None:  # fmt: skip
+        if sigma_prior is not None and not (np.isfinite(sigma_prior) and sigma_prior > 0):
+            raise ValueError(f"sigma_prior: bad value {sigma_prior!r}; allowed: a number > 0 or None")
+        if not (isinstance(n_agents, int) and n_agents >= 1):
+            raise ValueError(f"n_agents: bad value {n_agents!r}; allowed: an integer >= 1")
+        policy_kwargs = {"n_agents": n_agents, **(policy_kwargs or {})}
+        super().__init__(
+            policy, env, learning_rate, buffer_size, learning_starts, batch_size, tau, gamma, train_freq,
+            gradient_steps, policy_kwargs=policy_kwargs, tensorboard_log=tensorboard_log, verbose=verbose,
+            device=device, seed=seed, supported_action_spaces=(spaces.Box,), support_multi_env=True,
+        )  # fmt: skip
+        self.sigma_prior, self.n_agents, self.use_prior = sigma_prior, n_agents, use_prior
+        self.target_entropy = target_entropy
+        self._last_prior: list[dict | None] | None = None
+        self._episode_stats = {"w": [], "sigma_pi": []}
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self.actor, self.critic, self.critic_target = self.policy.actor, self.policy.critic, self.policy.critic_target
+        act_dim = int(np.prod(self.action_space.shape))
+        if self.target_entropy == "auto":
+            self.target_entropy = -float(act_dim)
+        self.log_ent_coef = torch.zeros(self.n_agents, device=self.device, requires_grad=True)
+        self.ent_coef_optimizer = torch.optim.Adam([self.log_ent_coef], lr=self.lr_schedule(1))
+
+    # -- the composite policy -----------------------------------------------------------
+    def _prior_tensors(self, priors: list[dict | None], n: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Pre-tanh mean and std of the prior for ``n`` observations (std inf where there is none)."""
+        act_dim = int(np.prod(self.action_space.shape))
+        mu = np.zeros((n, act_dim))
+        std = np.full((n, act_dim), np.inf)
+        for i, p in enumerate(priors):
+            if p is None:
+                continue
+            mean = np.asarray(p["mean"], dtype=float).reshape(act_dim)
+            given = np.asarray(p["std"], dtype=float).reshape(act_dim)
+            mu[i] = prior_to_pretanh(self.policy.scale_action(mean))
+            std[i] = given if self.sigma_prior is None else np.where(np.isinf(given), np.inf, self.sigma_prior)
+        return torch.as_tensor(mu, device=self.device), torch.as_tensor(std, device=self.device)
+
+    @torch.no_grad()
+    def composite(self, obs: np.ndarray, priors: list[dict | None] | None, deterministic: bool = False):
+        """Sample phi (or the RL mixture without a prior): actions in [-1, 1], fusion weight, sigma_pi."""
+        obs_t, _ = self.policy.obs_to_tensor(obs)
+        mu_pi, sigma_pi = self.policy.rl_distribution(obs_t)
+        mu_pi, sigma_pi = mu_pi.double(), sigma_pi.double()
+        if priors is not None:
+            mu_psi, sigma_psi = self._prior_tensors(priors, mu_pi.shape[0])
+            mu, sigma = fuse(mu_pi, sigma_pi, mu_psi, sigma_psi)
+            w = fusion_weight(sigma_pi, sigma_psi)
+        else:
+            mu, sigma, w = mu_pi, sigma_pi, torch.ones_like(mu_pi)
+        u = mu if deterministic else mu + sigma * torch.randn_like(mu)
+        return torch.tanh(u).float().cpu().numpy(), w.cpu().numpy(), sigma_pi.cpu().numpy()
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False,
+                prior: dict | list[dict] | None = None, mode: str | None = None):  # fmt: skip
+        """Actions in the env's units. ``mode="fused"`` (the paper's composite policy; needs ``prior``,
+        e.g. ``info["prior"]``), ``"rl-only"`` (the ensemble alone). By default: fused when a prior is
+        given, the ensemble alone otherwise (so stable-baselines3's tools work unchanged)."""
+        if mode is None:
+            mode = "fused" if prior is not None else "rl-only"
+        if mode not in MODES:
+            raise ValueError(f"mode: bad value {mode!r}; allowed: {list(MODES)}")
+        if mode == "fused" and prior is None:
+            raise ValueError("mode 'fused' needs the prior: pass prior=info['prior'] (from PriorInfoWrapper)")
+        obs = np.asarray(observation)
+        single = obs.shape == self.observation_space.shape
+        batch = obs[None] if single else obs
+        priors = None if mode == "rl-only" else ([prior] if isinstance(prior, dict) else list(prior))
+        if priors is not None and len(priors) != len(batch):
+            raise ValueError(f"prior: got {len(priors)} priors for {len(batch)} observations")
+        scaled, _, _ = self.composite(batch, priors, deterministic)
+        actions = self.policy.unscale_action(scaled)
+        return (actions[0] if single else actions), state
+
+    # -- collecting experience ----------------------------------------------------------
+    def _priors_from(self, infos) -> list[dict | None]:
+        return [info.get("prior") for info in infos]
+
+    def _setup_learn(self, *args, **kwargs):
+        out = super()._setup_learn(*args, **kwargs)
+        if self._last_prior is None or kwargs.get("reset_num_timesteps", True):
+            self._last_prior = self._priors_from(getattr(self.env, "reset_infos", [{}] * self.n_envs))
+        return out
+
+    def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
+        """Always the composite policy phi: no uniform warm-up (SIRL's first actions already follow the prior)."""
+        priors = self._last_prior if self.use_prior else None
+        scaled, w, sigma_pi = self.composite(self._last_obs, priors)
+        self._episode_stats["w"].append(float(np.mean(w)))
+        self._episode_stats["sigma_pi"].append(float(np.mean(sigma_pi)))
+        return self.policy.unscale_action(scaled), scaled
+
+    def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        reset_infos = getattr(self.env, "reset_infos", [{}] * len(infos))
+        self._last_prior = [
+            reset_infos[i].get("prior") if done else info.get("prior")
+            for i, (done, info) in enumerate(zip(dones, infos, strict=True))
+        ]
+
+    def pop_episode_stats(self) -> dict[str, float]:
+        """Mean fusion weight w and sigma_pi over the steps since the last call (for per-episode logs)."""
+        out = {k: float(np.mean(v)) if v else float("nan") for k, v in self._episode_stats.items()}
+        self._episode_stats = {"w": [], "sigma_pi": []}
+        return out
+
+    # -- learning -----------------------------------------------------------------------
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer, self.ent_coef_optimizer])
+        n = self.n_agents
+        logs: dict[str, list[float]] = {"actor_loss": [], "critic_loss": [], "ent_coef": [], "ent_coef_loss": []}
+        for _ in range(gradient_steps):
+            data = self.replay_buffer.sample(batch_size * n, env=self._vec_normalize_env)
+            obs = data.observations.float().view(n, batch_size, -1)
+            nxt = data.next_observations.float().view(n, batch_size, -1)
+            act = data.actions.float().view(n, batch_size, -1)
+            rew = data.rewards.float().view(n, batch_size, 1)
+            done = data.dones.float().view(n, batch_size, 1)
+            # entropy coefficients, one per learner
+            mu, sigma = self.actor(obs)
+            a_pi, logp = squashed_sample(mu, sigma)  # (n, B, A), (n, B)
+            ent_coef_loss = -(self.log_ent_coef[:, None] * (logp + self.target_entropy).detach()).mean(1).sum()
+            self.ent_coef_optimizer.zero_grad()
+            ent_coef_loss.backward()
+            self.ent_coef_optimizer.step()
+            alpha = self.log_ent_coef.detach().exp()[:, None]  # (n, 1)
+            # critics: each learner's own SAC target
+            with torch.no_grad():
+                mu2, sigma2 = self.actor(nxt)
+                a2, logp2 = squashed_sample(mu2, sigma2)
+                q_next = self.critic_target(nxt, a2).min(dim=1).values.squeeze(-1)  # (n, B)
+                target = rew.squeeze(-1) + (1 - done.squeeze(-1)) * self.gamma * (q_next - alpha * logp2)
+            q = self.critic(obs, act).squeeze(-1)  # (n, n_critics, B)
+            critic_loss = 0.5 * F.mse_loss(q, target[:, None, :].expand_as(q), reduction="none").mean(-1).sum()
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+            # actors
+            q_pi = self.critic(obs, a_pi).min(dim=1).values.squeeze(-1)
+            actor_loss = (alpha * logp - q_pi).mean(1).sum()
+            self.actor.optimizer.zero_grad()
+            actor_loss.backward()
+            self.actor.optimizer.step()
+            polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+            logs["actor_loss"].append(actor_loss.item() / n)
+            logs["critic_loss"].append(critic_loss.item() / n)
+            logs["ent_coef"].append(alpha.mean().item())
+            logs["ent_coef_loss"].append(ent_coef_loss.item() / n)
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        for k, v in logs.items():
+            self.logger.record(f"train/{k}", float(np.mean(v)))
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "_last_prior"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "actor.optimizer", "critic.optimizer", "ent_coef_optimizer"], ["log_ent_coef"]

@@ -1,0 +1,149 @@
+"""SIRL and the baselines: the composite policy, first actions, save/load, determinism, training glue."""
+
+from __future__ import annotations
+
+import csv
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from sirl.agents import SIRL
+from sirl.agents.networks import BatchedMLP
+from sirl.agents.residual import ResidualActionWrapper, ResidualSAC, residual_action
+from sirl.envs import METRIC_KEYS
+from sirl.experts import PriorInfoWrapper
+
+PRIOR_MEAN = np.array([0.8], dtype=np.float32)  # Pendulum torque in [-2, 2]: normalised 0.4
+
+
+def constant_prior(std=1.0):
+    return lambda: {"mean": PRIOR_MEAN.copy(), "std": np.array([std], dtype=np.float32), "fresh": True}
+
+
+def pendulum(prior_std=1.0):
+    return PriorInfoWrapper(gym.make("Pendulum-v1"), constant_prior(prior_std))
+
+
+def small_sirl(env, **kw):
+    kw = {"seed": 0, "learning_starts": 50, "batch_size": 32, "policy_kwargs": {"net_arch": (32, 32)}, **kw}
+    return SIRL("MlpPolicy", env, **kw)
+
+
+def test_batched_mlp_members_are_independent_networks():
+    torch.manual_seed(0)
+    net = BatchedMLP(3, 4, 2, (8,))
+    x = torch.randn(5, 4)
+    out = net(x)
+    assert out.shape == (3, 5, 2)
+    w0, b0 = net.net[0].weight[1], net.net[0].bias[1]
+    w1, b1 = net.net[2].weight[1], net.net[2].bias[1]
+    manual = torch.relu(x @ w0 + b0) @ w1 + b1  # member 1 as a plain MLP
+    torch.testing.assert_close(out[1], manual)
+    assert not torch.allclose(out[0], out[1]), "members are initialised differently"
+
+
+def test_first_actions_follow_the_prior_not_uniform_noise():
+    model = small_sirl(pendulum(), sigma_prior=0.01)
+    model.learn(60)
+    first = model.replay_buffer.actions[:50, 0, 0]  # normalised actions of the warm-up steps
+    np.testing.assert_allclose(first, 0.4, atol=0.05)  # uniform warm-up would spread over [-1, 1]
+
+
+def test_sigma_prior_limits_and_gap_mode():
+    model = small_sirl(pendulum())
+    obs = np.zeros(3, dtype=np.float32)
+    prior = {"mean": PRIOR_MEAN, "std": np.array([1.0]), "fresh": True}
+    a_prior, _ = model.predict(obs, prior=prior, deterministic=True)
+    assert a_prior[0] == pytest.approx(0.8, abs=1e-3)  # sigma_psi = 0.01: phi sits on the prior
+    a_rl, _ = model.predict(obs, deterministic=True, mode="rl-only")
+    no_prior = {"mean": PRIOR_MEAN, "std": np.array([np.inf]), "fresh": False}  # gap mode between queries
+    a_gap, _ = model.predict(obs, prior=no_prior, deterministic=True)
+    np.testing.assert_allclose(a_gap, a_rl, atol=1e-6)
+    weak = small_sirl(pendulum(), sigma_prior=1e6)
+    a_weak, _ = weak.predict(obs, prior=prior, deterministic=True)
+    np.testing.assert_allclose(a_weak, weak.predict(obs, deterministic=True, mode="rl-only")[0], atol=1e-4)
+
+
+def test_predict_rejects_bad_mode_and_missing_prior():
+    model = small_sirl(pendulum())
+    obs = np.zeros(3, dtype=np.float32)
+    with pytest.raises(ValueError, match="needs the prior"):
+        model.predict(obs, mode="fused")
+    with pytest.raises(ValueError, match="mode"):
+        model.predict(obs, mode="blended")
+
+
+@pytest.mark.parametrize(("kwargs", "name"), [({"sigma_prior": 0.0}, "sigma_prior"), ({"n_agents": 0}, "n_agents")])
+def test_sirl_rejects_bad_parameters(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        small_sirl(pendulum(), **kwargs)
+
+
+def test_save_load_gives_the_same_actions(tmp_path):
+    model = small_sirl(pendulum())
+    model.learn(120)
+    obs = np.random.default_rng(0).normal(size=(6, 3)).astype(np.float32)
+    prior = [{"mean": PRIOR_MEAN, "std": np.array([1.0]), "fresh": True}] * 6
+    before = model.predict(obs, deterministic=True, prior=prior, mode="fused")[0]
+    before_rl = model.predict(obs, deterministic=True, mode="rl-only")[0]
+    model.save(tmp_path / "m.zip")
+    loaded = SIRL.load(tmp_path / "m.zip", env=pendulum())
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True, prior=prior, mode="fused")[0], before)
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True, mode="rl-only")[0], before_rl)
+    assert loaded.n_agents == 3 and loaded.sigma_prior == 0.01
+    torch.testing.assert_close(loaded.log_ent_coef, model.log_ent_coef)
+
+
+def test_same_seed_same_training():
+    runs = []
+    for _ in range(2):
+        model = small_sirl(pendulum())
+        model.learn(150)
+        runs.append((model.replay_buffer.actions[:150].copy(), model.actor.body.net[0].weight.detach().clone()))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    torch.testing.assert_close(runs[0][1], runs[1][1])
+
+
+def test_every_learner_trains_on_its_own_batch():
+    model = small_sirl(pendulum(), n_agents=2, learning_starts=20)
+    w_init = model.actor.body.net[0].weight.detach().clone()
+    model.learn(80)
+    delta = (model.actor.body.net[0].weight.detach() - w_init).abs().sum(dim=(1, 2))
+    assert torch.all(delta > 0), "both learners were updated"
+    assert model.log_ent_coef.shape == (2,) and not torch.allclose(*model.log_ent_coef.detach().exp().unbind())
+
+
+def test_residual_executes_clipped_prior_plus_residual():
+    np.testing.assert_allclose(residual_action([0.8], [0.3], [-2.0], [2.0]), [1.4])  # 0.4 + 0.3 -> 0.7 -> 1.4
+    np.testing.assert_allclose(residual_action([1.8], [0.5], [-2.0], [2.0]), [2.0])  # clipped
+    env = ResidualActionWrapper(pendulum())
+    env.reset(seed=0)
+    assert env.executed(np.zeros(1))[0] == pytest.approx(0.8)
+    model = ResidualSAC("MlpPolicy", pendulum(), seed=0, learning_starts=20, batch_size=16,
+                        policy_kwargs={"net_arch": [16, 16]})  # fmt: skip
+    model.learn(40)
+    with pytest.raises(ValueError, match="prior"):
+        ResidualActionWrapper(gym.make("Pendulum-v1")).reset(seed=0)
+
+
+@pytest.mark.parametrize("method", ["sirl", "sac", "residual"])
+def test_train_writes_episodes_csv_and_model_and_evaluate_reads_them(method, tmp_path):
+    from sirl.training import evaluate, train
+
+    env_config = {"time_limit_s": 6.0, "pedestrians": False, "obstacles": False}
+    kw = {"n_agents": 2} if method == "sirl" else {}
+    _, rows = train(method, "route03", 130, 0, tmp_path, traffic="none", env_config=env_config,
+                    learning_starts=40, batch_size=16, **kw)  # fmt: skip
+    assert (tmp_path / "model.zip").exists()
+    with (tmp_path / "episodes.csv").open() as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == len(rows) == 2  # 60 steps per episode
+    assert {"episode", "timesteps", *METRIC_KEYS} <= set(table[0])
+    assert [int(r["timesteps"]) for r in table] == [60, 120]
+    if method == "sirl":
+        assert 0.0 <= float(table[0]["w"]) <= 1.0 and float(table[0]["sigma_pi"]) > 0
+    for mode in ("fused", "rl-only"):
+        out = evaluate(tmp_path, "route03", 1, 5, mode)
+        assert out[0]["mode"] == mode and 0 <= out[0]["route_completion"] <= 100
