@@ -29,27 +29,31 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _positive_int(name: str) -> Callable[[str], int]:
-    def parse(text: str) -> int:
+def _number(name: str, cast: type, minimum: float, strict: bool) -> Callable[[str], float]:
+    """An argparse type: ``cast(text)``, finite, above ``minimum`` (or at least it, when not ``strict``)."""
+    allowed = f"{'an integer' if cast is int else 'a number'} {'>' if strict else '>='} {minimum:g}"
+
+    def parse(text: str):
         try:
-            value = int(text)
+            value = cast(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 1, got {text!r}") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 1, got {text!r}")
+            raise argparse.ArgumentTypeError(f"{name} must be {allowed}, got {text!r}") from None
+        if not (np.isfinite(value) and (value > minimum if strict else value >= minimum)):
+            raise argparse.ArgumentTypeError(f"{name} must be {allowed}, got {text!r}")
         return value
 
     return parse
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seed must be an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"seed must be an integer >= 0, got {text!r}")
-    return value
+def _positive_int(name: str) -> Callable[[str], int]:
+    return _number(name, int, 1, strict=False)
+
+
+def _positive_float(name: str) -> Callable[[str], float]:
+    return _number(name, float, 0, strict=True)
+
+
+_seed = _number("seed", int, 0, strict=False)
 
 
 def _route(text: str) -> str | list[str]:
@@ -64,19 +68,6 @@ def _driver(text: str) -> str:
     if text in DRIVERS:
         return text
     raise argparse.ArgumentTypeError(f"invalid driver {text!r}; allowed: {list(DRIVERS)}")
-
-
-def _positive_float(name: str) -> Callable[[str], float]:
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number > 0, got {text!r}") from None
-        if not (np.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"{name} must be a number > 0, got {text!r}")
-        return value
-
-    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -94,6 +94,20 @@ def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
     return out
 
 
+def explain_collision(c: dict) -> str:
+    """Who hit whom, from a collision record of ``TownEnv.collision_log``."""
+    if c["kind"] == "static":
+        return "ego drove into a " + ("broken-down car in its lane" if c.get("blocking") else "parked car")
+    if c["kind"] == "pedestrian":
+        return f"ego hit a pedestrian ({c.get('scenario', 'crossing')})"
+    who = "a red-light runner" if c.get("runner") else "an NPC car"
+    if c["where"] == "rear":
+        return f"{who} drove into the ego from behind"
+    if c["other_speed"] > c["ego_speed"] + 0.5:
+        return f"{who} drove into the ego ({c['where']}, ego at {c['ego_speed']:.1f} m/s)"
+    return f"ego drove into {who} ({c['where']}, the other at {c['other_speed']:.1f} m/s)"
+
+
 def _cached(spec: EpisodeSpec, cache: Path) -> dict[str, Any]:
     path = cache / f"{spec.key()}.json"
     if path.exists():
@@ -167,8 +181,8 @@ def experts_main(args) -> int:
         hist.append(pd.DataFrame({"driver": driver, "kind": "heading_rad", "bin_lo": HEAD_BINS[:-1],
                                   "steps": np.sum([r["head_hist"] for r in sel], 0)}))  # fmt: skip
     pd.concat(hist).to_csv(out / "deviation_hist.csv", index=False)
-    collisions = [{"driver": r["driver"], "route": r["route"], "seed": r["seed"], **c} for r in rows
-                  for c in r["collision_log"]]  # fmt: skip
+    collisions = [{"driver": r["driver"], "route": r["route"], "seed": r["seed"], **c, "cause": explain_collision(c)}
+                  for r in rows for c in r["collision_log"]]  # fmt: skip
     pd.DataFrame(collisions).to_csv(out / "collisions.csv", index=False)
     if args.figure:
         from sirl.plots import deviation_figure, save_figure

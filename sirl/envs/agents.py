@@ -283,9 +283,7 @@ class Traffic:
             dx = txy[None, :, 0] - self.xy[:, None, 0]
             dy = txy[None, :, 1] - self.xy[:, None, 1]
             lon, lat = to_local(dx, dy, self.heading[:, None])
-            # a wider cone inside junctions, where paths converge at an angle
-            margin = np.where(t.lane_kind[self.lane] == CONNECTOR, 1.0, 0.3)[:, None]
-            hit = (lon > 0) & (lon < self.CONE_LENGTH) & (np.abs(lat) < (NPC_WIDTH + twid[None, :]) / 2 + margin)
+            hit = (lon > 0) & (lon < self.CONE_LENGTH) & (np.abs(lat) < (NPC_WIDTH + twid[None, :]) / 2 + 0.3)
             hit[np.arange(n), np.arange(n)] = False
             # two NPCs in each other's cone (meeting at a merge): only the higher index yields
             mutual = hit[:, :n] & hit[:, :n].T
