@@ -98,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--every", type=_positive_int("--every"), default=1, help="keep every n-th frame")
     r.add_argument("--size", type=_positive_int("--size"), default=600, help="frame width and height [px]")
     t = sub.add_parser("train", help="train a method; writes DIR/episodes.csv and DIR/model.zip")
-    t.add_argument("--method", choices=["sirl", "sac", "residual"], default="sirl")
+    t.add_argument("--method", choices=["sirl", "sac", "residual", "kl"], default="sirl")
     t.add_argument("--route", type=_route, default="route00")
     t.add_argument("--steps", type=_positive_int("--steps"), required=True, help="env steps")
     t.add_argument("--seed", type=_seed, default=0)

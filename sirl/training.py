@@ -19,7 +19,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sirl.envs import METRIC_KEYS
 
-METHODS = ("sirl", "sac", "residual")
+METHODS = ("sirl", "sac", "residual", "kl")
 HYPER = {"learning_rate": 1e-3, "gamma": 0.99, "batch_size": 100, "learning_starts": 100}  # paper + BCF
 NET = (256, 256)
 
@@ -49,6 +49,10 @@ def make_model(method: str, env: gym.Env, seed: int, sigma_prior: float = 0.01, 
     if method == "sirl":
         return SIRL("MlpPolicy", env, sigma_prior=sigma_prior, n_agents=n_agents,
                     policy_kwargs={"net_arch": NET}, **common)  # fmt: skip
+    if method == "kl":
+        from sirl.agents.kl import KLSAC
+
+        return KLSAC("MlpPolicy", env, policy_kwargs={"net_arch": list(NET)}, device="cpu", **common)
     cls = SAC if method == "sac" else ResidualSAC
     return cls("MlpPolicy", env, policy_kwargs={"net_arch": list(NET)}, device="cpu", **common)
 
@@ -120,7 +124,9 @@ def load(run_dir: str | Path, env: gym.Env | None = None):
     run_dir = Path(run_dir)
     try:
         spec = json.loads((run_dir / "run.json").read_text())
-        cls = {"sirl": SIRL, "sac": SAC, "residual": ResidualSAC}[spec["method"]]
+        from sirl.agents.kl import KLSAC
+
+        cls = {"sirl": SIRL, "sac": SAC, "residual": ResidualSAC, "kl": KLSAC}[spec["method"]]
         return cls.load(run_dir / "model.zip", env=env, device="cpu"), spec
     except (OSError, ValueError, KeyError) as e:
         raise ValueError(f"run directory {str(run_dir)!r}: no readable model.zip and run.json ({e})") from e

@@ -128,7 +128,7 @@ def test_residual_executes_clipped_prior_plus_residual():
         ResidualActionWrapper(gym.make("Pendulum-v1")).reset(seed=0)
 
 
-@pytest.mark.parametrize("method", ["sirl", "sac", "residual"])
+@pytest.mark.parametrize("method", ["sirl", "sac", "residual", "kl"])
 def test_train_writes_episodes_csv_and_model_and_evaluate_reads_them(method, tmp_path):
     from sirl.training import evaluate, train
 
@@ -147,3 +147,18 @@ def test_train_writes_episodes_csv_and_model_and_evaluate_reads_them(method, tmp
     for mode in ("fused", "rl-only"):
         out = evaluate(tmp_path, "route03", 1, 5, mode)
         assert out[0]["mode"] == mode and 0 <= out[0]["route_completion"] <= 100
+
+
+def test_continued_learning_keeps_the_current_prior():
+    calls = []
+
+    def prior():
+        calls.append(len(calls))
+        return {"mean": np.array([len(calls) / 1000.0]), "std": np.array([1.0]), "fresh": True}
+
+    model = small_sirl(PriorInfoWrapper(gym.make("Pendulum-v1"), prior))
+    model.learn(30)
+    current = model._last_prior[0]["mean"].copy()
+    np.testing.assert_allclose(current, [len(calls) / 1000.0])  # the prior of the latest step
+    model._setup_learn(10, reset_num_timesteps=False)  # no env reset: the current prior stays
+    np.testing.assert_array_equal(model._last_prior[0]["mean"], current)

@@ -5,6 +5,8 @@
 
 from stable_baselines3 import SAC
 
+from sirl.agents.kl import KLSAC
+from sirl.agents.residual import ResidualSAC
 from sirl.agents.sirl import SIRL, SIRLPolicy
 
-__all__ = ["SAC", "SIRL", "SIRLPolicy"]
+__all__ = ["KLSAC", "SAC", "SIRL", "ResidualSAC", "SIRLPolicy"]

@@ -127,7 +127,10 @@ class SIRL(OffPolicyAlgorithm):
             mean = np.asarray(p["mean"], dtype=float).reshape(act_dim)
             given = np.asarray(p["std"], dtype=float).reshape(act_dim)
             mu[i] = prior_to_pretanh(self.policy.scale_action(mean))
-            std[i] = given if self.sigma_prior is None else np.where(np.isinf(given), np.inf, self.sigma_prior)
+            if self.sigma_prior is None:  # the prior's own std, from the env's units to normalised ones
+                std[i] = given * 2.0 / (self.action_space.high - self.action_space.low)
+            else:
+                std[i] = np.where(np.isinf(given), np.inf, self.sigma_prior)
         return torch.as_tensor(mu, device=self.device), torch.as_tensor(std, device=self.device)
 
     @torch.no_grad()
@@ -170,9 +173,10 @@ class SIRL(OffPolicyAlgorithm):
     def _priors_from(self, infos) -> list[dict | None]:
         return [info.get("prior") for info in infos]
 
-    def _setup_learn(self, *args, **kwargs):
-        out = super()._setup_learn(*args, **kwargs)
-        if self._last_prior is None or kwargs.get("reset_num_timesteps", True):
+    def _setup_learn(self, total_timesteps: int, callback=None, reset_num_timesteps: bool = True,
+                     tb_log_name: str = "run", progress_bar: bool = False):  # fmt: skip
+        out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        if self._last_prior is None or reset_num_timesteps:  # the env was reset: its priors are in reset_infos
             self._last_prior = self._priors_from(getattr(self.env, "reset_infos", [{}] * self.n_envs))
         return out
 

@@ -145,10 +145,14 @@ def validate_config(config: dict[str, Any]) -> dict[str, Any]:
     return c
 
 
-def resolve_count(value: bool | int, route_length: float, per_m: float, minimum: int = 1) -> int:
-    """Turn an on/off-or-count config value into a count for a route of ``route_length`` m."""
+def resolve_count(value: bool | int, base: float, per_unit: float, minimum: int = 1) -> int:
+    """Turn an on/off-or-count config value into a count.
+
+    ``True`` gives ``round(base * per_unit)``, at least ``minimum`` (e.g. pedestrians per metre of
+    route, or red-light runners per NPC); ``False`` gives 0; a count is kept as it is.
+    """
     if value is True:
-        return max(minimum, round(route_length * per_m))
+        return max(minimum, round(base * per_unit))
     if value is False:
         return 0
     return value
