@@ -36,9 +36,17 @@ class EpisodeSpec:
     expert: dict = field(default_factory=dict)  # SparseExpert keyword arguments
 
     def key(self) -> str:
-        blob = json.dumps(asdict(self), sort_keys=True, default=list)
+        """Names the cached result: the spec and the code that drives an episode (env and experts)."""
+        blob = json.dumps(asdict(self), sort_keys=True, default=list) + _code_version()
         route = self.route if isinstance(self.route, str) else "custom"
         return f"{self.driver}_{route}_{self.seed}_{hashlib.sha1(blob.encode()).hexdigest()[:10]}"
+
+
+def _code_version() -> str:
+    """Hash of the source that determines an episode's outcome, so that a code change invalidates the cache."""
+    root = Path(__file__).parent
+    files = sorted([*(root / "envs").glob("*.py"), root / "experts.py"])
+    return hashlib.sha1(b"".join(f.read_bytes() for f in files)).hexdigest()[:12]
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:

@@ -216,8 +216,11 @@ class SIRL(OffPolicyAlgorithm):
             rew = data.rewards.float().view(n, batch_size, 1)
             done = data.dones.float().view(n, batch_size, 1)
             # entropy coefficients, one per learner
-            mu, sigma = self.actor(obs)
-            a_pi, logp = squashed_sample(mu, sigma)  # (n, B, A), (n, B)
+            # one actor pass for s and s' (the s' half only feeds the detached critic target)
+            mu, sigma = self.actor(torch.cat([obs, nxt], dim=1))
+            a_all, logp_all = squashed_sample(mu, sigma)  # (n, 2B, A), (n, 2B)
+            a_pi, logp = a_all[:, :batch_size], logp_all[:, :batch_size]
+            a2, logp2 = a_all[:, batch_size:].detach(), logp_all[:, batch_size:].detach()
             ent_coef_loss = -(self.log_ent_coef[:, None] * (logp + self.target_entropy).detach()).mean(1).sum()
             self.ent_coef_optimizer.zero_grad()
             ent_coef_loss.backward()
@@ -225,8 +228,6 @@ class SIRL(OffPolicyAlgorithm):
             alpha = self.log_ent_coef.detach().exp()[:, None]  # (n, 1)
             # critics: each learner's own SAC target
             with torch.no_grad():
-                mu2, sigma2 = self.actor(nxt)
-                a2, logp2 = squashed_sample(mu2, sigma2)
                 q_next = self.critic_target(nxt, a2).min(dim=1).values.squeeze(-1)  # (n, B)
                 target = rew.squeeze(-1) + (1 - done.squeeze(-1)) * self.gamma * (q_next - alpha * logp2)
             q = self.critic(obs, act).squeeze(-1)  # (n, n_critics, B)
