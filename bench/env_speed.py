@@ -27,19 +27,15 @@ Envs (same simulation and policy frequency, read from the town's config):
 from __future__ import annotations
 
 import argparse
-import contextlib
 import cProfile
-import datetime as _dt
-import json
-import multiprocessing as mp
 import os
-import platform
-import pstats
 import statistics
 import sys
 import time
 import traceback
 import warnings
+
+import common
 
 TOWN_CONFIG = {"traffic": "dense", "pedestrians": True, "obstacles": True, "red_light_runners": True}
 TOWN_ACTION = (0.0, 0.5)  # steer, throttle
@@ -154,60 +150,14 @@ def _run(kind: str, steps: int, sim_hz: int, pol_hz: int, pin: bool, profile: bo
         "first_error": first_error,
     }
     if prof:
-        out["profile"] = _profile_tables(prof)
+        out["profile"] = common.profile_tables(prof, top=18)
     return out
 
 
-def _profile_tables(prof: cProfile.Profile, top: int = 18) -> dict:
-    st = pstats.Stats(prof)
-    total = st.total_tt
-    rows = []
-    for (file, line, name), (_cc, nc, tt, ct, _callers) in st.stats.items():
-        where = file
-        for marker in ("site-packages/", "/work/main/"):
-            if marker in where:
-                where = where.split(marker, 1)[1]
-        rows.append({"func": f"{where}:{line}({name})", "calls": nc, "tottime": tt, "cumtime": ct})
-    by_tot = sorted(rows, key=lambda r: -r["tottime"])[:top]
-    by_cum = sorted(rows, key=lambda r: -r["cumtime"])[:top]
-    return {"total_s": total, "by_tottime": by_tot, "by_cumtime": by_cum}
-
-
-def _child(q, args) -> None:
-    try:
-        q.put(_run(*args))
-    except Exception:
-        q.put({"kind": args[0], "crash": traceback.format_exc()})
-
-
 def run_isolated(kind: str, steps: int, sim_hz: int, pol_hz: int, pin: bool = False, profile: bool = False) -> dict:
-    """Run one measurement in a fresh spawned process."""
-    ctx = mp.get_context("spawn")
-    q = ctx.Queue()
-    saved = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-    if pin:
-        os.environ.update(dict.fromkeys(saved, "1"))
-    try:
-        p = ctx.Process(target=_child, args=(q, (kind, steps, sim_hz, pol_hz, pin, profile)))
-        p.start()
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-    res = q.get()
-    p.join()
-    if "crash" in res:
-        raise RuntimeError(f"{kind} run crashed:\n{res['crash']}")
-    return res
-
-
-def _fmt_profile(prof: dict, key: str, n: int = 12) -> str:
-    lines = [f"{'own s':>7} {'cum s':>7} {'calls':>8}  function"]
-    for r in prof[key][:n]:
-        lines.append(f"{r['tottime']:7.3f} {r['cumtime']:7.3f} {r['calls']:8d}  {r['func']}")
-    return "\n".join(lines)
+    """Run one measurement in a fresh spawned process (with one BLAS thread when pinned)."""
+    env = common.thread_env(1) if pin else None
+    return common.run_isolated(_run, (kind, steps, sim_hz, pol_hz, pin, profile), kind, env=env)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -221,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     sim_hz, pol_hz = _town_freqs()
     kinds = ["town", "intersection", "intersection-30", "town-1core"]
     steps = {k: args.steps or DEFAULT_STEPS[k] for k in kinds}
-    print(f"{platform.platform()} | python {platform.python_version()} | os.cpu_count()={os.cpu_count()}")
+    print(common.platform_line())
     print(f"simulation_frequency={sim_hz} Hz, policy_frequency={pol_hz} Hz, repeats={args.repeats}, steps={steps}")
     runs: list[dict] = []
     for r in range(args.repeats):
@@ -249,9 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         xs = [x for x in runs if x["kind"] == k]
         sps = [x["steps_per_s"] for x in xs]
         summary[k] = {
-            "median_steps_per_s": med(k, "steps_per_s"),
-            "min_steps_per_s": min(sps),
-            "max_steps_per_s": max(sps),
+            **{f"{stat}_steps_per_s": v for stat, v in common.spread(sps).items()},
             "median_step_only_steps_per_s": med(k, "step_only_steps_per_s"),
             "others_mean": statistics.fmean(x["others_mean"] for x in xs),
             "others_min": min(x["others_min"] for x in xs),
@@ -273,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
             t = next(x for x in runs if x["kind"] == "town" and x["repeat"] == r)
             i = next(x for x in runs if x["kind"] == ref and x["repeat"] == r)
             per.append(t["steps_per_s"] / i["steps_per_s"])
-        ratios[ref] = {"median": statistics.median(per), "min": min(per), "max": max(per), "per_repeat": per}
+        ratios[ref] = {**common.spread(per), "per_repeat": per}
         ok = "meets" if ratios[ref]["median"] >= 10 else "MISSES"
         print(
             f"town / {ref:16s} ratio: median {ratios[ref]['median']:.1f}x "
@@ -286,9 +234,9 @@ def main(argv: list[str] | None = None) -> int:
         res = run_isolated("town", 2000, sim_hz, pol_hz, profile=True)
         profile = res["profile"]
         print(f"\ncProfile of 2000 town steps (dense), {profile['total_s']:.2f} s profiled; top by own time:")
-        print(_fmt_profile(profile, "by_tottime"))
+        print(common.fmt_profile(profile, "by_tottime", 12))
         print("\ntop by cumulative time:")
-        print(_fmt_profile(profile, "by_cumtime"))
+        print(common.fmt_profile(profile, "by_cumtime", 12))
         # keep the profiled run's counts in the output too
         profile["run"] = {k: v for k, v in res.items() if k != "profile"}
 
@@ -296,21 +244,10 @@ def main(argv: list[str] | None = None) -> int:
         if x["first_error"]:
             print(f"\nfirst error in {x['kind']} repeat {x['repeat']}:\n{x['first_error']}", file=sys.stderr)
     if args.json:
-        meta = {
-            "date": _dt.datetime.now().isoformat(timespec="seconds"),
-            "platform": platform.platform(),
-            "python": platform.python_version(),
-            "cpu_count": os.cpu_count(),
-            "simulation_frequency": sim_hz,
-            "policy_frequency": pol_hz,
-            "command": " ".join(["python", *sys.argv]),
-        }
-        with open(args.json, "w") as f:
-            out = {"meta": meta, "summary": summary, "ratios": ratios, "runs": runs, "profile": profile}
-            json.dump(out, f, indent=1)
+        meta = common.meta(simulation_frequency=sim_hz, policy_frequency=pol_hz)
+        common.write_json(args.json, meta=meta, summary=summary, ratios=ratios, runs=runs, profile=profile)
     return 0
 
 
 if __name__ == "__main__":
-    with contextlib.suppress(BrokenPipeError):
-        sys.exit(main())
+    common.main_guard(main)

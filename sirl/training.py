@@ -57,6 +57,16 @@ def make_model(method: str, env: gym.Env, seed: int, sigma_prior: float = 0.01, 
     return cls("MlpPolicy", env, policy_kwargs={"net_arch": list(NET)}, device="cpu", **common)
 
 
+def _one_thread_unless_set() -> None:
+    """Small networks on CPU: one torch thread per run is faster, and runs in parallel do not fight over cores.
+
+    ``SIRL_TORCH_THREADS`` overrides it.
+    """
+    import torch
+
+    torch.set_num_threads(int(os.environ.get("SIRL_TORCH_THREADS", "1")))
+
+
 def write_csv_atomic(path: Path, rows: list[dict]) -> None:
     """All ``rows`` to ``path`` through a temp file and a rename: readers never see half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -98,6 +108,7 @@ def train(method: str, route, steps: int, seed: int, out: str | Path, sigma_prio
     """Train ``method`` for ``steps`` env steps; writes ``out/episodes.csv``, ``out/model.zip``, ``out/run.json``."""
     if not (isinstance(steps, int) and steps >= 1):
         raise ValueError(f"steps: bad value {steps!r}; allowed: an integer >= 1")
+    _one_thread_unless_set()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     spec = {"method": method, "route": route, "steps": steps, "seed": seed, "sigma_prior": sigma_prior,
