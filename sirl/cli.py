@@ -103,7 +103,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--steps", type=_positive_int("--steps"), required=True, help="env steps")
     t.add_argument("--seed", type=_seed, default=0)
     t.add_argument("--out", required=True, help="run directory")
-    t.add_argument("--sigma-prior", type=_positive_float("--sigma-prior"), default=0.01)
+    t.add_argument(
+        "--sigma-prior",
+        type=_positive_float("--sigma-prior"),
+        default=None,
+        help="the prior's std in normalised units (SIRL, kl); default: SIRL 0.01, kl 0.1",
+    )
     t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=3, help="SIRL's ensemble size")
     t.add_argument("--traffic", choices=list(TRAFFIC), default="dense")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -35,9 +35,13 @@ def make_env(route: str | list[str] = "route00", traffic: str = "dense", seed: i
     return PriorInfoWrapper(env, prior)
 
 
-def make_model(method: str, env: gym.Env, seed: int, sigma_prior: float = 0.01, n_agents: int = 3,
+def make_model(method: str, env: gym.Env, seed: int, sigma_prior: float | None = None, n_agents: int = 3,
                tensorboard_log: str | None = None, **kwargs):  # fmt: skip
-    """A model of ``method`` with the shared networks and hyper-parameters."""
+    """A model of ``method`` with the shared networks and hyper-parameters.
+
+    ``sigma_prior`` (the prior's std in normalised units) applies to SIRL and KL-SAC; ``None`` keeps each
+    method's default (SIRL 0.01, KL-SAC 0.1). SAC and Residual RL have no such parameter.
+    """
     from stable_baselines3 import SAC
 
     from sirl.agents import SIRL
@@ -46,13 +50,13 @@ def make_model(method: str, env: gym.Env, seed: int, sigma_prior: float = 0.01, 
     if method not in METHODS:
         raise ValueError(f"method: bad value {method!r}; allowed: {list(METHODS)}")
     common = {**HYPER, "seed": seed, "tensorboard_log": tensorboard_log, **kwargs}
+    prior_kw = {} if sigma_prior is None else {"sigma_prior": sigma_prior}
     if method == "sirl":
-        return SIRL("MlpPolicy", env, sigma_prior=sigma_prior, n_agents=n_agents,
-                    policy_kwargs={"net_arch": NET}, **common)  # fmt: skip
+        return SIRL("MlpPolicy", env, n_agents=n_agents, policy_kwargs={"net_arch": NET}, **prior_kw, **common)
     if method == "kl":
         from sirl.agents.kl import KLSAC
 
-        return KLSAC("MlpPolicy", env, policy_kwargs={"net_arch": list(NET)}, device="cpu", **common)
+        return KLSAC("MlpPolicy", env, policy_kwargs={"net_arch": list(NET)}, device="cpu", **prior_kw, **common)
     cls = SAC if method == "sac" else ResidualSAC
     return cls("MlpPolicy", env, policy_kwargs={"net_arch": list(NET)}, device="cpu", **common)
 
@@ -103,7 +107,7 @@ class EpisodeLog(BaseCallback):
         return True
 
 
-def train(method: str, route, steps: int, seed: int, out: str | Path, sigma_prior: float = 0.01,
+def train(method: str, route, steps: int, seed: int, out: str | Path, sigma_prior: float | None = None,
           traffic: str = "dense", progress_bar: bool = False, env_config: dict | None = None, **kwargs):  # fmt: skip
     """Train ``method`` for ``steps`` env steps; writes ``out/episodes.csv``, ``out/model.zip``, ``out/run.json``."""
     if not (isinstance(steps, int) and steps >= 1):
