@@ -8,7 +8,7 @@ PROFILE ?= quick
 FIND_LINKS := $(if $(wildcard /opt/wheels),--find-links /opt/wheels,)
 export PYGAME_HIDE_SUPPORT_PROMPT := 1
 
-.PHONY: setup test test-all lint format bench experts-table quickstart reproduce lock clean
+.PHONY: setup test test-all lint format bench experts-table first-episode quickstart reproduce lock clean
 
 setup: $(STAMP)
 
@@ -43,6 +43,13 @@ bench: setup
 experts-table: setup
 	$(BIN)/python -m sirl.evaluation experts --seeds 20 --random-routes 50 --out data/experts \
 		--figure figures/expert_deviation.png
+
+# The paper's Table 3 on route00: every method's first training episode, 3 seeds (about 15 min on 2 cores).
+first-episode: setup
+	for m in sirl sac residual kl; do for s in 0 1 2; do \
+		$(BIN)/sirl train --method $$m --route route00 --steps 3600 --seed $$s --out runs/first_episode/$${m}_s$$s \
+			--no-progress || exit 1; done; done
+	$(BIN)/python -m sirl.training first-episode runs/first_episode --out data/first_episode_route00.csv
 
 # The main job. Until the notebooks land, `reproduce` runs the quickstart: the town map, the experts driving, a GIF.
 quickstart: setup

@@ -179,3 +179,36 @@ def evaluate(run_dir: str | Path, route, episodes: int, seed: int, mode: str = "
         rows.append({"episode": ep, "seed": seed + ep, "mode": mode, **info["metrics"]})
     env.close()
     return rows
+
+
+def first_episode_table(runs_dir: str | Path):
+    """The first training episode of every run below ``runs_dir`` (the paper's Table 3), one row per run."""
+    import pandas as pd
+
+    rows = []
+    for spec_file in sorted(Path(runs_dir).glob("*/run.json")):
+        spec = json.loads(spec_file.read_text())
+        episodes = spec_file.parent / "episodes.csv"
+        first = pd.read_csv(episodes).iloc[0].to_dict() if episodes.exists() and episodes.stat().st_size else {}
+        rows.append({"method": spec["method"], "seed": spec["seed"], "route": spec["route"], **first})
+    return pd.DataFrame(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m sirl.training")
+    sub = p.add_subparsers(dest="command", required=True)
+    f = sub.add_parser("first-episode", help="collect the first training episode of each run into a CSV")
+    f.add_argument("runs_dir")
+    f.add_argument("--out", required=True)
+    args = p.parse_args(argv)
+    table = first_episode_table(args.runs_dir)
+    write_csv_atomic(Path(args.out), table.to_dict("records"))
+    cols = ["method", "seed", "timesteps", "route_completion", "outside_route_lanes", "collisions", "red_lights"]
+    print(table[[c for c in cols if c in table]].to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
