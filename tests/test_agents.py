@@ -162,3 +162,10 @@ def test_continued_learning_keeps_the_current_prior():
     np.testing.assert_allclose(current, [len(calls) / 1000.0])  # the prior of the latest step
     model._setup_learn(10, reset_num_timesteps=False)  # no env reset: the current prior stays
     np.testing.assert_array_equal(model._last_prior[0]["mean"], current)
+
+
+def test_sirl_refuses_an_env_without_a_prior():
+    model = small_sirl(gym.make("Pendulum-v1"))
+    with pytest.raises(ValueError, match="PriorInfoWrapper"):
+        model.learn(10)
+    small_sirl(gym.make("Pendulum-v1"), use_prior=False).learn(10)  # the ensemble alone is fine

@@ -178,6 +178,11 @@ class SIRL(OffPolicyAlgorithm):
         out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         if self._last_prior is None or reset_num_timesteps:  # the env was reset: its priors are in reset_infos
             self._last_prior = self._priors_from(getattr(self.env, "reset_infos", [{}] * self.n_envs))
+        if self.use_prior and all(p is None for p in self._last_prior):
+            raise ValueError(
+                "SIRL with use_prior=True needs info['prior'] from the env: wrap it in "
+                "sirl.experts.PriorInfoWrapper, or pass use_prior=False to train the ensemble alone"
+            )
         return out
 
     def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
