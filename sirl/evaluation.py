@@ -160,7 +160,8 @@ def summarise(rows: list[dict]):
     import pandas as pd
 
     df = pd.DataFrame([{k: v for k, v in r.items() if not isinstance(v, list | dict)} for r in rows])
-    df["route_group"] = np.where(df["route"] == "random", "random (50 routes)", df["route"])
+    n_random = int((df["route"] == "random").sum() / max(df.loc[df["route"] == "random", "driver"].nunique(), 1))
+    df["route_group"] = np.where(df["route"] == "random", f"random ({n_random} routes)", df["route"])
     cols = ["total_reward", "route_completion", "collisions", "red_lights", "outside_route_lanes", "driving_score",
             "steps"]  # fmt: skip
     g = df.groupby(["driver", "route_group"])[cols]

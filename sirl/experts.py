@@ -87,26 +87,24 @@ class Perception:
             brake_decel=u.weather.brake_decel, friction=u.weather.friction,
         )  # fmt: skip
 
-    def noisy(
-        self, rng: np.random.Generator, others_std: float, ego_std: tuple[float, float, float] = (0.1, 0.01, 0.1)
-    ) -> Perception:
-        """A copy with Gaussian measurement noise.
+    def noisy(self, rng: np.random.Generator, others_std: float, scale: float = 1.0) -> Perception:
+        """A copy with Gaussian measurement noise, every std multiplied by ``scale``.
 
-        ``others_std`` [m] on the positions of cars, pedestrians and obstacles (the weather's);
-        ``ego_std`` = (position [m], heading [rad], speed [m/s]) of the ego's own localisation.
+        ``others_std`` [m] on the positions of cars, pedestrians and obstacles (the weather's); the ego's
+        own localisation gets 0.1 m, 0.01 rad and 0.1 m/s; other cars' headings 0.05 rad, speeds 0.3 m/s.
         """
-        pos, hdg, spd = ego_std
+        k = scale
         return replace(
             self,
-            ego_xy=self.ego_xy + rng.normal(0.0, pos, 2),
-            ego_heading=self.ego_heading + rng.normal(0.0, hdg),
-            speed=max(0.0, self.speed + rng.normal(0.0, spd)),
-            npc_xy=self.npc_xy + rng.normal(0.0, others_std, self.npc_xy.shape),
-            npc_heading=self.npc_heading + rng.normal(0.0, 0.05, self.npc_heading.shape),
-            npc_speed=np.maximum(0.0, self.npc_speed + rng.normal(0.0, 0.3, self.npc_speed.shape)),
-            npc_s=self.npc_s + rng.normal(0.0, others_std, self.npc_s.shape),
-            ped_xy=self.ped_xy + rng.normal(0.0, others_std, self.ped_xy.shape),
-            obstacle_xy=self.obstacle_xy + rng.normal(0.0, others_std, self.obstacle_xy.shape),
+            ego_xy=self.ego_xy + rng.normal(0.0, 0.1 * k, 2),
+            ego_heading=self.ego_heading + rng.normal(0.0, 0.01 * k),
+            speed=max(0.0, self.speed + rng.normal(0.0, 0.1 * k)),
+            npc_xy=self.npc_xy + rng.normal(0.0, others_std * k, self.npc_xy.shape),
+            npc_heading=self.npc_heading + rng.normal(0.0, 0.05 * k, self.npc_heading.shape),
+            npc_speed=np.maximum(0.0, self.npc_speed + rng.normal(0.0, 0.3 * k, self.npc_speed.shape)),
+            npc_s=self.npc_s + rng.normal(0.0, others_std * k, self.npc_s.shape),
+            ped_xy=self.ped_xy + rng.normal(0.0, others_std * k, self.ped_xy.shape),
+            obstacle_xy=self.obstacle_xy + rng.normal(0.0, others_std * k, self.obstacle_xy.shape),
         )
 
 
@@ -387,8 +385,8 @@ class SparseExpert:
     driver it still holds the last command). A query also happens every ``standstill_requery_s``
     seconds while the ego stands still, or a held brake would never be released.
 
-    Each query runs the dense expert on ``n_samples`` noisy copies of its measurements (noise std:
-    ``noise_scale`` x the weather's position noise) plus the noise-free one when ``n_samples == 1``;
+    Each query runs the dense expert on ``n_samples`` noisy copies of its measurements (see
+    :meth:`Perception.noisy`; every std times ``noise_scale``), or once noise-free when ``n_samples == 1``;
     ``mean`` is the prior's mu_psi, ``sample_std`` the spread across samples. ``sigma`` (the paper's
     sigma_psi, a hyper-parameter in the agent's normalised action units) is what ``__call__`` reports as
     ``std`` in ``hold`` mode and at query points.
@@ -413,7 +411,7 @@ class SparseExpert:
         self.dense = DenseExpert(env, params)
         self.interval_m, self.mode, self.n_samples = float(interval_m), mode, n_samples
         self.sigma, self.noise_scale, self.standstill_requery_s = float(sigma), float(noise_scale), standstill_requery_s
-        self.rng = np.random.default_rng(seed)
+        self.rng = _expert_rng(seed)
         self._clear()
 
     def _clear(self) -> None:
@@ -430,7 +428,7 @@ class SparseExpert:
     def reset(self, seed: int | None = None) -> None:
         """Forget the held command; call after ``env.reset`` (the wrapper does)."""
         if seed is not None:
-            self.rng = np.random.default_rng(seed)
+            self.rng = _expert_rng(seed)
         self._clear()
 
     def query(self) -> tuple[np.ndarray, np.ndarray]:
@@ -439,8 +437,8 @@ class SparseExpert:
         if self.n_samples == 1 or self.noise_scale == 0.0:
             a = self.dense.plan(z)
             return a.astype(np.float32), np.zeros(2, dtype=np.float32)
-        std = self.noise_scale * self.env.unwrapped.weather.position_noise
-        acts = self.dense.plan_batch([z.noisy(self.rng, std) for _ in range(self.n_samples)])
+        std = self.env.unwrapped.weather.position_noise
+        acts = self.dense.plan_batch([z.noisy(self.rng, std, self.noise_scale) for _ in range(self.n_samples)])
         return acts.mean(0).astype(np.float32), acts.std(0, ddof=1).astype(np.float32)
 
     def update(self) -> bool:
@@ -457,7 +455,8 @@ class SparseExpert:
             self._last_query_time = u.time
             if due:
                 self.query_odometer.append(self._odometer)
-                self._next_query = self._odometer + self.interval_m
+                # from where the query was due, so that the mean interval is interval_m, not more
+                self._next_query = max(self._next_query + self.interval_m, self._odometer)
             else:
                 self.standstill_queries += 1
         self.fresh = bool(due or standstill)
@@ -482,11 +481,17 @@ class SparseExpert:
         return float(np.diff(q).mean()) if len(q) > 1 else float("nan")
 
 
+def _expert_rng(seed: int | None) -> np.random.Generator:
+    """The expert's own stream: seeded from the episode's seed but not the same bits as the env's ``np_random``."""
+    return np.random.default_rng(None if seed is None else [seed, 0x5EED])
+
+
 class PriorInfoWrapper(gym.Wrapper):
     """Puts ``prior()`` into ``info["prior"]`` on reset and on every step, for any env and any prior.
 
-    ``prior`` is a callable returning a dict with at least ``mean``, ``std`` (arrays of the action's
-    shape) and ``fresh`` (bool) for the env's current state; if it has ``reset(seed)``, that is called
+    ``prior`` is a callable returning a dict with at least ``mean`` (the env's action units), ``std``
+    (normalised action units, [-1, 1] spanning the action space; ``inf`` for no prior) and ``fresh``
+    (bool) for the env's current state; if it has ``reset(seed)``, that is called
     after each ``env.reset``. The prior is evaluated after the env moved, so ``info["prior"]`` is the
     prior for the *next* action.
     """

@@ -122,7 +122,8 @@ def test_fresh_is_true_exactly_at_query_points_and_hold_holds():
     # one query per distance-triggered query point plus the standstill re-queries, no more
     assert fresh.sum() == len(prior.query_odometer) + prior.standstill_queries
     q = np.diff(prior.query_odometer)
-    assert np.all(q >= 5.0 - 1e-9) and np.all(q < 5.0 + 1.5), "queries are 5 m apart (plus < one step)"
+    assert np.all(np.abs(q - 5.0) < 1.5), "queries are 5 m apart, give or take one step of driving"
+    assert abs(q.mean() - 5.0) < 0.1, "query points are scheduled from where they were due: no drift"
     for prev, cur in itertools.pairwise(trace):
         if not cur["fresh"]:
             np.testing.assert_array_equal(cur["mean"], prev["mean"])  # held

@@ -59,7 +59,9 @@ class ResidualSAC(SAC):
     """SAC that learns a residual on top of the control prior; wraps ``env`` in :class:`ResidualActionWrapper`."""
 
     def __init__(self, policy, env, **kwargs) -> None:
-        if isinstance(env, gym.Env) and not _has_wrapper(env, ResidualActionWrapper):
+        if env is not None and not isinstance(env, gym.Env):  # None: stable-baselines3's load
+            raise ValueError(f"ResidualSAC: env must be a gymnasium.Env (to wrap it), got {type(env).__name__}")
+        if env is not None and not _has_wrapper(env, ResidualActionWrapper):
             env = ResidualActionWrapper(env)
         super().__init__(policy, env, **kwargs)
 

@@ -9,7 +9,8 @@
   :class:`sirl.experts.PriorInfoWrapper` puts it there. Its mean is mapped into pre-tanh space by
   ``atanh`` of the clipped normalised action; its std is ``sigma_prior`` (the paper's sigma_psi, in
   normalised action units) wherever the prior gives one, and infinite where it gives none (``gap``
-  mode between queries), so that phi is then the RL policy alone.
+  mode between queries), so that phi is then the RL policy alone. With ``sigma_prior=None`` the prior's
+  own ``std`` is used, read as normalised action units (as :class:`sirl.experts.SparseExpert` reports it).
 """
 
 from __future__ import annotations
@@ -89,9 +90,11 @@ class SIRL(OffPolicyAlgorithm):
                  train_freq: int = 1, gradient_steps: int = 1, target_entropy: str | float = "auto",
                  policy_kwargs: dict | None = None, tensorboard_log: str | None = None, verbose: int = 0,
                  seed: int | None = None, device: str = "cpu", _init_setup_model: bool = True) -> None:  # fmt: skip
-        if sigma_prior is not None and not (np.isfinite(sigma_prior) and sigma_prior > 0):
+        if sigma_prior is not None and (
+            isinstance(sigma_prior, bool) or not (np.isfinite(sigma_prior) and sigma_prior > 0)
+        ):
             raise ValueError(f"sigma_prior: bad value {sigma_prior!r}; allowed: a number > 0 or None")
-        if not (isinstance(n_agents, int) and n_agents >= 1):
+        if isinstance(n_agents, bool) or not (isinstance(n_agents, int) and n_agents >= 1):
             raise ValueError(f"n_agents: bad value {n_agents!r}; allowed: an integer >= 1")
         policy_kwargs = {"n_agents": n_agents, **(policy_kwargs or {})}
         super().__init__(
@@ -127,8 +130,10 @@ class SIRL(OffPolicyAlgorithm):
             mean = np.asarray(p["mean"], dtype=float).reshape(act_dim)
             given = np.asarray(p["std"], dtype=float).reshape(act_dim)
             mu[i] = prior_to_pretanh(self.policy.scale_action(mean))
-            if self.sigma_prior is None:  # the prior's own std, from the env's units to normalised ones
-                std[i] = given * 2.0 / (self.action_space.high - self.action_space.low)
+            if np.any(np.isnan(given)) or np.any(given < 0):
+                raise ValueError(f"info['prior']['std']: bad value {given.tolist()}; allowed: numbers >= 0 or inf")
+            if self.sigma_prior is None:  # the prior's own std (normalised action units, as sigma_psi)
+                std[i] = given
             else:
                 std[i] = np.where(np.isinf(given), np.inf, self.sigma_prior)
         return torch.as_tensor(mu, device=self.device), torch.as_tensor(std, device=self.device)
@@ -175,8 +180,9 @@ class SIRL(OffPolicyAlgorithm):
 
     def _setup_learn(self, total_timesteps: int, callback=None, reset_num_timesteps: bool = True,
                      tb_log_name: str = "run", progress_bar: bool = False):  # fmt: skip
+        will_reset = reset_num_timesteps or self._last_obs is None  # as SB3 decides whether to reset the env
         out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
-        if self._last_prior is None or reset_num_timesteps:  # the env was reset: its priors are in reset_infos
+        if self._last_prior is None or will_reset:  # the env was reset: its priors are in reset_infos
             self._last_prior = self._priors_from(getattr(self.env, "reset_infos", [{}] * self.n_envs))
         if self.use_prior and all(p is None for p in self._last_prior):
             raise ValueError(
@@ -221,18 +227,16 @@ class SIRL(OffPolicyAlgorithm):
             rew = data.rewards.float().view(n, batch_size, 1)
             done = data.dones.float().view(n, batch_size, 1)
             # entropy coefficients, one per learner
-            # one actor pass for s and s' (the s' half only feeds the detached critic target)
-            mu, sigma = self.actor(torch.cat([obs, nxt], dim=1))
-            a_all, logp_all = squashed_sample(mu, sigma)  # (n, 2B, A), (n, 2B)
-            a_pi, logp = a_all[:, :batch_size], logp_all[:, :batch_size]
-            a2, logp2 = a_all[:, batch_size:].detach(), logp_all[:, batch_size:].detach()
+            mu, sigma = self.actor(obs)
+            a_pi, logp = squashed_sample(mu, sigma)  # (n, B, A), (n, B)
+            alpha = self.log_ent_coef.detach().exp()[:, None]  # (n, 1), as SAC: the value before its update
             ent_coef_loss = -(self.log_ent_coef[:, None] * (logp + self.target_entropy).detach()).mean(1).sum()
             self.ent_coef_optimizer.zero_grad()
             ent_coef_loss.backward()
             self.ent_coef_optimizer.step()
-            alpha = self.log_ent_coef.detach().exp()[:, None]  # (n, 1)
             # critics: each learner's own SAC target
             with torch.no_grad():
+                a2, logp2 = squashed_sample(*self.actor(nxt))
                 q_next = self.critic_target(nxt, a2).min(dim=1).values.squeeze(-1)  # (n, B)
                 target = rew.squeeze(-1) + (1 - done.squeeze(-1)) * self.gamma * (q_next - alpha * logp2)
             q = self.critic(obs, act).squeeze(-1)  # (n, n_critics, B)
@@ -241,11 +245,13 @@ class SIRL(OffPolicyAlgorithm):
             critic_loss.backward()
             self.critic.optimizer.step()
             # actors
+            self.critic.requires_grad_(False)  # the actor loss needs no critic gradients
             q_pi = self.critic(obs, a_pi).min(dim=1).values.squeeze(-1)
             actor_loss = (alpha * logp - q_pi).mean(1).sum()
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
             self.actor.optimizer.step()
+            self.critic.requires_grad_(True)
             polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
             logs["actor_loss"].append(actor_loss.item() / n)
             logs["critic_loss"].append(critic_loss.item() / n)

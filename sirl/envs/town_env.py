@@ -96,7 +96,6 @@ class TownEnv(AbstractEnv):
         if options and "config" in options:
             self.configure(options["config"])
         self.time = 0.0
-        self.steps = 0
         self.done = False
         self._reset()
         obs = self._observe()
@@ -326,7 +325,6 @@ class TownEnv(AbstractEnv):
             self.m["distance_m"] += moved
             if abs(self.lateral) > self.town.layout.lane_width / 2:
                 self._outside_m += moved
-            self.steps += 1
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = np.asarray(action, dtype=float).reshape(-1)
