@@ -143,7 +143,7 @@ class Polyline:
     def project_many(
         self, points: np.ndarray, s_lo: float, s_hi: float, max_distance: float = np.inf
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Route-frame coordinates of many points, searching samples with ``s_lo <= s <= s_hi``.
+        """Route-frame coordinates of many points, searching samples with ``s_lo <= s < s_hi``.
 
         Returns ``(s, lateral)`` per point: the nearest sample's arc length refined along its
         tangent (by at most one sample step) and the signed lateral offset, positive to the right.
