@@ -241,7 +241,7 @@ class DenseExpert:
             here = pending & ~((s_stop < s0 - 0.5) | (gap > p.horizon))
             if not here.any():
                 continue
-            state = u.lights[u.town.junction_names.index(j), arm]
+            state = u.lights[u.town.junction_id[j], arm]
             stop = (state == RED) | ((state == AMBER) & (gap > v * v / (2 * 0.8 * z.brake_decel) - 1.0))
             stop &= here & (gap > -u.ego_params.length / 2)  # not yet past it
             gap_out = np.where(stop, gap, gap_out)

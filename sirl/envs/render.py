@@ -112,7 +112,7 @@ class TownRenderer:
             if lane.signal is None:
                 continue
             j, arm = lane.signal
-            state = env.lights[town.junction_names.index(j), arm]
+            state = env.lights[town.junction_id[j], arm]
             end, h = lane.polyline.points[-1], lane.polyline.heading[-1]
             normal = np.array([-np.sin(h), np.cos(h)])
             bar = [end - normal * town.layout.lane_width / 2, end + normal * town.layout.lane_width / 2]

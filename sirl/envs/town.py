@@ -233,6 +233,7 @@ class TownMap:
         self.signal_junction = np.full(len(self.lanes), -1, dtype=np.int64)
         self.signal_arm = np.full(len(self.lanes), -1, dtype=np.int64)
         self.junction_names = list(self.junctions)
+        self.junction_id = {j: k for k, j in enumerate(self.junction_names)}  # name -> row of the lights
         for lane in self.lanes:
             if lane.signal is not None:
                 self.signal_junction[lane.id] = self.junction_names.index(lane.signal[0])

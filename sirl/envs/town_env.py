@@ -300,7 +300,7 @@ class TownEnv(AbstractEnv):
             s_stop, j, arm = stops[self._next_stop]
             self._next_stop += 1
             near_route = abs(self.lateral) < self.town.layout.lane_width
-            jid = self.town.junction_names.index(j)
+            jid = self.town.junction_id[j]
             if s_before < s_stop and near_route and self.lights[jid, arm] == RED:
                 self.step_events["red_lights"] = self.step_events.get("red_lights", 0) + 1
 
@@ -383,7 +383,7 @@ class TownEnv(AbstractEnv):
         for s_stop, j, arm in r.stop_lines[self._next_stop :]:
             d = s_stop - self.route_s
             if 0 <= d <= ob.LIGHT_RANGE:
-                state = self.lights[self.town.junction_names.index(j), arm]
+                state = self.lights[self.town.junction_id[j], arm]
                 light = [1.0, float(state == GREEN), float(state == 1), float(state == RED), d / ob.LIGHT_RANGE]
             break
         noise = w.position_noise
