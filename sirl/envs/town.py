@@ -254,12 +254,6 @@ class TownMap:
             xy = xy + np.asarray(lateral)[..., None] * np.stack([-np.sin(h), np.cos(h)], axis=-1)
         return xy, h
 
-    def lane_index(self, name: tuple[str, str, int]) -> int:
-        for lane in self.lanes:
-            if lane.name == name:
-                return lane.id
-        raise KeyError(name)
-
     def road_lane(self, a: str, b: str) -> int:
         return self._road_lane[(a, b)]
 
