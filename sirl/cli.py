@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable
 
@@ -64,6 +65,31 @@ def _route(text: str) -> str | list[str]:
     raise argparse.ArgumentTypeError(f"invalid route {text!r}; allowed: {ROUTES} or comma-separated node names")
 
 
+def _env_config(text: str) -> dict:
+    """``--env-config``: a JSON object of extra env config keys (checked by the env itself)."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise argparse.ArgumentTypeError(f"invalid JSON {text!r} ({e}); allowed: a JSON object") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: a JSON object of env config keys")
+    for key in ("route", "traffic"):
+        if key in value:
+            raise argparse.ArgumentTypeError(f"key {key!r} in {text!r}; allowed: other env config keys (use --{key})")
+    return value
+
+
+def _net_arch(text: str) -> list[int]:
+    """``--net-arch``: hidden layer widths, e.g. ``64,64``."""
+    try:
+        widths = [int(w) for w in text.split(",")]
+    except ValueError:
+        widths = []
+    if not widths or min(widths) < 1:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: comma-separated integers >= 1, e.g. 64,64")
+    return widths
+
+
 def _driver(text: str) -> str:
     if text in DRIVERS:
         return text
@@ -112,6 +138,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=3, help="SIRL's ensemble size")
     t.add_argument("--traffic", choices=list(TRAFFIC), default="dense")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--env-config", type=_env_config, default=None, help='extra env config, JSON: {"time_limit_s": 8}')
+    t.add_argument("--net-arch", type=_net_arch, default=None, help="hidden layer widths (default 256,256)")
+    every = _positive_int("--checkpoint-every")
+    t.add_argument("--checkpoint-every", type=every, default=None, help="a checkpoint every N env steps")
+    t.add_argument("--resume", action="store_true", help="go on from the last checkpoint in DIR (same arguments)")
 
     e = sub.add_parser("evaluate", help="drive episodes with a trained model")
     e.add_argument("run_dir", help="a directory written by sirl train")
@@ -125,12 +156,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def train_cmd(args) -> int:
+    from pathlib import Path
+
     from sirl.training import train
 
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise UsageError(f"argument --out: {args.out!r} is a file; allowed: a run directory")
+    finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches
+    kw = {"n_agents": args.n_agents} if args.method == "sirl" else {}
+    if args.net_arch is not None:
+        kw["net_arch"] = args.net_arch
     _, rows = train(args.method, args.route, args.steps, args.seed, args.out, sigma_prior=args.sigma_prior,
-                    traffic=args.traffic, progress_bar=not args.no_progress,
-                    **({"n_agents": args.n_agents} if args.method == "sirl" else {}))  # fmt: skip
-    print(f"wrote {args.out}/model.zip and {args.out}/episodes.csv ({len(rows)} episodes)")
+                    traffic=args.traffic, progress_bar=not args.no_progress, env_config=args.env_config,
+                    checkpoint_every=args.checkpoint_every, resume=args.resume, **kw)  # fmt: skip
+    if finished:
+        print(f"{args.out} is already complete: model.zip and episodes.csv ({len(rows)} episodes); nothing to do")
+    else:
+        print(f"wrote {args.out}/model.zip and {args.out}/episodes.csv ({len(rows)} episodes)")
     return 0
 
 
@@ -238,6 +280,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("sirl: interrupted", file=sys.stderr)
         return 130
+    except Exception as e:  # a run that failed: one line; SIRL_DEBUG=1 shows the traceback
+        if os.environ.get("SIRL_DEBUG") == "1":
+            raise
+        print(f"sirl: run failed: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

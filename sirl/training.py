@@ -3,7 +3,8 @@
 Every method drives the same env with the sparse expert's prior in ``info["prior"]``; the SAC
 baseline just ignores it. ``DIR/episodes.csv`` gets a row per training episode (``episode``,
 ``timesteps``, every metric of ``info["metrics"]``, and for SIRL the mean fusion weight ``w`` and
-``sigma_pi``), rewritten atomically after each episode; ``DIR/model.zip`` is the final model.
+``sigma_pi``), rewritten atomically after each episode; ``DIR/model.zip`` is the final model. With
+``checkpoint_every`` a run killed at any moment resumes to the same numbers (:mod:`sirl.checkpoint`).
 """
 
 from __future__ import annotations
@@ -25,22 +26,33 @@ NET = (256, 256)
 
 
 def make_env(route: str | list[str] = "route00", traffic: str = "dense", seed: int = 0, mode: str = "hold",
-             interval_m: float = 5.0, n_samples: int = 8, **config) -> gym.Env:  # fmt: skip
-    """``sirl/Town-v0`` with the sparse expert's prior in ``info["prior"]``."""
+             interval_m: float = 5.0, n_samples: int = 8, record_to: str | Path | None = None,
+             **config) -> gym.Env:  # fmt: skip
+    """``sirl/Town-v0`` with the sparse expert's prior in ``info["prior"]``.
+
+    ``record_to``: a CSV path for the executed actions and the prior of the first episode
+    (:class:`sirl.recording.FirstEpisodeRecorder`).
+    """
     import sirl  # noqa: F401
     from sirl.experts import PriorInfoWrapper, SparseExpert
 
     env = gym.make("sirl/Town-v0", config={"route": route, "traffic": traffic, **config})
     prior = SparseExpert(env, interval_m=interval_m, mode=mode, n_samples=n_samples, seed=seed)
-    return PriorInfoWrapper(env, prior)
+    env = PriorInfoWrapper(env, prior)
+    if record_to is not None:
+        from sirl.recording import FirstEpisodeRecorder
+
+        env = FirstEpisodeRecorder(env, record_to)
+    return env
 
 
 def make_model(method: str, env: gym.Env, seed: int, sigma_prior: float | None = None, n_agents: int = 3,
-               tensorboard_log: str | None = None, **kwargs):  # fmt: skip
+               tensorboard_log: str | None = None, net_arch: tuple[int, ...] | list[int] = NET, **kwargs):  # fmt: skip
     """A model of ``method`` with the shared networks and hyper-parameters.
 
     ``sigma_prior`` (the prior's std in normalised units) applies to SIRL and KL-SAC; ``None`` keeps each
-    method's default (SIRL 0.01, KL-SAC 0.1). SAC and Residual RL have no such parameter.
+    method's default (SIRL 0.01, KL-SAC 0.1). SAC and Residual RL have no such parameter. ``net_arch``:
+    hidden layer widths of every actor and critic network (default BCF's 256x256).
     """
     from stable_baselines3 import SAC
 
@@ -52,13 +64,14 @@ def make_model(method: str, env: gym.Env, seed: int, sigma_prior: float | None =
     common = {**HYPER, "seed": seed, "tensorboard_log": tensorboard_log, **kwargs}
     prior_kw = {} if sigma_prior is None else {"sigma_prior": sigma_prior}
     if method == "sirl":
-        return SIRL("MlpPolicy", env, n_agents=n_agents, policy_kwargs={"net_arch": NET}, **prior_kw, **common)
+        arch = {"net_arch": tuple(net_arch)}
+        return SIRL("MlpPolicy", env, n_agents=n_agents, policy_kwargs=arch, **prior_kw, **common)
     if method == "kl":
         from sirl.agents.kl import KLSAC
 
-        return KLSAC("MlpPolicy", env, policy_kwargs={"net_arch": list(NET)}, device="cpu", **prior_kw, **common)
+        return KLSAC("MlpPolicy", env, policy_kwargs={"net_arch": list(net_arch)}, device="cpu", **prior_kw, **common)
     cls = SAC if method == "sac" else ResidualSAC
-    return cls("MlpPolicy", env, policy_kwargs={"net_arch": list(NET)}, device="cpu", **common)
+    return cls("MlpPolicy", env, policy_kwargs={"net_arch": list(net_arch)}, device="cpu", **common)
 
 
 def _one_thread_unless_set() -> None:
@@ -108,23 +121,63 @@ class EpisodeLog(BaseCallback):
 
 
 def train(method: str, route, steps: int, seed: int, out: str | Path, sigma_prior: float | None = None,
-          traffic: str = "dense", progress_bar: bool = False, env_config: dict | None = None, **kwargs):  # fmt: skip
-    """Train ``method`` for ``steps`` env steps; writes ``out/episodes.csv``, ``out/model.zip``, ``out/run.json``."""
-    if not (isinstance(steps, int) and steps >= 1):
+          traffic: str = "dense", progress_bar: bool = False, env_config: dict | None = None,
+          record_first_episode: bool = False, callbacks: list[BaseCallback] | tuple = (),
+          checkpoint_every: int | None = None, resume: bool = False, **kwargs):  # fmt: skip
+    """Train ``method`` for ``steps`` env steps; writes ``out/episodes.csv``, ``out/model.zip``, ``out/run.json``.
+
+    ``record_first_episode``: also ``out/first_episode_actions.csv`` (executed actions and the prior, per step).
+    ``callbacks``: more stable-baselines3 callbacks, run after the episode log.
+    ``checkpoint_every``: a checkpoint every this many env steps in ``out/checkpoints/`` (:mod:`sirl.checkpoint`;
+    removed once ``model.zip`` is written). ``resume``: go on from the last complete checkpoint in ``out``, to
+    the same numbers as an uninterrupted run; a finished run is loaded, not trained again; ``ValueError`` when
+    ``out/run.json`` (written at the start) records another spec (see :func:`sirl.checkpoint.resume_point`).
+    Without ``resume`` a run starts over: what an earlier run left in ``out`` (``model.zip``, ``episodes.csv``,
+    checkpoints) is removed first.
+    """
+    from sirl import checkpoint
+
+    if not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 1):
         raise ValueError(f"steps: bad value {steps!r}; allowed: an integer >= 1")
+    every = checkpoint_every
+    if every is not None and not (isinstance(every, int) and not isinstance(every, bool) and every >= 1):
+        raise ValueError(f"checkpoint_every: bad value {every!r}; allowed: None or an integer >= 1 (env steps)")
     _one_thread_unless_set()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     spec = {"method": method, "route": route, "steps": steps, "seed": seed, "sigma_prior": sigma_prior,
             "traffic": traffic, "env_config": env_config or {}, **kwargs}  # fmt: skip
-    env = make_env(route, traffic, seed, **(env_config or {}))
+    start = checkpoint.resume_point(out, spec) if resume else None
+    if start == "complete":
+        import pandas as pd
+
+        episodes = out / "episodes.csv"
+        return load(out)[0], pd.read_csv(episodes).to_dict("records") if episodes.exists() else []
+    record_to = out / "first_episode_actions.csv" if record_first_episode else None
+    env = make_env(route, traffic, seed, record_to=record_to, **(env_config or {}))
     model = make_model(method, env, seed, sigma_prior, tensorboard_log=str(out / "tb"), **kwargs)
+    if start is None:  # a fresh run with valid arguments: nothing an earlier run left may mix with it
+        checkpoint.clear(out)
+        for name in ("model.zip", "episodes.csv"):
+            (out / name).unlink(missing_ok=True)
+        checkpoint.write_json_atomic(out / "run.json", spec)
     log = EpisodeLog(out / "episodes.csv")
-    model.learn(steps, callback=log, progress_bar=progress_bar, tb_log_name=method)
+    if start is not None:  # the env and model above only checked the spec; the checkpoint's own go on
+        env.close()
+        model, log.rows = checkpoint.restore(start, type(model))
+        env = model.get_env()
+        if log.rows:
+            write_csv_atomic(log.path, log.rows)  # drop rows the killed run wrote after its checkpoint
+        else:
+            log.path.unlink(missing_ok=True)
+    saver = [checkpoint.Checkpointer(out, every, log)] if every else []
+    if model.num_timesteps < steps:
+        model.learn(steps - model.num_timesteps, callback=[log, *saver, *callbacks], progress_bar=progress_bar,
+                    tb_log_name=method, reset_num_timesteps=start is None)  # fmt: skip
     tmp = out / ".model.tmp.zip"
     model.save(tmp)
     tmp.replace(out / "model.zip")
-    (out / "run.json").write_text(json.dumps(spec, indent=1))
+    checkpoint.clear(out)
     env.close()
     return model, log.rows
 
@@ -143,8 +196,10 @@ def load(run_dir: str | Path, env: gym.Env | None = None):
 
         cls = {"sirl": SIRL, "sac": SAC, "residual": ResidualSAC, "kl": KLSAC}[spec["method"]]
         return cls.load(run_dir / "model.zip", env=env, device="cpu"), spec
-    except (OSError, ValueError, KeyError) as e:
-        raise ValueError(f"run directory {str(run_dir)!r}: no readable model.zip and run.json ({e})") from e
+    except Exception as e:  # missing files, bad JSON, a truncated or foreign zip: all "not a readable run"
+        raise ValueError(
+            f"run directory {str(run_dir)!r}: no readable model.zip and run.json ({type(e).__name__}: {e})"
+        ) from e
 
 
 def evaluate(run_dir: str | Path, route, episodes: int, seed: int, mode: str = "fused",

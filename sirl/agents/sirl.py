@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+from numbers import Real
 from typing import Any, ClassVar
 
 import numpy as np
@@ -91,7 +92,9 @@ class SIRL(OffPolicyAlgorithm):
                  policy_kwargs: dict | None = None, tensorboard_log: str | None = None, verbose: int = 0,
                  seed: int | None = None, device: str = "cpu", _init_setup_model: bool = True) -> None:  # fmt: skip
         if sigma_prior is not None and (
-            isinstance(sigma_prior, bool) or not (np.isfinite(sigma_prior) and sigma_prior > 0)
+            isinstance(sigma_prior, bool)
+            or not isinstance(sigma_prior, Real)
+            or not (np.isfinite(sigma_prior) and sigma_prior > 0)
         ):
             raise ValueError(f"sigma_prior: bad value {sigma_prior!r}; allowed: a number > 0 or None")
         if isinstance(n_agents, bool) or not (isinstance(n_agents, int) and n_agents >= 1):

@@ -1,0 +1,232 @@
+"""Checkpoints of a training run: a resumed run ends exactly where an uninterrupted one with the same seed would.
+
+A checkpoint is taken every ``every`` env steps, between two iterations of stable-baselines3's learning loop
+(after the gradient steps of step ``n``, before the action of step ``n + 1``), into
+``DIR/checkpoints/step_<n:09d>/``:
+
+- ``model.zip``: the model's own ``save`` (networks, optimisers, entropy coefficients, ``num_timesteps``,
+  ``_n_updates``, ``_last_obs``, the episode counters, SIRL's per-episode fusion stats, ...);
+- ``state.pkl``: what ``save`` leaves out: the replay buffer (its filled part only; KL-SAC's prior columns
+  included), the whole vectorised env as it is mid-episode (the town, the prior wrapper, the sparse expert
+  and its own random stream, SB3's ``Monitor``), the agent's current prior (``_last_prior``), the random
+  states (python, numpy, torch, the action space's) and the episode log's rows so far;
+- ``COMPLETE``, written last.
+
+A checkpoint is built in ``DIR/checkpoints/.tmp-<n>/`` and renamed into place, so a run killed at any moment
+leaves complete checkpoints and at most one ``.tmp-`` directory, which :func:`latest` ignores and the next
+save removes. The last :data:`KEEP` complete checkpoints are kept.
+
+Resuming (:func:`restore`) loads the model without resetting the env (``_last_obs`` is kept), puts the
+pickled env back, then the random states (``load`` reseeds everything, so they go last); the run goes on
+with ``learn(steps - num_timesteps, reset_num_timesteps=False)``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+import cloudpickle
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
+KEEP = 2  # complete checkpoints kept per run
+EXTRA_ATTRS = ("_last_prior",)  # agent attributes that model.save leaves out but a resumed run needs
+_PREFIX, _TMP = "step_", ".tmp-"
+
+
+def checkpoint_dir(out: str | Path) -> Path:
+    """Where the checkpoints of the run in ``out`` live."""
+    return Path(out) / "checkpoints"
+
+
+def _step_of(path: Path) -> int | None:
+    try:
+        return int(path.name[len(_PREFIX) :]) if path.name.startswith(_PREFIX) else None
+    except ValueError:
+        return None
+
+
+def complete(out: str | Path) -> list[Path]:
+    """The complete checkpoints of the run in ``out``, oldest first (partial ones are ignored)."""
+    root = checkpoint_dir(out)
+    found = [p for p in root.glob(f"{_PREFIX}*") if _step_of(p) is not None and (p / "COMPLETE").exists()]
+    return sorted(found, key=_step_of)
+
+
+def latest(out: str | Path) -> Path | None:
+    """The complete checkpoint with the most env steps, or ``None``."""
+    found = complete(out)
+    return found[-1] if found else None
+
+
+def _pack_buffer(buffer) -> dict[str, Any]:
+    """The replay buffer's attributes with every per-transition array cut to its filled part."""
+    n = buffer.buffer_size if buffer.full else buffer.pos
+    state = dict(vars(buffer))
+    cut = [k for k, v in state.items() if isinstance(v, np.ndarray) and v.shape[:1] == (buffer.buffer_size,)]
+    for k in cut:
+        state[k] = state[k][:n]
+    return {"class": type(buffer), "state": state, "cut": cut}
+
+
+def _unpack_buffer(packed: dict[str, Any]):
+    """The replay buffer back from :func:`_pack_buffer`: cut arrays padded with zeros to the full size."""
+    buffer = packed["class"].__new__(packed["class"])
+    state = dict(packed["state"])
+    for k in packed["cut"]:
+        part = state[k]
+        full = np.zeros((state["buffer_size"], *part.shape[1:]), dtype=part.dtype)  # as SB3 allocates it
+        full[: len(part)] = part
+        state[k] = full
+    buffer.__dict__.update(state)
+    return buffer
+
+
+def save(out: str | Path, model, rows: list[dict]) -> Path:
+    """Checkpoint ``model`` (at ``model.num_timesteps``) and the episode log ``rows`` of the run in ``out``."""
+    step = int(model.num_timesteps)
+    root = checkpoint_dir(out)
+    root.mkdir(parents=True, exist_ok=True)
+    for stale in root.glob(f"{_TMP}*"):  # left by a run killed while saving
+        shutil.rmtree(stale, ignore_errors=True)
+    tmp, final = root / f"{_TMP}{step}", root / f"{_PREFIX}{step:09d}"
+    tmp.mkdir()
+    model.save(tmp / "model.zip")
+    state = {
+        "step": step,
+        "buffer": _pack_buffer(model.replay_buffer),
+        "env": model.get_env(),
+        "extra": {k: getattr(model, k) for k in EXTRA_ATTRS if hasattr(model, k)},
+        "rng": {
+            "python": random.getstate(),
+            "numpy": np.random.get_state(),  # noqa: NPY002  (SB3's replay sampling uses the global RNG)
+            "torch": torch.get_rng_state(),
+            "action_space": model.action_space.np_random.bit_generator.state,
+        },
+        "rows": list(rows),
+    }
+    with (tmp / "state.pkl").open("wb") as f:
+        cloudpickle.dump(state, f)
+        f.flush()
+        os.fsync(f.fileno())
+    (tmp / "COMPLETE").write_text(f"{step}\n")
+    if final.exists():  # saved before: moved aside, not deleted, so that a crash here loses nothing
+        os.replace(final, root / f"{_TMP}old-{step}")
+    os.replace(tmp, final)
+    shutil.rmtree(root / f"{_TMP}old-{step}", ignore_errors=True)
+    for old in complete(out)[:-KEEP]:
+        shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def restore(path: str | Path, cls) -> tuple[Any, list[dict]]:
+    """The model of class ``cls`` and the episode log's rows, as they were at checkpoint ``path``.
+
+    Raises ``ValueError`` naming the checkpoint when it cannot be read.
+    """
+    path = Path(path)
+    try:
+        with (path / "state.pkl").open("rb") as f:
+            state = cloudpickle.load(f)
+        model = cls.load(path / "model.zip", env=None, device="cpu", force_reset=False)
+    except Exception as e:  # any unreadable part: a truncated zip, a bad pickle, a missing file
+        raise ValueError(
+            f"checkpoint {str(path)!r}: unreadable ({type(e).__name__}: {e}); remove it to resume from an earlier one"
+        ) from e
+    model.set_env(state["env"], force_reset=False)
+    # as in the original run, the model samples the env's own action space (its random stream included)
+    model.observation_space, model.action_space = model.env.observation_space, model.env.action_space
+    model.replay_buffer = _unpack_buffer(state["buffer"])
+    model.replay_buffer.device = model.device
+    for k, v in state["extra"].items():
+        setattr(model, k, v)
+    rng = state["rng"]  # last: load() reseeded everything
+    random.setstate(rng["python"])
+    np.random.set_state(rng["numpy"])  # noqa: NPY002
+    torch.set_rng_state(rng["torch"])
+    model.action_space.np_random.bit_generator.state = rng["action_space"]
+    return model, list(state["rows"])
+
+
+def clear(out: str | Path) -> None:
+    """Remove all checkpoints of the run in ``out``."""
+    shutil.rmtree(checkpoint_dir(out), ignore_errors=True)
+
+
+class Checkpointer(BaseCallback):
+    """Saves a checkpoint of the run in ``out`` every ``every`` env steps, with the rows of ``log``."""
+
+    def __init__(self, out: str | Path, every: int, log) -> None:
+        super().__init__()
+        self.out, self.every, self.log = Path(out), every, log
+        self._saved_at = -1
+
+    def _on_training_start(self) -> None:  # a resumed run does not save the checkpoint it starts from again
+        self._saved_at = self.num_timesteps
+
+    def _on_rollout_start(self) -> None:  # between two steps: the last transition is stored and trained on
+        n = self.num_timesteps
+        if n > 0 and n % self.every == 0 and n != self._saved_at:
+            save(self.out, self.model, self.log.rows)
+            self._saved_at = n
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    """``obj`` as JSON to ``path`` through a temp file and a rename."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(obj, indent=1))
+    tmp.replace(path)
+
+
+def _normalised(spec: dict) -> dict:
+    return json.loads(json.dumps(spec))  # tuples -> lists, as run.json holds them
+
+
+def resume_point(out: str | Path, spec: dict) -> Path | str | None:
+    """Where ``train(..., resume=True)`` goes on from in ``out``.
+
+    ``"complete"``: the run finished (``model.zip`` there, ``run.json`` matching); a checkpoint's path;
+    ``None``: nothing to resume and nothing to lose (no ``episodes.csv``), so start from scratch (with a note
+    on stderr). Raises ``ValueError`` when ``run.json`` records another spec (naming the first differing key),
+    when it is unreadable, or when ``out`` holds episodes but no complete checkpoint.
+    """
+    out = Path(out)
+    run_json = out / "run.json"
+    if run_json.exists():
+        try:
+            saved = json.loads(run_json.read_text())
+            if not isinstance(saved, dict):
+                raise ValueError("not a JSON object")
+        except ValueError as e:
+            raise ValueError(f"resume: {str(run_json)!r} is unreadable ({e})") from e
+        new = _normalised(spec)
+        for key in [*new, *(k for k in saved if k not in new)]:
+            if new.get(key) != saved.get(key):
+                raise ValueError(
+                    f"resume: {key}: bad value {new.get(key)!r}; allowed: {saved.get(key)!r}, "
+                    f"as the run in {str(out)!r} was started (run.json)"
+                )
+    elif (out / "model.zip").exists() or latest(out) is not None:
+        raise ValueError(f"resume: {str(out)!r} has a model or checkpoints but no run.json to check the spec against")
+    if (out / "model.zip").exists():
+        return "complete"
+    found = latest(out)
+    if found is not None:
+        return found
+    if (out / "episodes.csv").exists():
+        raise ValueError(
+            f"resume: {str(out)!r} has episodes.csv but no complete checkpoint (train with --checkpoint-every N); "
+            "run without --resume to start over"
+        )
+    print(f"sirl: no checkpoint in {str(out)!r}: starting from scratch", file=sys.stderr)
+    return None
