@@ -8,7 +8,8 @@ PROFILE ?= quick
 FIND_LINKS := $(if $(wildcard /opt/wheels),--find-links /opt/wheels,)
 export PYGAME_HIDE_SUPPORT_PROMPT := 1
 
-.PHONY: setup test test-all lint format bench experts-table first-episode quickstart reproduce lock clean
+.PHONY: setup test test-all lint format bench experts-table first-episode quickstart reproduce lock clean lab \
+	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6
 
 setup: $(STAMP)
 
@@ -51,15 +52,45 @@ first-episode: setup
 			--no-progress || exit 1; done; done
 	$(BIN)/python -m sirl.training first-episode runs/first_episode --out data/first_episode_route00.csv
 
-# The main job. Until the notebooks land, `reproduce` runs the quickstart: the town map, the experts driving, a GIF.
-quickstart: setup
-	$(BIN)/python -m sirl.plots town-map --out figures/town_routes.png
-	$(BIN)/sirl drive --route route00 --driver dense-expert --traffic dense --episodes 2 --seed 0
-	$(BIN)/sirl drive --route route00 --driver sparse-expert --traffic dense --episodes 2 --seed 0
-	$(BIN)/sirl render --route route00 --driver dense-expert --traffic dense --seed 0 --seconds 60 --every 3 \
-		--size 360 --out figures/route00_dense_expert.gif
+# The notebooks, one per paper element: jupytext turns notebooks/NAME.py into a notebook, papermill runs it
+# with PROFILE (smoke | quick | paper) and keeps the executed copy in notebooks/executed/PROFILE/NAME.ipynb
+# (renamed into place when complete). Tables go to data/PROFILE/, figures to figures/PROFILE/, runs are
+# cached in runs/PROFILE/: a rerun, or a run after an interruption, computes only the missing runs.
+# BACKEND=ray (RAY_ADDRESS=host:port for a cluster) and WORKERS=n are passed on when set.
+NB_OUT = notebooks/executed/$(PROFILE)
+NB_PARAMS = -p profile $(PROFILE) $(if $(BACKEND),-p backend $(BACKEND)) $(if $(WORKERS),-p workers $(WORKERS)) \
+	$(if $(RAY_ADDRESS),-r ray_address $(RAY_ADDRESS))
+define notebook
+	@mkdir -p $(NB_OUT)
+	$(BIN)/jupytext --quiet --to ipynb --output $(NB_OUT)/.$(1).in.ipynb notebooks/$(1).py
+	$(BIN)/papermill --no-progress-bar --log-level WARNING -k python3 --cwd $(CURDIR) $(NB_PARAMS) \
+		$(NB_OUT)/.$(1).in.ipynb $(NB_OUT)/.$(1).tmp.ipynb
+	@mv $(NB_OUT)/.$(1).tmp.ipynb $(NB_OUT)/$(1).ipynb && rm -f $(NB_OUT)/.$(1).in.ipynb
+	@echo "executed notebook: $(NB_OUT)/$(1).ipynb"
+endef
 
-reproduce: quickstart
+reproduce-table1 reproduce-fig5: setup
+	$(call notebook,table1_driving_performance)
+reproduce-table2: setup
+	$(call notebook,table2_sigma_study)
+reproduce-table3 reproduce-fig6: setup
+	$(call notebook,table3_first_episode)
+reproduce-table4: setup
+	$(call notebook,table4_generalisation)
+quickstart: setup
+	$(call notebook,quickstart)
+
+# The main job: every table and figure of the paper in PROFILE (default quick), then the quickstart tour.
+reproduce: setup
+	@start=$$(date +%s); \
+	$(MAKE) --no-print-directory reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 quickstart \
+		|| exit 1; echo "make reproduce (PROFILE=$(PROFILE)) took $$(( $$(date +%s) - start )) s"
+
+# JupyterLab on the notebooks, .py and .ipynb kept in sync by jupytext (notebooks/jupytext.toml pairs them).
+lab: setup
+	$(BIN)/pip install --quiet $(FIND_LINKS) -r requirements-lab.txt
+	$(BIN)/jupytext --quiet --sync notebooks/*.py
+	$(BIN)/jupyter lab notebooks
 
 lock:
 	$(BIN)/pip freeze --exclude-editable | grep -v '^sirl' | sed 's/^torch==2.13.0+cpu$$/torch==2.13.0/' \

@@ -1,0 +1,56 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Table 2: the control prior's sigma_psi
+#
+# **The paper's claim** (Section IV-C, Table 2): SIRL on route00 with sigma_psi in {0.1, 0.05, 0.01, 0.005,
+# 0.001} completes the route every time, and its TR has an interior optimum at sigma_psi = 0.01 (15.19;
+# 13.63 at 0.1 and 14.37 at 0.001): too wide a prior lets the untrained RL policy steer, too narrow a prior
+# leaves it no room to improve on the expert.
+#
+# Here: the same sigmas (in the agent's normalised action units, see the README), SIRL on route00, the same
+# budget as Table 1 (the sigma_psi = 0.01 runs are Table 1's). We also report the mean fusion weight
+# w = sigma_psi^2 / (sigma_pi^2 + sigma_psi^2) over training, i.e. how much the RL policy steers.
+
+# %% tags=["parameters"]
+profile = "quick"  # smoke | quick | paper
+seeds = None  # list of seeds; None: the profile's
+steps = None  # env steps per training run (10 per simulated second); None: the profile's
+runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
+data_dir = "data"  # tables (CSV) go here, under the profile's name
+figures_dir = "figures"  # figures go here, under the profile's name
+backend = "local"  # local (one process per core) | ray
+workers = None  # processes or Ray CPUs; None: one per core
+ray_address = None  # a Ray cluster's address; None: a local Ray instance
+
+# %%
+from sirl import experiments as X
+from sirl.runner import eval_episodes, run_grid, training_episodes
+
+p, runs, data, figures = X.setup(profile, seeds, steps, runs_dir, data_dir, figures_dir)
+specs = X.table2_specs(p)
+print(f"profile {p.name}: {len(specs)} runs, sigmas {p.sigmas}, {len(p.seeds)} seeds, {p.steps} env steps each")
+
+# %%
+run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
+t2 = X.table2(eval_episodes(specs, runs), p.sigmas, training_episodes(specs, runs))
+X.write_table(t2, data / "table2_sigma_study.csv")
+X.show(t2)
+
+# %%
+tr = t2[t2["metric"] == "total_reward"].set_index("sigma_psi")["mean"]
+best = tr.idxmax()
+interior = best not in (max(p.sigmas), min(p.sigmas))
+where = "interior" if interior else "at an end of the range"
+print(f"best sigma_psi by mean TR: {best:g} ({where}); paper: 0.01 (interior)")

@@ -1,0 +1,66 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Table 3 and Figure 6: the first training episode
+#
+# **The paper's claim** (Section IV-D, Table 3, Figure 6): in its very first training episode on route00,
+# SIRL already completes the route (RC 100%) with 0% outside route lanes and no red light run (4
+# collisions), because the composite policy follows the control prior from the first step; SAC, Residual RL
+# and KL-regularised SAC end their first episode after 2-5% of the route. Figure 6: SIRL's first-episode
+# actions are distributed like the control prior's, the baselines' are not.
+#
+# Here: the first training episode of Table 1's route00 runs, and the executed actions of that episode
+# (for Residual RL: prior + residual, as executed) against the sparse expert's prior mean.
+
+# %% tags=["parameters"]
+profile = "quick"  # smoke | quick | paper
+seeds = None  # list of seeds; None: the profile's
+steps = None  # env steps per training run (10 per simulated second); None: the profile's
+runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
+data_dir = "data"  # tables (CSV) go here, under the profile's name
+figures_dir = "figures"  # figures go here, under the profile's name
+backend = "local"  # local (one process per core) | ray
+workers = None  # processes or Ray CPUs; None: one per core
+ray_address = None  # a Ray cluster's address; None: a local Ray instance
+
+# %%
+from sirl import experiments as X
+from sirl.runner import first_episode_actions, run_grid, training_episodes
+
+p, runs, data, figures = X.setup(profile, seeds, steps, runs_dir, data_dir, figures_dir)
+specs = X.table3_specs(p)
+print(f"profile {p.name}: {len(specs)} runs on {p.routes[0]} ({len(p.seeds)} seeds)")
+
+# %%
+run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
+t3 = X.table3(training_episodes(specs, runs))
+X.write_table(t3, data / "table3_first_episode.csv")
+X.show(t3)
+
+# %% [markdown]
+# Figure 6: each method's executed actions in its first training episode (all seeds pooled) and the
+# control prior's.
+
+# %%
+actions = first_episode_actions(specs, runs)
+X.write_table(actions, data / "fig6_first_episode_actions.csv")
+X.action_distributions(actions, figures / "fig6_first_episode_actions.png")
+
+# %%
+sirl_rc = t3[(t3["method"] == "sirl") & (t3["metric"] == "route_completion")].iloc[0]
+print(f"SIRL's first-episode RC: {X.fmt(sirl_rc['mean'], sirl_rc['ci95'])} % (paper: 100 %; the bar: >= 90 %)")
+for m in ("sac", "residual", "kl"):
+    r = t3[(t3["method"] == m) & (t3["metric"] == "route_completion")]
+    if len(r):
+        print(f"{X.LABELS[m]}: RC {X.fmt(r.iloc[0]['mean'], r.iloc[0]['ci95'])} %")

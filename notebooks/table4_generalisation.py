@@ -1,0 +1,57 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Table 4: generalisation to the unseen test route
+#
+# **The paper's claim** (Section IV-E, Table 4): driven on a route never seen in training, SIRL completes it
+# (RC 100%) with a TR above the sparse expert's (12.90 against 12.27); the RL baselines fail (RC 5-8%).
+#
+# Here: the models of Table 1 trained on the profile's `generalise_from` routes (route00 in `quick`; all
+# four in `paper`) drive the `test` route, which shares no same-direction lane with the training routes;
+# the experts drive the same episodes.
+
+# %% tags=["parameters"]
+profile = "quick"  # smoke | quick | paper
+seeds = None  # list of seeds; None: the profile's
+steps = None  # env steps per training run (10 per simulated second); None: the profile's
+runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
+data_dir = "data"  # tables (CSV) go here, under the profile's name
+figures_dir = "figures"  # figures go here, under the profile's name
+backend = "local"  # local (one process per core) | ray
+workers = None  # processes or Ray CPUs; None: one per core
+ray_address = None  # a Ray cluster's address; None: a local Ray instance
+
+# %%
+from sirl import experiments as X
+from sirl.runner import eval_episodes, run_grid
+
+p, runs, data, figures = X.setup(profile, seeds, steps, runs_dir, data_dir, figures_dir)
+specs = X.table4_specs(p)
+print(f"profile {p.name}: models trained on {p.generalise_from}, {len(p.seeds)} seeds, driven on 'test'")
+
+# %%
+run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
+evals = eval_episodes(specs, runs)
+t4 = X.table4(evals)
+X.write_table(t4, data / "table4_generalisation.csv")
+X.wide(t4)
+
+# %%
+gain = X.tr_gain_over_sparse(evals, eval_route="test")
+X.write_table(gain, data / "table4_tr_gain_over_sparse.csv")
+g = gain[gain["train_route"] == "mean over routes"].iloc[0]
+print(
+    f"SIRL's TR gain over the sparse expert on 'test': {X.fmt(g['mean'], g['ci95'])} % (paper: +5.1 %): "
+    f"{X.verdict(g['mean'], g['ci95'], 0.0)} that SIRL beats the sparse expert there"
+)

@@ -1,0 +1,110 @@
+"""Every notebook, executed with papermill in the ``smoke`` profile, and the files it writes.
+
+The notebooks share one runs folder (the grids share runs; a lock per run makes two notebooks that ask for the
+same run at once compute it once), so the suite trains each smoke run once.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+NOTEBOOKS = Path(__file__).parents[1] / "notebooks"
+METRICS_0_100 = ("route_completion", "outside_route_lanes", "driving_score")
+
+
+@pytest.fixture(scope="session")
+def shared(tmp_path_factory, worker_id):
+    """Folders shared by every xdist worker: the runs cache, the tables and the figures."""
+    base = tmp_path_factory.getbasetemp()
+    root = (base.parent if worker_id != "master" else base) / "notebooks-smoke"
+    for d in ("runs", "data", "figures", "executed"):
+        (root / d).mkdir(parents=True, exist_ok=True)
+    return root
+
+
+def execute(name: str, shared: Path, **params) -> Path:
+    import jupytext
+    import papermill as pm
+
+    nb = jupytext.read(NOTEBOOKS / f"{name}.py")
+    src = shared / "executed" / f"{name}.in.ipynb"
+    jupytext.write(nb, src)
+    out = shared / "executed" / f"{name}.ipynb"
+    parameters = {"profile": "smoke", "runs_dir": str(shared / "runs"), "data_dir": str(shared / "data"),
+                  "figures_dir": str(shared / "figures"), "workers": 2, **params}  # fmt: skip
+    pm.execute_notebook(src, out, parameters=parameters, kernel_name="python3", progress_bar=False,
+                        cwd=str(NOTEBOOKS.parent))  # fmt: skip
+    return shared / "data" / "smoke"
+
+
+def _figure(shared: Path, name: str) -> None:
+    path = shared / "figures" / "smoke" / name
+    assert path.stat().st_size > 5_000, f"{name} is drawn"
+
+
+def _in_range(df: pd.DataFrame, column: str, lo: float, hi: float) -> None:
+    x = df[column].dropna()
+    assert len(x) and x.between(lo, hi).all(), f"{column} in [{lo}, {hi}]"
+
+
+def test_table1_driving_performance(shared):
+    data = execute("table1_driving_performance", shared)
+    t1 = pd.read_csv(data / "table1_driving_performance.csv")
+    assert list(t1.columns) == ["method", "route", "metric", "mean", "ci95", "n", "paper"]
+    assert set(t1["method"]) == {"sirl", "sparse-expert", "sac", "residual", "kl", "dense-expert"}
+    assert set(t1["route"]) == {"route00", "route01"} and (t1["n"] == 2).all()
+    _in_range(t1[t1["metric"] == "route_completion"], "mean", 0, 100)
+    assert t1.loc[(t1["method"] == "sirl") & (t1["metric"] == "total_reward"), "paper"].tolist() == [12.30, 15.52]
+    gain = pd.read_csv(data / "table1_tr_gain_over_sparse.csv")
+    assert gain["train_route"].tolist() == ["route00", "route01", "mean over routes"]
+    curves = pd.read_csv(data / "fig5_training_curves.csv")
+    assert {"sirl", "sac", "residual", "kl"} == set(curves["method"]) and (curves["timesteps"] > 0).all()
+    _figure(shared, "fig5_training_curves.png")
+
+
+def test_table2_sigma_study(shared):
+    data = execute("table2_sigma_study", shared)
+    t2 = pd.read_csv(data / "table2_sigma_study.csv")
+    assert sorted(set(t2["sigma_psi"])) == [0.01, 0.1]
+    assert {"route_completion", "total_reward", "w", "sigma_pi"} <= set(t2["metric"])
+    _in_range(t2[t2["metric"] == "w"], "mean", 0, 1)
+    _in_range(t2[t2["metric"] == "route_completion"], "mean", 0, 100)
+    assert t2.loc[(t2["sigma_psi"] == 0.1) & (t2["metric"] == "total_reward"), "paper"].item() == 13.63
+
+
+def test_table3_first_episode_and_figure6(shared):
+    data = execute("table3_first_episode", shared)
+    t3 = pd.read_csv(data / "table3_first_episode.csv")
+    assert set(t3["method"]) == {"sirl", "sac", "residual", "kl"}
+    assert set(t3["metric"]) == {"route_completion", "outside_route_lanes", "collisions", "red_lights"}
+    _in_range(t3[t3["metric"].isin(["route_completion", "outside_route_lanes"])], "mean", 0, 100)
+    assert (t3.loc[t3["metric"].isin(["collisions", "red_lights"]), "mean"] >= 0).all()
+    actions = pd.read_csv(data / "fig6_first_episode_actions.csv")
+    _in_range(actions, "steer", -1, 1)
+    _in_range(actions, "throttle", 0, 1)
+    assert actions.groupby(["method", "train_seed"]).size().min() > 0
+    _figure(shared, "fig6_first_episode_actions.png")
+
+
+def test_table4_generalisation(shared):
+    data = execute("table4_generalisation", shared)
+    t4 = pd.read_csv(data / "table4_generalisation.csv")
+    assert set(t4["route"]) == {"test"} and len(set(t4["method"])) == 6
+    _in_range(t4[t4["metric"] == "route_completion"], "mean", 0, 100)
+    assert t4.loc[(t4["method"] == "dense-expert") & (t4["metric"] == "total_reward"), "paper"].item() == 17.58
+
+
+def test_quickstart(shared):
+    data = execute("quickstart", shared)
+    experts = pd.read_csv(data / "quickstart_experts.csv")
+    assert set(experts["driver"]) == {"dense-expert", "sparse-expert"}
+    for m in METRICS_0_100:
+        _in_range(experts, m, 0, 100)
+    train = pd.read_csv(data / "quickstart_sirl_training.csv")
+    assert len(train) >= 1 and np.isfinite(train["w"]).all()
+    _figure(shared, "town_routes.png")
+    _figure(shared, "quickstart_route00_dense_expert.gif")
