@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from numbers import Real
 from typing import Any, Protocol
 
 import gymnasium as gym
@@ -397,7 +398,8 @@ class SparseExpert:
     def __init__(self, env: gym.Env, interval_m: float = 5.0, mode: str = "hold", n_samples: int = 8,
                  sigma: float = 0.01, noise_scale: float = 1.0, standstill_requery_s: float = 1.0,
                  params: ExpertParams | None = None, seed: int | None = None) -> None:  # fmt: skip
-        if not (isinstance(interval_m, int | float) and np.isfinite(interval_m) and interval_m > 0):
+        ok = isinstance(interval_m, Real) and not isinstance(interval_m, bool)
+        if not (ok and np.isfinite(interval_m) and interval_m > 0):
             raise ValueError(f"interval_m: bad value {interval_m!r}; allowed: a number of metres > 0")
         if mode not in self.MODES:
             raise ValueError(f"mode: bad value {mode!r}; allowed: {list(self.MODES)}")

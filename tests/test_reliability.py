@@ -378,6 +378,7 @@ BAD_API = [
     (lambda tmp: _sparse(interval_m=0), ["interval_m", "0"]),
     (lambda tmp: _sparse(interval_m=-5.0), ["interval_m", "-5.0"]),
     (lambda tmp: _sparse(interval_m=math.nan), ["interval_m", "nan"]),
+    (lambda tmp: _sparse(interval_m=True), ["interval_m", "True"]),
     (lambda tmp: _sparse(n_samples=0), ["n_samples", "0"]),
     (lambda tmp: _sparse(n_samples=2.5), ["n_samples", "2.5"]),
     (lambda tmp: _sparse(n_samples=True), ["n_samples", "True"]),

@@ -37,6 +37,7 @@ Choices (documented defaults):
 from __future__ import annotations
 
 import math
+from numbers import Real
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -157,7 +158,7 @@ class KLSAC(SAC):
                  **kwargs) -> None:  # fmt: skip
         if (
             isinstance(sigma_prior, bool)
-            or not isinstance(sigma_prior, (int, float))
+            or not isinstance(sigma_prior, Real)
             or not (math.isfinite(sigma_prior) and sigma_prior > 0)
         ):
             raise ValueError(f"sigma_prior: bad value {sigma_prior!r}; allowed: a finite number > 0")
