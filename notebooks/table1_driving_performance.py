@@ -47,6 +47,7 @@ print(f"profile {p.name}: {len(specs)} runs, {len(p.seeds)} seeds, {p.steps} env
 # %%
 run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
 evals, train = eval_episodes(specs, runs), training_episodes(specs, runs)
+X.write_table(evals, data / "table1_eval_episodes.csv")  # every evaluation episode, every metric
 t1 = X.table1(evals, p.routes)
 X.write_table(t1, data / "table1_driving_performance.csv")
 X.wide(t1)

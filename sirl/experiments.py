@@ -176,8 +176,9 @@ def fmt(mean: float, half: float, digits: int = 2) -> str:
 
 
 def table1(evals, routes: tuple[str, ...] = TRAIN_ROUTES):
-    """Table 1 (long form): TR and RC of every method on its training route, with the paper's numbers."""
-    df = evals[evals["eval_route"] == evals["train_route"]]
+    """Table 1 (long form): TR and RC of every method on its training route, with the paper's numbers (SIRL at
+    its default sigma_psi; the sigma study's runs are Table 2's)."""
+    df = _default_sirl(evals[evals["eval_route"] == evals["train_route"]])
     out = summarise(df, ["method", "train_route"], ["total_reward", "route_completion"])
     out = out.rename(columns={"train_route": "route"})
     out = out[out["route"].isin(routes)]
@@ -188,6 +189,11 @@ def table1(evals, routes: tuple[str, ...] = TRAIN_ROUTES):
 
     out["paper"] = out.apply(paper, axis=1)
     return _ordered(out)
+
+
+def _default_sirl(df):
+    """``df`` without the SIRL runs of the sigma study (those with a ``sigma_prior`` other than the default)."""
+    return df[(df["method"] != "sirl") | df["sigma_prior"].isna()]
 
 
 def _ordered(out):
@@ -210,13 +216,13 @@ def wide(long, columns: str = "route"):
     return pd.DataFrame.from_dict(rows, orient="index")
 
 
-def table2(evals, sigmas: tuple[float, ...] = SIGMAS, train_episodes=None):
-    """Table 2: SIRL's RC and TR on route00 for each sigma_psi (and the mean fusion weight w while training)."""
-    df = evals[(evals["method"] == "sirl") & (evals["eval_route"] == evals["train_route"])].copy()
+def table2(evals, sigmas: tuple[float, ...] = SIGMAS, train_episodes=None, route: str = "route00"):
+    """Table 2: SIRL's RC and TR on ``route`` for each sigma_psi (and the mean fusion weight w while training)."""
+    df = evals[(evals["method"] == "sirl") & (evals["train_route"] == route) & (evals["eval_route"] == route)].copy()
     df["sigma_psi"] = df["sigma_prior"].fillna(SIGMA_DEFAULT)
     out = summarise(df, ["sigma_psi"], ["route_completion", "total_reward"])
     if train_episodes is not None and len(train_episodes) and "w" in train_episodes:
-        t = train_episodes[train_episodes["method"] == "sirl"].copy()
+        t = train_episodes[(train_episodes["method"] == "sirl") & (train_episodes["train_route"] == route)].copy()
         t["sigma_psi"] = t["sigma_prior"].fillna(SIGMA_DEFAULT)
         out = _concat(out, summarise(t, ["sigma_psi"], ["w", "sigma_pi"]))
     out = out[out["sigma_psi"].isin(sigmas)]
@@ -237,10 +243,11 @@ def _concat(a, b):
 TABLE3_METRICS = ("route_completion", "outside_route_lanes", "collisions", "red_lights")
 
 
-def table3(train_episodes):
-    """Table 3: the first training episode of each learning method (RC %, outside route lanes %, collisions,
-    red lights), mean and 95% CI over seeds, with the paper's numbers."""
-    first = train_episodes[train_episodes["episode"] == 0]
+def table3(train_episodes, route: str = "route00"):
+    """Table 3: the first training episode on ``route`` of each learning method (RC %, outside route lanes %,
+    collisions, red lights), mean and 95% CI over seeds, with the paper's numbers (SIRL at its default sigma_psi)."""
+    t = train_episodes
+    first = _default_sirl(t[(t["episode"] == 0) & (t["train_route"] == route)])
     out = summarise(first, ["method"], list(TABLE3_METRICS))
     out["paper"] = [PAPER["table3"].get(m, (None,) * 4)[TABLE3_METRICS.index(k)]
                     for m, k in zip(out["method"], out["metric"], strict=True)]  # fmt: skip
@@ -249,7 +256,7 @@ def table3(train_episodes):
 
 def table4(evals):
     """Table 4: TR and RC on the unseen ``test`` route, of the models trained on the profile's routes."""
-    df = evals[evals["eval_route"] == "test"]
+    df = _default_sirl(evals[evals["eval_route"] == "test"])
     out = summarise(df, ["method"], ["total_reward", "route_completion"])
     out["paper"] = [PAPER["table4"].get(m, (None, None))[0 if k == "total_reward" else 1]
                     for m, k in zip(out["method"], out["metric"], strict=True)]  # fmt: skip
@@ -260,15 +267,18 @@ def table4(evals):
 def tr_gain_over_sparse(evals, route_column: str = "train_route", eval_route: str | None = None):
     """Per route: SIRL's TR gain over the sparse expert in percent, with the mean and 95% CI over seeds.
 
-    Paired by seed (both drive the same evaluation episodes): seed ``s`` gives
-    ``100 (TR_sirl(s) - TR_sparse(s)) / |mean_s TR_sparse(s)|``; "mean over routes" averages the routes' gains
-    (the paper's "15.79% on average") for each seed, its interval over seeds.
+    Paired by seed (both drive the same evaluation episodes, with the same env and expert seeds): seed ``s``
+    gives ``100 (TR_sirl(s) - TR_sparse(s)) / |mean_s TR_sparse(s)|``. "mean over routes" is the paper's
+    statistic (its 15.79% is sum TR_sirl / sum TR_sparse - 1 over the four routes of Table 1): for each seed,
+    ``100 (sum_r TR_sirl(r, s) - sum_r TR_sparse(r, s)) / |sum_r mean_s TR_sparse(r, s)|``, with its interval over
+    seeds (seeds missing on some route are left out). SIRL runs of the sigma study are not counted.
     """
     import pandas as pd
 
     df = evals if eval_route is None else evals[evals["eval_route"] == eval_route]
     if eval_route is None:
         df = df[df["eval_route"] == df["train_route"]]
+    df = _default_sirl(df)
     seeds = per_seed(df[df["method"].isin(["sirl", "sparse-expert"])], ["method", route_column], ["total_reward"])
     piv = seeds.pivot_table(index=[route_column, "train_seed"], columns="method", values="total_reward")
     if not {"sirl", "sparse-expert"} <= set(piv.columns):
@@ -279,7 +289,12 @@ def tr_gain_over_sparse(evals, route_column: str = "train_route", eval_route: st
     for route, g in piv.reset_index().groupby(route_column):
         mean, half, n = mean_ci(g["gain_pct"])
         rows.append({route_column: route, "mean": mean, "ci95": half, "n": n})
-    mean, half, n = mean_ci(piv.groupby("train_seed")["gain_pct"].mean()) if len(piv) else (np.nan, np.nan, 0)
+    full = piv.dropna(subset=["sirl", "sparse-expert"]).reset_index()
+    full = full[full.groupby("train_seed")[route_column].transform("nunique") == full[route_column].nunique()]
+    total = full.groupby("train_seed")[["sirl", "sparse-expert"]].sum()
+    level = abs(full.groupby(route_column)["sparse-expert"].mean().sum())
+    pooled = 100 * (total["sirl"] - total["sparse-expert"]) / level if level > 0 else total["sirl"] * np.nan
+    mean, half, n = mean_ci(pooled) if len(total) else (np.nan, np.nan, 0)
     rows.append({route_column: "mean over routes", "mean": mean, "ci95": half, "n": n})
     return pd.DataFrame(rows)
 
@@ -377,11 +392,18 @@ def setup(profile_name: str, seeds=None, steps=None, runs_dir: str = "runs", dat
     """A notebook's set-up: the profile and its folders ``(profile, runs, data, figures)``.
 
     Relative folders are taken from the repository root (the folder above ``notebooks/`` when the notebook
-    runs there); each gets the profile's name as a sub-folder, so the profiles never mix their files.
+    runs there); each gets the profile's name as a sub-folder, so the profiles never mix their files. With
+    ``seeds`` or ``steps`` overridden the sub-folder says so (e.g. ``quick+seeds=0,1+steps=5000``), so the
+    profile's own tables are never overwritten by a variant.
     """
     from pathlib import Path
 
     p = profile(profile_name, seeds=seeds, steps=steps)
+    if seeds is not None or steps is not None:
+        tag = (f"+seeds={','.join(map(str, p.seeds))}" if seeds is not None else "") + (
+            f"+steps={p.steps}" if steps is not None else ""
+        )
+        p = replace(p, name=p.name + tag)
     here = Path.cwd()
     root = here.parent if here.name == "notebooks" else here
     folders = [(Path(d) if Path(d).is_absolute() else root / d) / p.name for d in (runs_dir, data_dir, figures_dir)]

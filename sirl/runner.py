@@ -100,8 +100,11 @@ def _check(s: RunSpec) -> None:
         bad("method", s.method, list(ALL_METHODS))
     if not (isinstance(s.seed, int) and s.seed >= 0):
         bad("seed", s.seed, "an integer >= 0")
-    if not isinstance(s.steps, int) or s.steps < 0 or (s.method in METHODS and s.steps < 1):
+    if not isinstance(s.steps, int) or s.steps < 0 or (s.method in METHODS) != (s.steps >= 1):
         bad("steps", s.steps, "an integer >= 1 for a learning method, 0 for an expert")
+    if s.method in EXPERTS and (s.sigma_prior is not None or s.hyper):
+        bad("sigma_prior" if s.sigma_prior is not None else "hyper", s.sigma_prior if s.sigma_prior is not None
+            else dict(s.hyper), f"None and no hyper-parameters for {s.method} (it does not learn)")  # fmt: skip
     if not (isinstance(s.eval_episodes, int) and s.eval_episodes >= 0):
         bad("eval_episodes", s.eval_episodes, "an integer >= 0")
     clash = sorted({"route", "traffic"} & {k for k, _ in s.env_config})
@@ -111,14 +114,21 @@ def _check(s: RunSpec) -> None:
         bad("sigma_prior", s.sigma_prior, "None or a number > 0")
 
 
-_CODE_FILES = ("envs/*.py", "agents/*.py", "experts.py", "fusion.py", "training.py", "recording.py")
+_CODE_FILES = ("envs/*.py", "agents/*.py", "experts.py", "fusion.py", "training.py", "recording.py", "checkpoint.py",
+               "evaluation.py", "runner.py")  # fmt: skip
+_VERSION: str | None = None
 
 
 def code_version() -> str:
-    """A hash of the source that determines a run's numbers."""
-    root = Path(__file__).parent
-    files = sorted(f for pattern in _CODE_FILES for f in root.glob(pattern))
-    return hashlib.sha1(b"".join(f.read_bytes() for f in files)).hexdigest()[:12]
+    """A hash of the source that determines a run's numbers (the env, the experts and their evaluation, the
+    agents, training, checkpoints and this runner), computed once per process: a grid's workers get the grid's
+    own (so a file edited while a grid runs cannot change the names of its runs)."""
+    global _VERSION
+    if _VERSION is None:
+        root = Path(__file__).parent
+        files = sorted(f for pattern in _CODE_FILES for f in root.glob(pattern))
+        _VERSION = hashlib.sha1(b"".join(f.read_bytes() for f in files)).hexdigest()[:12]
+    return _VERSION
 
 
 def _write_json_atomic(path: Path, obj: Any) -> None:
@@ -218,8 +228,14 @@ class RunBar(BaseCallback):
         self.bar.close()
 
 
-def _worker(args: tuple[RunSpec, str, int | None, int | None]) -> dict[str, Any]:
-    return execute(*args)
+def _worker(args: tuple[RunSpec, str, int | None, int | None, str]) -> dict[str, Any]:
+    global _VERSION
+    *run, _VERSION = args  # the grid's code version, not this process's
+    return execute(*run)
+
+
+class GridError(RuntimeError):
+    """Some runs of a grid failed (the others finished and are cached); names each failed run."""
 
 
 def run_grid(specs: Iterable[RunSpec], root: str | Path, backend: str = "local", workers: int | None = None,
@@ -230,6 +246,9 @@ def run_grid(specs: Iterable[RunSpec], root: str | Path, backend: str = "local",
     ``backend``: ``"local"`` (``workers`` processes, default one per core) or ``"ray"`` (``address`` of a
     cluster, or a local Ray instance with ``workers`` CPUs; on a cluster ``root`` must be a folder every node
     sees). ``progress``: a bar for the grid and one per running run. ``checkpoint_every``: see :func:`execute`.
+
+    The local backend spawns its worker processes, which import the calling script: in a script, call
+    ``run_grid`` under ``if __name__ == "__main__":`` (notebooks need nothing).
     """
     from tqdm.auto import tqdm
 
@@ -243,37 +262,55 @@ def run_grid(specs: Iterable[RunSpec], root: str | Path, backend: str = "local",
     todo = [s for s in specs if not is_done(s, root)]
     workers = workers or os.cpu_count() or 1
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="runs", unit="run", disable=not progress)
+    args = [(s, str(root.resolve()), None, checkpoint_every, code_version()) for s in todo]
+    failed: list[str] = []
     if todo:
         if backend == "ray":
-            _run_ray(todo, root, workers, address, bar, checkpoint_every)
-        elif workers == 1:
-            for s in todo:
-                execute(s, root, 1 if progress else None, checkpoint_every)
-                bar.update()
+            _run_ray(args, workers, address, bar, failed)
         else:
-            _run_local(todo, root, workers, progress, bar, checkpoint_every)
+            _run_local(args, workers, progress, bar, failed)
     bar.close()
+    if failed:
+        raise GridError(f"{len(failed)} of {len(specs)} runs failed (the others are cached): " + "; ".join(failed))
     return [json.loads((root / s.name() / "result.json").read_text()) for s in specs]
 
 
-def _run_local(todo: Sequence[RunSpec], root: Path, workers: int, progress: bool, bar, every: int | None) -> None:
-    """One spawned process per worker; each run's bar takes a free line under the grid's bar."""
+def _failure(s: RunSpec, e: BaseException) -> str:
+    return f"{s.name()}: {type(e).__name__}: {e}"
+
+
+def _run_local(args: Sequence[tuple], workers: int, progress: bool, bar, failed: list[str]) -> None:
+    """``workers`` spawned processes (in this one if 1); each run's bar takes a free line under the grid's bar.
+    A failed run is noted and the grid goes on."""
+    if workers == 1:
+        for s, root, _, every, version in args:
+            try:
+                _worker((s, root, 1 if progress else None, every, version))
+            except Exception as e:
+                failed.append(_failure(s, e))
+            bar.update()
+        return
     free = list(range(1, workers + 1))
-    pending = list(todo)
+    pending = list(args)
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
         running = {}
         while pending or running:
             while pending and free:
-                s, pos = pending.pop(0), free.pop(0)
-                running[pool.submit(_worker, (s, str(root), pos if progress else None, every))] = pos
+                (s, root, _, every, version), pos = pending.pop(0), free.pop(0)
+                job = (s, root, pos if progress else None, every, version)
+                running[pool.submit(_worker, job)] = (pos, s)
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
             for f in finished:
-                free.append(running.pop(f))
-                f.result()  # a failed run raises here, after the others in flight were started
+                pos, s = running.pop(f)
+                free.append(pos)
+                if f.exception() is not None:
+                    failed.append(_failure(s, f.exception()))
                 bar.update()
 
 
-def _run_ray(todo: Sequence[RunSpec], root: Path, workers: int, address: str | None, bar, every: int | None) -> None:
+def _run_ray(args: Sequence[tuple], workers: int, address: str | None, bar, failed: list[str]) -> None:
+    """Each run a Ray task of one CPU; a failed run is noted and the grid goes on. On a cluster the runs' folder
+    must be one that every node sees (the per-run lock is an ``flock``, which some network file systems ignore)."""
     import ray
 
     started = not ray.is_initialized()
@@ -282,10 +319,15 @@ def _run_ray(todo: Sequence[RunSpec], root: Path, workers: int, address: str | N
         ray.init(include_dashboard=False, log_to_driver=False, **kw)
     try:
         remote = ray.remote(num_cpus=1)(_worker)
-        refs = [remote.remote((s, str(root), None, every)) for s in todo]
+        spec_of = {remote.remote(a): a[0] for a in args}
+        refs = list(spec_of)
         while refs:
             finished, refs = ray.wait(refs, num_returns=1)
-            ray.get(finished)
+            for ref in finished:
+                try:
+                    ray.get(ref)
+                except Exception as e:
+                    failed.append(_failure(spec_of[ref], e))
             bar.update(len(finished))
     finally:
         if started:

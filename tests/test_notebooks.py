@@ -61,6 +61,9 @@ def test_table1_driving_performance(shared):
     assert t1.loc[(t1["method"] == "sirl") & (t1["metric"] == "total_reward"), "paper"].tolist() == [12.30, 15.52]
     gain = pd.read_csv(data / "table1_tr_gain_over_sparse.csv")
     assert gain["train_route"].tolist() == ["route00", "route01", "mean over routes"]
+    episodes = pd.read_csv(data / "table1_eval_episodes.csv")
+    assert len(episodes) == 6 * 2 * 2 + 6 * 2  # 6 methods x 2 routes x 2 seeds, and route00's runs also on test
+    assert (episodes["collisions"] >= 0).all() and set(episodes["eval_route"]) == {"route00", "route01", "test"}
     curves = pd.read_csv(data / "fig5_training_curves.csv")
     assert {"sirl", "sac", "residual", "kl"} == set(curves["method"]) and (curves["timesteps"] > 0).all()
     _figure(shared, "fig5_training_curves.png")
@@ -74,6 +77,7 @@ def test_table2_sigma_study(shared):
     _in_range(t2[t2["metric"] == "w"], "mean", 0, 1)
     _in_range(t2[t2["metric"] == "route_completion"], "mean", 0, 100)
     assert t2.loc[(t2["sigma_psi"] == 0.1) & (t2["metric"] == "total_reward"), "paper"].item() == 13.63
+    assert (t2.loc[t2["metric"].isin(["route_completion", "total_reward"]), "n"] == 2).all()
 
 
 def test_table3_first_episode_and_figure6(shared):

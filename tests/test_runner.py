@@ -231,6 +231,8 @@ def test_setup_puts_each_profile_in_its_own_folders(tmp_path, monkeypatch):
     (tmp_path / "notebooks").mkdir()
     monkeypatch.chdir(tmp_path / "notebooks")
     assert X.setup("smoke")[2] == Path(tmp_path / "data/smoke")
+    p, _, data, _ = X.setup("smoke", seeds=[3, 4], steps=50)
+    assert data.name == p.name == "smoke+seeds=3,4+steps=50" and p.seeds == (3, 4) and p.steps == 50
 
 
 def _write_tables(d: Path, sirl_tr: float, sirl_rc: float, sigma_tr: dict[float, float]) -> None:
@@ -243,7 +245,8 @@ def _write_tables(d: Path, sirl_tr: float, sirl_rc: float, sigma_tr: dict[float,
     test = ev.assign(eval_route="test")
     X.write_table(X.table4(test), d / "table4_generalisation.csv")
     X.write_table(X.tr_gain_over_sparse(test, eval_route="test"), d / "table4_tr_gain_over_sparse.csv")
-    first = pd.DataFrame([{"method": "sirl", "train_seed": s, "episode": 0, "route_completion": sirl_rc,
+    first = pd.DataFrame([{"method": "sirl", "train_route": "route00", "sigma_prior": np.nan, "train_seed": s,
+                           "episode": 0, "route_completion": sirl_rc,
                            "outside_route_lanes": 0.0, "collisions": 1, "red_lights": 0} for s in (0, 1)])  # fmt: skip
     X.write_table(X.table3(first), d / "table3_first_episode.csv")
     rows = [{"method": "sirl", "train_route": "route00", "eval_route": "route00", "train_seed": s,
@@ -265,3 +268,35 @@ def test_claims_verdicts_follow_the_numbers(tmp_path):
     assert v["SIRL completes every route"] == v["A safe first training episode"] == "disagrees"
     assert v["An interior optimum of sigma_psi"] == "disagrees"
     assert "|" in X.markdown_table(X.claims(tmp_path)).splitlines()[2]
+
+
+def test_the_mean_over_routes_is_the_papers_pooled_gain():
+    sirl = {"route00": 12.30, "route01": 15.52, "route02": 12.00, "route03": 13.21}  # the paper's Table 1
+    sparse = {"route00": 8.73, "route01": 14.41, "route02": 10.39, "route03": 12.27}
+    ev = pd.concat([_evals({("sirl", s): sirl[r], ("sparse-expert", s): sparse[r]}, route=r) for r in sirl
+                    for s in (0, 1)])  # fmt: skip
+    sigma_study = _evals({("sirl", 0): 99.0}).assign(sigma_prior=0.1)  # not Table 1's SIRL: left out
+    gain = X.tr_gain_over_sparse(pd.concat([ev, sigma_study])).set_index("train_route")
+    assert gain.loc["mean over routes", "mean"] == pytest.approx(15.79, abs=0.005)  # the paper's 15.79%
+    assert gain.loc["route00", "mean"] == pytest.approx(100 * (12.30 - 8.73) / 8.73)
+    assert gain.loc["mean over routes", "n"] == 2
+
+
+def test_a_failed_run_is_named_and_the_others_finish(tmp_path):
+    from sirl.runner import GridError
+
+    good = tiny("dense-expert")
+    broken = spec("sparse-expert", "route00", 0, env_config={**SHORT, "weather": "snow"}, eval_episodes=1)
+    with pytest.raises(GridError, match=r"1 of 2 runs failed.*sparse-expert_route00_s0.*weather"):
+        run_grid([broken, good], tmp_path, workers=1, progress=False)
+    assert (tmp_path / good.name() / "result.json").exists()
+    assert not (tmp_path / broken.name() / "result.json").exists()
+
+
+def test_expert_runs_take_no_learning_parameters():
+    with pytest.raises(ValueError, match="sigma_prior"):
+        spec("dense-expert", "route00", 0, sigma_prior=0.1)
+    with pytest.raises(ValueError, match="hyper"):
+        spec("sparse-expert", "route00", 0, hyper={"learning_starts": 5})
+    with pytest.raises(ValueError, match="steps"):
+        spec("sparse-expert", "route00", 0, 100)
