@@ -218,13 +218,15 @@ def wide(long, columns: str = "route"):
 
 def table2(evals, sigmas: tuple[float, ...] = SIGMAS, train_episodes=None, route: str = "route00"):
     """Table 2: SIRL's RC and TR on ``route`` for each sigma_psi (and the mean fusion weight w while training)."""
+    import pandas as pd
+
     df = evals[(evals["method"] == "sirl") & (evals["train_route"] == route) & (evals["eval_route"] == route)].copy()
     df["sigma_psi"] = df["sigma_prior"].fillna(SIGMA_DEFAULT)
     out = summarise(df, ["sigma_psi"], ["route_completion", "total_reward"])
     if train_episodes is not None and len(train_episodes) and "w" in train_episodes:
         t = train_episodes[(train_episodes["method"] == "sirl") & (train_episodes["train_route"] == route)].copy()
         t["sigma_psi"] = t["sigma_prior"].fillna(SIGMA_DEFAULT)
-        out = _concat(out, summarise(t, ["sigma_psi"], ["w", "sigma_pi"]))
+        out = pd.concat([out, summarise(t, ["sigma_psi"], ["w", "sigma_pi"])], ignore_index=True)
     out = out[out["sigma_psi"].isin(sigmas)]
     p = PAPER["table2"]
     out["paper"] = [
@@ -232,12 +234,6 @@ def table2(evals, sigmas: tuple[float, ...] = SIGMAS, train_episodes=None, route
         else None for s, m in zip(out["sigma_psi"], out["metric"], strict=True)
     ]  # fmt: skip
     return out.sort_values(["sigma_psi", "metric"], ascending=[False, True]).reset_index(drop=True)
-
-
-def _concat(a, b):
-    import pandas as pd
-
-    return pd.concat([a, b], ignore_index=True)
 
 
 TABLE3_METRICS = ("route_completion", "outside_route_lanes", "collisions", "red_lights")
@@ -334,7 +330,9 @@ def learning_curves(train_episodes, evals, routes: tuple[str, ...], path, bins: 
         ax.set_ylabel("total reward per training episode")
     axes[0][0].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
-    _save(fig, path)
+    from sirl.plots import save_figure
+
+    save_figure(fig, path)
     return fig
 
 
@@ -361,18 +359,10 @@ def action_distributions(actions, path):
     for ax in axes.ravel():
         ax.set_yticks([])
     fig.tight_layout()
-    _save(fig, path)
+    from sirl.plots import save_figure
+
+    save_figure(fig, path)
     return fig
-
-
-def _save(fig, path) -> None:
-    from pathlib import Path
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=120)
-    tmp.replace(path)
 
 
 def write_table(df, path) -> None:
