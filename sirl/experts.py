@@ -4,7 +4,8 @@
   the route's centre line (shifted left to pass a blocking obstacle), a speed profile that slows for
   turns, IDM car following, stopping at the stop line on red and amber, yielding to pedestrians in or
   entering its path (it knows about those hidden behind parked cars), waiting behind or going around a
-  blocking obstacle when the oncoming lane is clear, and braking for cars about to cross its path.
+  blocking obstacle when the oncoming lane is clear (squeezing past slowly when a tighter pass keeps
+  clear of the oncoming cars), and braking for cars whose footprint is about to cross its path.
   It plans from a :class:`Perception`, a snapshot of the world that can be made noisy.
 - :class:`SparseExpert` queries the dense expert only every ``interval_m`` metres of driving and holds
   its command in between (``mode="hold"``) or gives no prior in between (``mode="gap"``). Each query is
@@ -46,6 +47,8 @@ class ExpertParams:
     ped_stop_gap: float = 3.0  # [m] front bumper to a yielded-to pedestrian
     caution_speed: float = 6.0  # [m/s] near pedestrians waiting at the kerb
     obstacle_clearance: float = 0.6  # [m] side clearance when passing an obstacle
+    squeeze_clearance: float = 0.35  # [m] the least side clearance, passing slowly, when oncoming cars leave no more
+    squeeze_speed: float = 3.0  # [m/s]
     bypass_view: float = 90.0  # [m] oncoming lane that must be clear to go around an obstacle
     horizon: float = 60.0  # [m] how far ahead the planner looks
 
@@ -88,25 +91,42 @@ class Perception:
             brake_decel=u.weather.brake_decel, friction=u.weather.friction,
         )  # fmt: skip
 
-    def noisy(self, rng: np.random.Generator, others_std: float, scale: float = 1.0) -> Perception:
+    def noisy(
+        self, rng: np.random.Generator, others_std: float, scale: float = 1.0, k: int | None = None
+    ) -> Perception:
         """A copy with Gaussian measurement noise, every std multiplied by ``scale``.
 
         ``others_std`` [m] on the positions of cars, pedestrians and obstacles (the weather's); the ego's
         own localisation gets 0.1 m, 0.01 rad and 0.1 m/s; other cars' headings 0.05 rad, speeds 0.3 m/s.
+        With ``k``, ``k`` independent noisy copies as one *batched* perception: every noisy field gets a
+        leading axis of ``k`` (the rest is shared), all drawn at once; :meth:`DenseExpert.plan_batch` takes it.
         """
-        k = scale
+        c = () if k is None else (k,)
+        sd = scale
+
+        def noise(std: float, shape: tuple[int, ...]) -> np.ndarray:
+            return rng.normal(0.0, std * sd, c + shape)
+
         return replace(
             self,
-            ego_xy=self.ego_xy + rng.normal(0.0, 0.1 * k, 2),
-            ego_heading=self.ego_heading + rng.normal(0.0, 0.01 * k),
-            speed=max(0.0, self.speed + rng.normal(0.0, 0.1 * k)),
-            npc_xy=self.npc_xy + rng.normal(0.0, others_std * k, self.npc_xy.shape),
-            npc_heading=self.npc_heading + rng.normal(0.0, 0.05 * k, self.npc_heading.shape),
-            npc_speed=np.maximum(0.0, self.npc_speed + rng.normal(0.0, 0.3 * k, self.npc_speed.shape)),
-            npc_s=self.npc_s + rng.normal(0.0, others_std * k, self.npc_s.shape),
-            ped_xy=self.ped_xy + rng.normal(0.0, others_std * k, self.ped_xy.shape),
-            obstacle_xy=self.obstacle_xy + rng.normal(0.0, others_std * k, self.obstacle_xy.shape),
+            ego_xy=self.ego_xy + noise(0.1, (2,)),
+            ego_heading=self.ego_heading + noise(0.01, ()),
+            speed=np.maximum(0.0, self.speed + noise(0.1, ())),
+            npc_xy=self.npc_xy + noise(others_std, self.npc_xy.shape),
+            npc_heading=self.npc_heading + noise(0.05, self.npc_heading.shape),
+            npc_speed=np.maximum(0.0, self.npc_speed + noise(0.3, self.npc_speed.shape)),
+            npc_s=self.npc_s + noise(others_std, self.npc_s.shape),
+            ped_xy=self.ped_xy + noise(others_std, self.ped_xy.shape),
+            obstacle_xy=self.obstacle_xy + noise(others_std, self.obstacle_xy.shape),
         )
+
+    @staticmethod
+    def stack(zs: list[Perception]) -> Perception:
+        """Perceptions of one scene as one batched perception (the noisy fields stacked on a new axis 0)."""
+        return replace(zs[0], **{f: np.stack([np.asarray(getattr(z, f)) for z in zs]) for f in _SAMPLED})
+
+
+_SAMPLED = ("ego_xy", "ego_heading", "speed", "npc_xy", "npc_heading", "npc_speed", "npc_s", "ped_xy", "obstacle_xy")
 
 
 class DenseExpert:
@@ -128,35 +148,34 @@ class DenseExpert:
         """The action ``[steer, throttle]`` for perception ``z``; sets :attr:`reason`."""
         return self.plan_batch([z])[0]
 
-    def plan_batch(self, zs: list[Perception]) -> np.ndarray:
+    def plan_batch(self, zs: list[Perception] | Perception) -> np.ndarray:
         """Actions ``(k, 2)`` for ``k`` perceptions of the same scene (e.g. Monte Carlo samples), vectorised.
 
+        ``zs``: a list of perceptions, or one batched perception (:meth:`Perception.noisy` with ``k``).
         Every sample is planned independently; :attr:`reason` tells what limited the speed of the first.
         """
         u, p = self.env.unwrapped, self.params
         ego, poly = u.ego_params, u.route.polyline
-        k = len(zs)
-        z0 = zs[0]
-        ego_xy = np.stack([z.ego_xy for z in zs])
-        ego_h = np.array([z.ego_heading for z in zs])
-        v = np.array([z.speed for z in zs])
-        s0, _ = poly.project_many(ego_xy, z0.route_s - 10.0, z0.route_s + 10.0)
+        z0 = Perception.stack(zs) if isinstance(zs, list) else zs  # shared fields, and the sampled ones (k, ...)
+        if np.ndim(z0.speed) == 0:  # one unbatched perception
+            z0 = Perception.stack([z0])
+        ego_xy, ego_h, v = z0.ego_xy, z0.ego_heading, z0.speed
+        k = len(v)
+        s0, d0 = poly.project_many(ego_xy, z0.route_s - 10.0, z0.route_s + 10.0)
         # agents near any sample's ego; each sample then only sees those near its own ego
         r2 = (p.horizon + 10.0) ** 2
-        npc_near = np.stack([((z.npc_xy - z.ego_xy) ** 2).sum(1) < r2 for z in zs]).reshape(k, -1)
+        npc_near = ((z0.npc_xy - ego_xy[:, None]) ** 2).sum(-1) < r2  # (k, n)
         live = (z0.ped_state == Pedestrians.WALKING) | (z0.ped_state == Pedestrians.WAITING)
-        ped_near = np.stack([live & (((z.ped_xy - z.ego_xy) ** 2).sum(1) < r2) for z in zs]).reshape(k, -1)
+        ped_near = live[None] & (((z0.ped_xy - ego_xy[:, None]) ** 2).sum(-1) < r2)
         npc, ped = np.flatnonzero(npc_near.any(0)), np.flatnonzero(ped_near.any(0))
         obs = np.flatnonzero(z0.obstacle_blocking)
         n1, n2 = len(npc), len(npc) + len(ped)
         sc = {
-            "k": k, "s0": s0, "v": v, "npc": npc, "ped": ped,
-            "npc_xy": np.stack([z.npc_xy[npc] for z in zs]).reshape(k, n1, 2),
-            "npc_heading": np.stack([z.npc_heading[npc] for z in zs]).reshape(k, n1),
-            "npc_speed": np.stack([z.npc_speed[npc] for z in zs]).reshape(k, n1),
-            "npc_lane_s": np.stack([z.npc_s[npc] for z in zs]).reshape(k, n1),
-            "ped_xy": np.stack([z.ped_xy[ped] for z in zs]).reshape(k, len(ped), 2),
-            "obs_xy": np.stack([z.obstacle_xy[obs] for z in zs]).reshape(k, len(obs), 2),
+            "k": k, "s0": s0, "d0": d0, "v": v, "npc": npc, "ped": ped,
+            "npc_xy": z0.npc_xy[:, npc].reshape(k, n1, 2), "npc_heading": z0.npc_heading[:, npc],
+            "npc_speed": z0.npc_speed[:, npc], "npc_lane_s": z0.npc_s[:, npc],
+            "ped_xy": z0.ped_xy[:, ped].reshape(k, len(ped), 2),
+            "obs_xy": z0.obstacle_xy[:, obs].reshape(k, len(obs), 2),
         }  # fmt: skip
         pts = np.concatenate([sc["npc_xy"], sc["ped_xy"], sc["obs_xy"]], axis=1)
         s_lo, s_hi = float(s0.min()) - 15.0, float(s0.max()) + p.horizon + 25.0
@@ -178,7 +197,7 @@ class DenseExpert:
             ego_path_xy=at_xy[:, 1 + nd : k0], ego_path_h=at_h[:, 1 + nd : k0], ego_xy=ego_xy, ego_h=ego_h,
         )  # fmt: skip
         # 1. obstacles: a lateral offset profile, or a stop when the oncoming lane is busy
-        offset, gap_obstacle = self._obstacle_plan(z0, sc)
+        offset, gap_obstacle, squeeze = self._obstacle_plan(z0, sc)
         # 2. steering: pure pursuit to the (offset) centre line
         th = at_h[:, 0]
         target = at_xy[:, 0] + offset((s0 + look)[:, None])[:, 0, None] * np.stack([-np.sin(th), np.cos(th)], 1)
@@ -196,6 +215,9 @@ class DenseExpert:
         if caution[0] and v_des[0] > p.caution_speed:
             reason0 = "caution"
         v_des = np.where(caution, np.minimum(v_des, p.caution_speed), v_des)
+        if squeeze[0] and v_des[0] > p.squeeze_speed:
+            reason0 = "obstacle"
+        v_des = np.where(squeeze, np.minimum(v_des, p.squeeze_speed), v_des)
         a_free = p.max_accel * (1.0 - (v / np.maximum(v_des, 0.1)) ** 4)
 
         # 4. every reason to slow down or stop: stop points, and cars to follow (IDM)
@@ -284,8 +306,10 @@ class DenseExpert:
         """Gap (k,) to where a car's predicted path meets ours within 3 s (red-light runners, junctions).
 
         Each NPC is predicted along its own lanes (the one it is on and the next it will take) at
-        constant speed; the ego along its path at its current speed (at least 3 m/s). Cars following
-        in our lane are left to the IDM; cars behind us are ignored.
+        constant speed; the ego along its path at its current speed (at least 3 m/s). They meet where
+        their footprints (boxes at their predicted headings, plus a margin) overlap at the same time, so a
+        car standing across our path counts. Cars following in our lane are left to the IDM; cars behind
+        us are ignored.
         """
         p, k, idx = self.params, sc["k"], sc["npc"]
         if not len(idx):
@@ -308,15 +332,23 @@ class DenseExpert:
         over = sn > town.lane_length[lane]
         sn = np.where(over, sn - town.lane_length[lane], sn)
         lane = np.where(over, z.npc_next[idx[cols]][None, :, None], lane)
-        pn, _ = town.pose(lane.ravel(), sn.ravel())
-        gap = np.linalg.norm(pn.reshape(*lane.shape, 2) - pe[:, None], axis=-1)  # (k, n, t)
-        hit = ((gap < 2.7) & keep[..., None]).any(axis=1)  # cars pass 3.5 m apart in opposite lanes
+        pn, hn = town.pose(lane.ravel(), sn.ravel())
+        pn, hn = pn.reshape(*lane.shape, 2), hn.reshape(lane.shape)
+        # footprints overlap (with a margin): the car's box in the frame of our path at the same time
+        lon, lat = to_local(pn[..., 0] - pe[:, None, :, 0], pn[..., 1] - pe[:, None, :, 1], he[:, None, :])
+        c, sn_ = np.abs(np.cos(hn - he[:, None, :])), np.abs(np.sin(hn - he[:, None, :]))
+        ego = self.env.unwrapped.ego_params
+        m_lon, m_lat = _CROSSING_MARGIN
+        near_lon = np.abs(lon) < ego.length / 2 + c * NPC_LENGTH / 2 + sn_ * NPC_WIDTH / 2 + m_lon
+        near_lat = np.abs(lat) < ego.width / 2 + sn_ * NPC_LENGTH / 2 + c * NPC_WIDTH / 2 + m_lat
+        hit = (near_lon & near_lat & keep[..., None]).any(axis=1)  # (k, t); opposite lanes are 3.5 m apart
         first = np.argmax(hit, axis=1)
         reach = sc["s_ego"][np.arange(k), first] - sc["s0"]
         return np.where(hit.any(axis=1), np.maximum(0.0, reach - 7.0), np.inf)
 
     def _obstacle_plan(self, z: Perception, sc: dict):
-        """Lateral offset profile around the next blocking obstacle, or the gap (k,) to stop behind it."""
+        """Lateral offset profile around the next blocking obstacle, or the gap (k,) to stop behind it, and
+        which samples squeeze past it (slowly, with the least clearance)."""
         p, u, k = self.params, self.env.unwrapped, sc["k"]
         s0 = sc["s0"]
         length, width = z.obstacle_size
@@ -324,23 +356,32 @@ class DenseExpert:
         ok = np.isfinite(s) & (s - s0[:, None] > -length) & (s - s0[:, None] < p.horizon)
         none = np.full(k, np.inf)
         if not ok.any():
-            return _no_offset, none
+            return _no_offset, none, np.zeros(k, dtype=bool)
         j = np.argmin(np.where(ok, s, np.inf), axis=1)
         has = ok.any(axis=1)  # samples that see an obstacle ahead
         s_obs = np.where(has, s[np.arange(k), j], s0 + 1e3)
         d_obs = np.where(has, d[np.arange(k), j], 0.0)
         inner = d_obs - width / 2  # the obstacle's edge nearest the route's centre line
-        need = np.where(has, np.minimum(0.0, inner - u.ego_params.width / 2 - p.obstacle_clearance), 0.0)
+        half_w, oncoming_edge = u.ego_params.width / 2, -(u.town.layout.lane_width - NPC_WIDTH / 2)
+        need = np.where(has, np.minimum(0.0, inner - half_w - p.obstacle_clearance), 0.0)
         # go when already alongside, when the swerve stays clear of the oncoming lane's cars, or when
-        # no oncoming car reaches the passing zone before we are through; otherwise wait behind it
-        stays_clear = need - u.ego_params.width / 2 > -(u.town.layout.lane_width - NPC_WIDTH / 2) + 0.4
+        # no oncoming car reaches the passing zone before we are through; otherwise wait behind it.
+        # Where only a tighter pass stays clear of them, squeeze past slowly (a queue in the oncoming
+        # lane would otherwise keep us waiting for ever)
+        stays_clear = need - half_w > oncoming_edge + 0.4
+        tight = np.where(has, np.minimum(0.0, inner - half_w - p.squeeze_clearance), 0.0)
+        squeeze = ~stays_clear & (tight - half_w > oncoming_edge + 0.3)
+        need = np.where(squeeze, tight, need)
+        stays_clear |= squeeze
+        squeeze &= s_obs - s0 < 30.0
         committed = s0 > s_obs - length / 2 - 4.0
         go = committed | stays_clear | self._oncoming_clear(sc, s_obs + length / 2 + 6.0)
         gap = np.where((need < 0) & ~go, s_obs - length / 2 - s0 - u.ego_params.length / 2 - 4.0, np.inf)
-        need = np.where(go, need, 0.0)
+        # waiting: hold the sideways shift already made (steering back now would drive into the obstacle)
+        need = np.where(go, need, np.clip(sc["d0"], need, 0.0))
         start, end = s_obs - length / 2 - 14.0, s_obs + length / 2 + 8.0
         if not np.any(need < 0):
-            return _no_offset, gap
+            return _no_offset, gap, squeeze
 
         def offset(q):
             q = np.asarray(q, dtype=float)
@@ -348,7 +389,7 @@ class DenseExpert:
             a, b, n = start.reshape(shape), end.reshape(shape), need.reshape(shape)
             return n * np.minimum(np.clip((q - a) / 10.0, 0.0, 1.0), np.clip((b + 8.0 - q) / 8.0, 0.0, 1.0))
 
-        return offset, gap
+        return offset, gap, squeeze
 
     def _oncoming_clear(self, sc: dict, s_end: np.ndarray) -> np.ndarray:
         """(k,) No oncoming car is in, or reaches, ``[s0, s_end]`` before we are through it."""
@@ -364,6 +405,7 @@ class DenseExpert:
 
 _CURVE_DS = np.arange(0.0, 45.0, 2.5)  # [m] where the speed profile samples the route's curvature
 _CROSSING_TS = np.linspace(0.0, 3.0, 13)  # [s] prediction times of the crossing check
+_CROSSING_MARGIN = (0.2, 0.1)  # [m] added to the footprints' half length and half width in the crossing check
 
 
 def _no_offset(q):
@@ -440,7 +482,7 @@ class SparseExpert:
             a = self.dense.plan(z)
             return a.astype(np.float32), np.zeros(2, dtype=np.float32)
         std = self.env.unwrapped.weather.position_noise
-        acts = self.dense.plan_batch([z.noisy(self.rng, std, self.noise_scale) for _ in range(self.n_samples)])
+        acts = self.dense.plan_batch(z.noisy(self.rng, std, self.noise_scale, k=self.n_samples))
         return acts.mean(0).astype(np.float32), acts.std(0, ddof=1).astype(np.float32)
 
     def update(self) -> bool:

@@ -12,6 +12,7 @@ import sirl  # noqa: F401  (registers sirl/Town-v0)
 from sirl.envs import METRIC_KEYS, NAMED_ROUTES, TownEnv
 from sirl.envs.agents import NPC_LENGTH, Pedestrians
 from sirl.envs.dynamics import RED
+from sirl.envs.geometry import to_local
 
 ROUTES = [*NAMED_ROUTES, "random"]
 
@@ -470,3 +471,37 @@ def test_scenario_counts(route, seed):
     # counts given as integers are taken as they are (parked cars for occluded pedestrians are not obstacles)
     assert len(env2.peds) == 3 and env2.obstacles.blocking.sum() == 0
     assert env2.traffic.n == 30 and env2.traffic.runner.sum() == 4
+
+
+def _npc_turning_towards_a_standing_ego(env):
+    """NPC 0 at the start of a turning connector at 8 m/s; the ego stands on the connector 11.5 m along it,
+    off to the side of the NPC's heading (outside its straight look-ahead cone until it is too late)."""
+    from sirl.envs.town import CONNECTOR, STRAIGHT
+
+    town, t = env.town, env.traffic
+    lane = next(ln.id for ln in town.lanes if ln.kind == CONNECTOR and ln.turn != STRAIGHT and ln.length > 13)
+    t.lane[0], t.s[0], t.v[0], t.v0[0] = lane, 0.5, 8.0, 9.0
+    t._pick_next(np.array([0]))
+    t._pose()
+    (p,), (h,) = town.pose(np.array([lane]), np.array([12.0]))
+    env.ego[:] = [p[0], p[1], h, 0.0]
+    _, lat = to_local(p[0] - t.xy[0, 0], p[1] - t.xy[0, 1], t.heading[0])
+    assert abs(lat) > (1.9 + env.ego_params.width) / 2 + 0.8, "the ego must start outside the NPC's straight cone"
+    return [env.step(np.array([0.0, 0.0]))[4]["metrics"]["collisions_vehicle"] for _ in range(60)][-1]
+
+
+def test_npc_brakes_for_the_ego_on_its_turning_path():
+    env = make_env(0, traffic="light", pedestrians=False, obstacles=False, red_light_runners=False,
+                   termination_deviation_m=1e4)  # fmt: skip
+    assert _npc_turning_towards_a_standing_ego(env) == 0
+    assert env.traffic.v[0] < 0.1, "the NPC should wait in front of the ego"
+
+
+def test_without_the_path_check_the_turning_npc_hits_the_ego(monkeypatch):
+    """The control for the test above: with only the straight cone the same NPC drives into the ego."""
+    from sirl.envs.agents import Traffic
+
+    monkeypatch.setattr(Traffic, "_ego_on_path", lambda self, ego: (np.full(self.n, np.inf), np.zeros(self.n)))
+    env = make_env(0, traffic="light", pedestrians=False, obstacles=False, red_light_runners=False,
+                   termination_deviation_m=1e4)  # fmt: skip
+    assert _npc_turning_towards_a_standing_ego(env) >= 1

@@ -202,7 +202,9 @@ def test_prior_wrapper_works_with_any_env_and_callable():
 
 
 def test_batched_plan_equals_planning_each_sample_alone():
-    from sirl.experts import Perception
+    from dataclasses import replace
+
+    from sirl.experts import _SAMPLED, Perception
 
     env = make_env(4, route="route02", traffic="dense", weather="fog")
     expert, rng = DenseExpert(env), np.random.default_rng(0)
@@ -214,6 +216,86 @@ def test_batched_plan_equals_planning_each_sample_alone():
             batch = expert.plan_batch(zs)
             assert np.all(np.isfinite(batch))
             np.testing.assert_allclose(batch, np.stack([expert.plan(q) for q in zs]), atol=1e-5)
+            # the batched perception (all samples drawn at once, as SparseExpert queries) plans the same
+            zb = z.noisy(rng, 2.0, k=6)
+            alone = [replace(zb, **{f: getattr(zb, f)[i] for f in _SAMPLED}) for i in range(6)]
+            np.testing.assert_allclose(expert.plan_batch(zb), np.stack([expert.plan(q) for q in alone]), atol=1e-5)
             checked += 1
         env.step(expert.act())
     assert checked == 20
+
+
+def _car_standing_across_the_route(env, lateral: float):
+    """NPC 0 standing on a junction connector that crosses route00, its centre ``lateral`` m beside the
+    route's centre line and about perpendicular to it (so its nose reaches into our lane)."""
+    from sirl.envs.town import CONNECTOR
+
+    town, route = env.town, env.route
+    _, junction, _ = route.stop_lines[0]
+    best = None
+    for ln in town.lanes:
+        if ln.kind != CONNECTOR or ln.node != junction or ln.id in route.lane_ids:
+            continue
+        ss = np.arange(0.0, ln.length, 0.1)
+        xy, h = town.pose(np.full(len(ss), ln.id), ss)
+        S, D = route.polyline.project_many(xy, 0.0, route.length, max_distance=12.0)
+        _, hr = route.polyline.at(np.nan_to_num(S))
+        ok = np.isfinite(S) & (np.abs(np.cos(h - hr)) < 0.5)
+        err = np.where(ok, np.abs(np.abs(D) - lateral), np.inf)
+        i = int(np.argmin(err))
+        if err[i] < 0.05 and (best is None or err[i] < best[2]):
+            best = (ln.id, ss[i], err[i], S[i])
+    assert best is not None, "route00's first junction has a connector crossing it"
+    lane, s, _, s_route = best
+    t = env.traffic
+
+    def hold() -> None:
+        t.lane[0], t.s[0], t.v[0], t.v0[0] = lane, s, 0.0, 0.1
+        t._pose()
+
+    hold()
+    return hold, float(s_route)
+
+
+def test_dense_expert_stops_for_a_car_standing_across_its_path():
+    """A car standing across the junction with its centre 3 m beside our path still blocks our lane:
+    the expert must see it by footprint, not by centre distance."""
+    env = make_env(0, route="route00", traffic="light", pedestrians=False, obstacles=False,
+                   red_light_runners=False, **LONG_GREEN)  # fmt: skip
+    env.traffic.place(np.arange(1, env.traffic.n), env.ego[:2], 150.0, 160.0, np.zeros((0, 2)))  # others away
+    force_light(env, env.route.stop_lines[0][1], env.route.stop_lines[0][2], green=True)
+    hold, s_car = _car_standing_across_the_route(env, lateral=3.0)
+    expert = DenseExpert(env)
+    for _ in range(500):
+        _, _, term, trunc, info = env.step(expert.act())
+        hold()
+        if term or trunc:
+            break
+    assert info["metrics"]["collisions_vehicle"] == 0
+    assert env.ego[3] < 0.1 and env.route_s < s_car, "the expert should wait before the car"
+
+
+def test_dense_expert_keeps_passing_an_obstacle_when_an_oncoming_car_appears_late():
+    """An oncoming car placed 45 m ahead while the expert starts to pass a blocking obstacle: it either
+    finishes the pass or waits (holding its sideways shift), and goes on without touching anything."""
+    env = make_env(3, route="route00", traffic="light", pedestrians=False, obstacles=1, red_light_runners=False)
+    t, town = env.traffic, env.town
+    t.place(np.arange(t.n), env.ego[:2], 150.0, 160.0, np.zeros((0, 2)))
+    t.v[:], t.v0[:] = 0.0, 0.1  # everyone far away and (nearly) parked
+    s_obs = float(env.route.polyline.project_many(np.c_[env.obstacles.x, env.obstacles.y], 0, 1e4)[0][0])
+    expert, appeared, info = DenseExpert(env), False, {}
+    for _ in range(1500):
+        _, _, term, trunc, info = env.step(expert.act())
+        if not appeared and env.route_s > s_obs - 16.0 and env.ego[3] > 5.0:
+            lane = town.lanes[env.route.lane_at(env.route_s)]
+            opposite = town.road_lane(lane.dst, lane.src)
+            s_here = env.route_s - env.route.lane_start_s[list(env.route.lane_ids).index(lane.id)]
+            t.lane[0], t.s[0], t.v[0], t.v0[0] = opposite, town.lane_length[opposite] - s_here - 45.0, 7.0, 7.0
+            t._pick_next(np.array([0]))
+            t._pose()
+            appeared = True
+        if term or trunc or env.route_s > s_obs + 20.0:
+            break
+    assert appeared, "the oncoming car was never placed"
+    assert env.route_s > s_obs + 20.0
+    assert info["metrics"]["collisions_static"] == 0 and info["metrics"]["collisions_vehicle"] == 0

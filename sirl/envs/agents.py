@@ -130,6 +130,8 @@ class Traffic:
     """
 
     CONE_LENGTH = 25.0  # [m]
+    PATH_LOOKAHEAD = 22.0  # [m] how far along its own path an NPC looks for the ego
+    _PATH_DS = np.arange(1.0, PATH_LOOKAHEAD + 0.1, 1.5)  # [m] samples of that path, from the NPC's centre
     ACTIVE_RADIUS = 160.0  # [m] NPCs farther than this from the ego are respawned
     STUCK_S = 60.0  # [s] an NPC stopped this long (not at a red light) is respawned
 
@@ -269,15 +271,11 @@ class Traffic:
         g_stop = to_end - NPC_LENGTH / 2 - 0.5
         closer = stop & (g_stop < gap)
         gap[closer], lead_v[closer] = g_stop[closer], 0.0
-        # cone ahead: the ego, pedestrians and other NPCs
-        targets = [self.xy, peds_xy, ego["xy"][None, :]]
-        tv = [
-            self.v[:, None] * np.stack([np.cos(self.heading), np.sin(self.heading)], 1),
-            peds_v,
-            ego["velocity"][None, :],
-        ]
-        tw = [np.full(n, NPC_WIDTH), np.full(len(peds_xy), 0.6), np.array([ego["width"]])]
-        tl = [np.full(n, NPC_LENGTH), np.full(len(peds_xy), 0.6), np.array([ego["length"]])]
+        # cone ahead: pedestrians and other NPCs (the ego is looked for along the NPC's path, below)
+        targets = [self.xy, peds_xy]
+        tv = [self.v[:, None] * np.stack([np.cos(self.heading), np.sin(self.heading)], 1), peds_v]
+        tw = [np.full(n, NPC_WIDTH), np.full(len(peds_xy), 0.6)]
+        tl = [np.full(n, NPC_LENGTH), np.full(len(peds_xy), 0.6)]
         txy, tvel, twid, tlen = (np.concatenate(a) for a in (targets, tv, tw, tl))
         if len(txy) and n:
             dx = txy[None, :, 0] - self.xy[:, None, 0]
@@ -295,7 +293,47 @@ class Traffic:
             vproj = tvel[k, 0] * c + tvel[k, 1] * s_
             closer = gmin < gap
             gap[closer], lead_v[closer] = gmin[closer], vproj[closer]
+        # the ego anywhere on an NPC's own path ahead: a straight cone would miss an ego that a turning
+        # path bends towards, and would stop a turning NPC for an ego beside its path (gridlock)
+        g_ego, v_ego = self._ego_on_path(ego)
+        closer = g_ego < gap
+        gap[closer], lead_v[closer] = g_ego[closer], v_ego[closer]
         return gap, self.v - lead_v
+
+    def _ego_on_path(self, ego: dict) -> tuple[np.ndarray, np.ndarray]:
+        """Gap [m] along each NPC's path (its lane, the next and the one after) to where its footprint
+        would first overlap the ego's (inf if not within ``PATH_LOOKAHEAD``), and the ego's speed along it."""
+        t, n = self.town, self.n
+        gap, v_along = np.full(n, np.inf), np.zeros(n)
+        d = ego["xy"] - self.xy
+        ahead = d[:, 0] * np.cos(self.heading) + d[:, 1] * np.sin(self.heading) > -6.0  # not behind the NPC
+        near = np.flatnonzero(ahead & (np.hypot(d[:, 0], d[:, 1]) < self.PATH_LOOKAHEAD + 8.0))
+        if not len(near):
+            return gap, v_along
+        ds = self._PATH_DS
+        lane = np.repeat(self.lane[near][:, None], len(ds), 1)
+        s = self.s[near][:, None] + ds[None, :]
+        nxt = np.repeat(self.next_lane[near][:, None], len(ds), 1)
+        for _ in range(2):  # onto the next lane, then onto its first successor
+            over = s > t.lane_length[lane]
+            s = np.where(over, s - t.lane_length[lane], s)
+            lane, nxt = np.where(over, nxt, lane), np.where(over, np.maximum(t.succ[nxt, 0], 0), nxt)
+        xy, h = t.pose(lane.ravel(), s.ravel())
+        xy, h = xy.reshape(*lane.shape, 2), h.reshape(lane.shape)
+        eh = float(ego["heading"])
+        lon, lat = to_local(xy[..., 0] - ego["xy"][0], xy[..., 1] - ego["xy"][1], eh)
+        c, sn = np.abs(np.cos(h - eh)), np.abs(np.sin(h - eh))
+        ext_lon = c * NPC_LENGTH / 2 + sn * NPC_WIDTH / 2  # the NPC's footprint, as a box in the ego's frame
+        ext_lat = sn * NPC_LENGTH / 2 + c * NPC_WIDTH / 2
+        hit = (np.abs(lon) < ego["length"] / 2 + ext_lon + 0.3) & (np.abs(lat) < ego["width"] / 2 + ext_lat + 0.3)
+        first = np.argmax(hit, axis=1)
+        any_hit = hit.any(axis=1)
+        rows = np.flatnonzero(any_hit)
+        i = near[rows]
+        gap[i] = np.maximum(ds[first[rows]] - 0.5, 0.0)
+        hd = h[rows, first[rows]]
+        v_along[i] = ego["velocity"][0] * np.cos(hd) + ego["velocity"][1] * np.sin(hd)
+        return gap, v_along
 
     def step(self, dt: float, lights: np.ndarray, ego: dict, peds_xy: np.ndarray, peds_v: np.ndarray) -> None:
         if not self.n:

@@ -219,8 +219,8 @@ class TownEnv(AbstractEnv):
             lane, lane_s = self.route.lane_ids[k], self.route_s - self.route.lane_start_s[k]
         _, _, h, v = self.ego
         return {
-            "xy": self.ego[:2], "velocity": np.array([v * np.cos(h), v * np.sin(h)]), "speed": v, "lane": lane,
-            "lane_s": lane_s, "length": self.ego_params.length, "width": self.ego_params.width,
+            "xy": self.ego[:2], "heading": h, "velocity": np.array([v * np.cos(h), v * np.sin(h)]), "speed": v,
+            "lane": lane, "lane_s": lane_s, "length": self.ego_params.length, "width": self.ego_params.width,
             "respawn_min": max(70.0, self.weather.sensing_range + 10.0), "avoid": self.ego[:2][None, :],
         }  # fmt: skip
 
