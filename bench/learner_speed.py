@@ -12,6 +12,8 @@ Methods, built by :func:`sirl.training.make_model` (lr 1e-3, gamma 0.99, batch 1
 100, train_freq 1, one gradient step per env step, CPU):
 
 * ``sac``: ``make_model("sac", env, seed)``, stable-baselines3's ``SAC`` with ``net_arch`` [256, 256].
+* ``sac-fused``: the same SAC with torch's fused Adam (``optimizer_kwargs={"fused": True}``), as SIRL
+  uses it; the ratio against it is reported too, so the gain from the optimiser is not hidden.
 * ``sirl-3``: ``make_model("sirl", env, seed)``, 3 SAC learners as one batched network; each learner
   trains on its own minibatch of 100 (one buffer sample of 300 per gradient step).
 * ``sirl-1``: ``make_model("sirl", env, seed, n_agents=1)``.
@@ -46,7 +48,7 @@ import warnings
 import common
 
 ENVS = ("pendulum", "town")
-METHODS = ("sac", "sirl-3", "sirl-1")
+METHODS = ("sac", "sac-fused", "sirl-3", "sirl-1")
 TARGET = 2.0  # SIRL-3 time per env step / SAC time per env step
 WARMUP = 200
 SEED = 0
@@ -76,6 +78,13 @@ def _make_model(method: str, env):
 
     if method == "sac":
         return make_model("sac", env, SEED)
+    if method == "sac-fused":  # the same SAC with torch's fused Adam, as SIRL uses: the fairest pairing
+        from stable_baselines3 import SAC
+
+        from sirl.training import HYPER, NET
+
+        kw = {"net_arch": list(NET), "optimizer_kwargs": {"fused": True}}
+        return SAC("MlpPolicy", env, policy_kwargs=kw, seed=SEED, device="cpu", **HYPER)
     return make_model("sirl", env, SEED, n_agents=int(method.split("-")[1]))
 
 
@@ -159,14 +168,14 @@ def _ratios(runs: list[dict], threads: int) -> dict:
     """SIRL time per step / SAC time per step, per repeat (paired), per env."""
     out = {}
     for env_name in dict.fromkeys(x["env"] for x in runs if x["threads"] == threads):
-        for m in ("sirl-3", "sirl-1"):
+        for m, ref in (("sirl-3", "sac"), ("sirl-1", "sac"), ("sirl-3", "sac-fused")):
             per = []
             for r in sorted({x["repeat"] for x in runs}):
                 sel = {x["method"]: x for x in runs if (x["env"], x["threads"], x["repeat"]) == (env_name, threads, r)}
-                if "sac" in sel and m in sel:
-                    per.append(sel[m]["ms_per_step"] / sel["sac"]["ms_per_step"])
+                if ref in sel and m in sel:
+                    per.append(sel[m]["ms_per_step"] / sel[ref]["ms_per_step"])
             if per:
-                out[f"{env_name}/{m}"] = {**common.spread(per), "per": per}
+                out[f"{env_name}/{m}" + ("" if ref == "sac" else f" vs {ref}")] = {**common.spread(per), "per": per}
     return out
 
 
@@ -221,10 +230,10 @@ def main(argv: list[str] | None = None) -> int:
     for t, rs in ratios.items():
         for k, v in rs.items():
             verdict = ""
-            if k.endswith("sirl-3"):
+            if "sirl-3" in k:
                 verdict = " -> " + ("meets" if v["median"] <= TARGET else "MISSES") + f" the <= {TARGET:g}x target"
             print(
-                f"SIRL/SAC time per step, {k:16s} threads {t}: median {v['median']:.2f}x "
+                f"SIRL/SAC time per step, {k:30s} threads {t}: median {v['median']:.2f}x "
                 f"(repeats {', '.join(f'{p:.2f}' for p in v['per'])}){verdict}"
             )
 
