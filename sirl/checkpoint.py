@@ -181,13 +181,6 @@ class Checkpointer(BaseCallback):
         return True
 
 
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """``obj`` as JSON to ``path`` through a temp file and a rename."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(obj, indent=1))
-    tmp.replace(path)
-
-
 def _normalised(spec: dict) -> dict:
     return json.loads(json.dumps(spec))  # tuples -> lists, as run.json holds them
 

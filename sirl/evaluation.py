@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from sirl.atomic import write_json_atomic
+
 LAT_BINS = np.round(np.arange(0.0, 5.05, 0.05), 2)  # [m] |lateral deviation| histogram edges
 HEAD_BINS = np.round(np.arange(0.0, 0.505, 0.005), 3)  # [rad] |heading error| histogram edges
 THRESHOLD_GRID = ((0.3, 0.1), (0.5, 0.15), (1.0, 0.3))  # (lateral m, heading rad) alternatives reported
@@ -47,14 +49,6 @@ def _code_version() -> str:
     root = Path(__file__).parent
     files = sorted([*(root / "envs").glob("*.py"), root / "experts.py"])
     return hashlib.sha1(b"".join(f.read_bytes() for f in files)).hexdigest()[:12]
-
-
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON to ``path`` via a temp file and a rename: a half-written file is never seen."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(obj))
-    tmp.replace(path)
 
 
 def run_episode(spec: EpisodeSpec) -> dict[str, Any]:

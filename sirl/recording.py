@@ -55,7 +55,7 @@ class FirstEpisodeRecorder(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
     def _write(self) -> None:
-        from sirl.training import write_csv_atomic
+        from sirl.atomic import write_csv_atomic
 
         write_csv_atomic(self.path, self.rows)
         self.rows, self.done = [], True

@@ -30,6 +30,7 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sirl.atomic import write_json_atomic
 from sirl.training import METHODS
 
 EXPERTS = ("dense-expert", "sparse-expert")
@@ -131,12 +132,6 @@ def code_version() -> str:
     return _VERSION
 
 
-def _write_json_atomic(path: Path, obj: Any) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(obj, indent=1, default=str))
-    tmp.replace(path)
-
-
 def is_done(s: RunSpec, root: str | Path) -> bool:
     return (Path(root) / s.name() / "result.json").exists()
 
@@ -183,13 +178,13 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
             if s.eval_episodes:
                 for row in evaluate(run_dir, route, s.eval_episodes, s.eval_seed(), traffic=s.traffic):
                     eval_rows.append({"eval_route": route, **row})
-    from sirl.training import write_csv_atomic
+    from sirl.atomic import write_csv_atomic
 
     if eval_rows:
         write_csv_atomic(run_dir / "eval.csv", eval_rows)
     result = {"spec": asdict(s), "key": s.key(), "name": s.name(), "training_episodes": n_train,
               "eval_episodes": len(eval_rows), "wall_s": round(time.perf_counter() - t0, 2)}  # fmt: skip
-    _write_json_atomic(done, result)
+    write_json_atomic(done, result)
     return result
 
 

@@ -9,7 +9,6 @@ baseline just ignores it. ``DIR/episodes.csv`` gets a row per training episode (
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 from pathlib import Path
@@ -18,6 +17,7 @@ from typing import Any
 import gymnasium as gym
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sirl.atomic import write_csv_atomic, write_json_atomic
 from sirl.envs import METRIC_KEYS
 
 METHODS = ("sirl", "sac", "residual", "kl")
@@ -84,18 +84,6 @@ def _one_thread_unless_set() -> None:
     torch.set_num_threads(int(os.environ.get("SIRL_TORCH_THREADS", "1")))
 
 
-def write_csv_atomic(path: Path, rows: list[dict]) -> None:
-    """All ``rows`` to ``path`` through a temp file and a rename: readers never see half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    with tmp.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-    tmp.replace(path)
-
-
 class EpisodeLog(BaseCallback):
     """A row per finished training episode in ``episodes.csv`` (and the metrics in the SB3 logger)."""
 
@@ -160,7 +148,7 @@ def train(method: str, route, steps: int, seed: int, out: str | Path, sigma_prio
         checkpoint.clear(out)
         for name in ("model.zip", "episodes.csv"):
             (out / name).unlink(missing_ok=True)
-        checkpoint.write_json_atomic(out / "run.json", spec)
+        write_json_atomic(out / "run.json", spec)
     log = EpisodeLog(out / "episodes.csv")
     if start is not None:  # the env and model above only checked the spec; the checkpoint's own go on
         env.close()
