@@ -9,7 +9,8 @@ FIND_LINKS := $(if $(wildcard /opt/wheels),--find-links /opt/wheels,)
 export PYGAME_HIDE_SUPPORT_PROMPT := 1
 
 .PHONY: setup test test-all lint format bench experts-table first-episode quickstart reproduce lock clean lab \
-	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6
+	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6 \
+	beyond-target-entropy
 
 setup: $(STAMP)
 
@@ -79,6 +80,9 @@ reproduce-table4: setup
 	$(call notebook,table4_generalisation)
 quickstart: setup
 	$(call notebook,quickstart)
+# Beyond the paper (not part of reproduce): SIRL with lower entropy targets for its SAC learners.
+beyond-target-entropy: setup
+	$(call notebook,beyond_target_entropy)
 
 # The main job: every table and figure of the paper in PROFILE (default quick), then the quickstart tour.
 reproduce: setup

@@ -122,6 +122,94 @@ def table4_specs(p: Profile) -> list[RunSpec]:
     return [s for s in table1_specs(p) if s.route in p.generalise_from]
 
 
+def target_entropy_specs(p: Profile, targets, steps: int | None = None) -> list[RunSpec]:
+    """Beyond the paper: SIRL on the first route with SAC's target entropy at each of ``targets`` (for
+    ``steps`` env steps, default twice the profile's), evaluated on that route; and the sparse expert's runs of
+    Table 1 there (same evaluation seeds)."""
+    targets = list(targets)
+    if not targets or any(isinstance(t, bool) or not isinstance(t, int | float) or not np.isfinite(t) for t in targets):
+        raise ValueError(f"targets: bad value {targets!r}; allowed: a non-empty list of finite numbers")
+    route, budget = p.routes[0], 2 * p.steps if steps is None else steps
+    sirl = [spec("sirl", route, s, budget, eval_routes=(route,), eval_episodes=p.eval_episodes,
+                 env_config=p.env_config, hyper={**p.hyper, "target_entropy": float(t)},
+                 tags={"target_entropy": float(t)}) for t in targets for s in p.seeds]  # fmt: skip
+    return sirl + [_run(p, "sparse-expert", route, s) for s in p.seeds]
+
+
+def target_entropy_table(evals, train_episodes=None, route: str = "route00"):
+    """Per policy (SIRL at each target entropy, the sparse expert): evaluation TR, RC, collisions and red lights
+    on ``route``; SIRL's TR gain over the sparse expert in percent, paired by seed (as Table 1's); and over
+    training the fusion weight ``w``, ``sigma_pi`` and the training episodes' TR. Mean, 95% CI and n over seeds."""
+    import pandas as pd
+
+    def label(df):
+        te = df["target_entropy"] if "target_entropy" in df else pd.Series(np.nan, index=df.index)
+        sirl = "sirl, target entropy " + te.map("{:g}".format)
+        return np.where(df["method"] == "sparse-expert", "sparse-expert", sirl)
+
+    e = evals[evals["eval_route"] == route].copy()
+    e["policy"] = label(e)
+    metrics = ["total_reward", "route_completion", "collisions", "red_lights"]
+    out = [summarise(e, ["policy"], metrics)]
+    seeds = per_seed(e, ["policy"], ["total_reward"]).pivot_table(index="train_seed", columns="policy",
+                                                                 values="total_reward")  # fmt: skip
+    if "sparse-expert" in seeds:
+        level = abs(seeds["sparse-expert"].mean())
+        for pol in [c for c in seeds.columns if c != "sparse-expert"]:
+            gain = 100 * (seeds[pol] - seeds["sparse-expert"]) / level if level > 0 else seeds[pol] * np.nan
+            mean, half, n = mean_ci(gain)
+            row = {"policy": pol, "metric": "tr_gain_over_sparse_pct", "mean": mean, "ci95": half, "n": n}
+            out.append(pd.DataFrame([row]))
+    if train_episodes is not None and len(train_episodes):
+        t = train_episodes[train_episodes["method"] == "sirl"].copy()
+        t["policy"] = label(t)
+        t = t.rename(columns={"total_reward": "train_total_reward"})
+        out.append(summarise(t, ["policy"], ["w", "sigma_pi", "train_total_reward"]))
+    out = pd.concat(out, ignore_index=True).sort_values(["policy", "metric"]).reset_index(drop=True)
+    return out.assign(paper=None)  # not in the paper
+
+
+def ensemble_spread(specs, runs, route: str = "route00", seed: int = 123, steps: int = 600, every: int = 10):
+    """What sigma_pi is made of, for each trained SIRL run in ``specs``: on the states of one episode driven by
+    the sparse expert's prior (``route``, env seed ``seed``, every ``every``-th of its first ``steps`` steps), the
+    learners' own pre-tanh std (root-mean-square over learners, the aleatoric part of the mixture's std), the
+    spread of their means (the epistemic part), the mean |mu| (how deep into tanh's saturation the means sit) and
+    each learner's entropy coefficient alpha, per action dimension (steer, throttle)."""
+    from pathlib import Path
+
+    import pandas as pd
+    import torch
+
+    from sirl.agents import SIRL
+    from sirl.training import make_env
+
+    env = make_env(route, "dense", seed)
+    obs, info = env.reset(seed=seed)
+    states = []
+    for _ in range(steps):
+        obs, _, term, trunc, info = env.step(info["prior"]["mean"])
+        states.append(obs)
+        if term or trunc:
+            break
+    env.close()
+    x = torch.as_tensor(np.array(states[::every]), dtype=torch.float32)
+    rows = []
+    for s in specs:
+        path = Path(runs) / s.name() / "model.zip"
+        if s.method != "sirl" or not path.exists():
+            continue
+        model = SIRL.load(path, device="cpu")
+        with torch.no_grad():
+            mu, sigma = model.policy.actor(x)  # (n_agents, B, A)
+        within, between = sigma.pow(2).mean(0).sqrt().mean(0), mu.var(0, unbiased=False).sqrt().mean(0)
+        row = {**dict(s.tags), "train_seed": s.seed, "alpha": float(model.log_ent_coef.exp().mean())}
+        for k, name in enumerate(("steer", "throttle")):
+            row.update({f"{name}_within_std": float(within[k]), f"{name}_between_std": float(between[k]),
+                        f"{name}_abs_mu": float(mu[..., k].abs().mean())})  # fmt: skip
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 # ---------------------------------------------------------------------------------------------------- statistics
 
 

@@ -112,3 +112,14 @@ def test_quickstart(shared):
     assert len(train) >= 1 and np.isfinite(train["w"]).all()
     _figure(shared, "town_routes.png")
     _figure(shared, "quickstart_route00_dense_expert.gif")
+
+
+def test_beyond_target_entropy(shared):
+    data = execute("beyond_target_entropy", shared, targets=[-2.0, -10.0])
+    t = pd.read_csv(data / "beyond_target_entropy.csv")
+    policies = {"sirl, target entropy -2", "sirl, target entropy -10", "sparse-expert"}
+    assert set(t["policy"]) == policies
+    gain = t[t["metric"] == "tr_gain_over_sparse_pct"]
+    assert set(gain["policy"]) == policies - {"sparse-expert"} and (gain["n"] == 2).all()
+    _in_range(t[t["metric"] == "route_completion"], "mean", 0, 100)
+    _in_range(t[t["metric"] == "w"], "mean", 0, 1)

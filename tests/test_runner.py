@@ -199,6 +199,22 @@ def test_tr_gain_is_paired_by_seed_against_the_sparse_level():
     assert row["ci95"] == pytest.approx(12.706205 * np.sqrt(50) / np.sqrt(2), rel=1e-6)  # s = sqrt(50), t_{.975,1}
 
 
+def test_target_entropy_table_pairs_each_target_with_the_sparse_expert():
+    ev = _evals({("sirl", 0): 11.0, ("sirl", 1): 12.0, ("sparse-expert", 0): 10.0, ("sparse-expert", 1): 12.0})
+    ev["target_entropy"] = np.where(ev["method"] == "sirl", -6.0, np.nan)
+    ev["collisions"], ev["red_lights"] = 0, 0
+    t = X.target_entropy_table(ev)
+    assert set(t["policy"]) == {"sirl, target entropy -6", "sparse-expert"}
+    gain = t[t["metric"] == "tr_gain_over_sparse_pct"].iloc[0]
+    # seed 0: 100 (11 - 10) / 11, seed 1: 0; the sparse level is the mean over seeds, 11
+    assert gain["mean"] == pytest.approx(100 / 22) and gain["n"] == 2
+    with pytest.raises(ValueError, match="targets: bad value"):
+        X.target_entropy_specs(X.profile("smoke"), [])
+    specs = X.target_entropy_specs(X.profile("smoke"), [-2, -6.5])
+    assert [dict(s.hyper)["target_entropy"] for s in specs if s.method == "sirl"] == [-2.0, -2.0, -6.5, -6.5]
+    assert {s.steps for s in specs if s.method == "sirl"} == {2 * X.profile("smoke").steps}
+
+
 def test_table1_averages_episodes_then_seeds_and_carries_the_paper():
     ev = _evals({("sirl", 0): 12.0, ("sirl", 1): 14.0, ("sac", 0): -1.0, ("sac", 1): -3.0})
     t1 = X.table1(ev, ("route00",))
