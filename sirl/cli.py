@@ -136,6 +136,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="the prior's std in normalised units (SIRL, kl); default: SIRL 0.01, kl 0.1",
     )
     t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=3, help="SIRL's ensemble size")
+    t.add_argument("--fusion-space", choices=["pretanh", "action", "raw-prior"], default=None,
+                   help="SIRL: where the policy and the prior are fused (default pretanh)")  # fmt: skip
+    t.add_argument("--rl-uncertainty", choices=["total", "epistemic"], default=None,
+                   help="SIRL: the RL policy's std in the fusion (default total)")  # fmt: skip
+    t.add_argument("--bc-weight", type=_number("--bc-weight", float, 0, strict=False), default=None,
+                   help="SIRL: weight of TD3+BC's cloning term in the actor loss (default 0)")  # fmt: skip
     t.add_argument("--traffic", choices=list(TRAFFIC), default="dense")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--env-config", type=_env_config, default=None, help='extra env config, JSON: {"time_limit_s": 8}')
@@ -164,6 +170,11 @@ def train_cmd(args) -> int:
         raise UsageError(f"argument --out: {args.out!r} is a file; allowed: a run directory")
     finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches
     kw = {"n_agents": args.n_agents} if args.method == "sirl" else {}
+    for name in ("fusion_space", "rl_uncertainty", "bc_weight"):  # only when given: run.json stays as before
+        if getattr(args, name) is not None:
+            if args.method != "sirl":
+                raise UsageError(f"argument --{name.replace('_', '-')}: only for --method sirl, got {args.method!r}")
+            kw[name] = getattr(args, name)
     if args.net_arch is not None:
         kw["net_arch"] = args.net_arch
     _, rows = train(args.method, args.route, args.steps, args.seed, args.out, sigma_prior=args.sigma_prior,

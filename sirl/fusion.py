@@ -15,6 +15,9 @@ Every function takes numpy arrays or torch tensors (not mixed) and broadcasts; a
   policy's mean in the fused mean (how much the RL policy steers).
 - :func:`prior_to_pretanh`: maps the prior's action, in the agent's normalised units [-1, 1], into the
   pre-tanh space where SAC's Gaussians live (atanh of the clipped action), for fusing there.
+- :func:`squash_moments`: the delta-method mean and std of ``tanh(X)``, ``X ~ N(mu, sigma^2)``:
+  ``(tanh mu, sigma (1 - tanh^2 mu))``, for fusing in action space instead. A mean deep in tanh's
+  saturation then reads as a confident action, where in pre-tanh space it keeps its full std.
 """
 
 from __future__ import annotations
@@ -60,20 +63,34 @@ def fuse(mu_pi, sigma_pi, mu_psi, sigma_psi):
     return mu, sigma
 
 
-def mixture(mus, sigmas):
+def mixture(mus, sigmas, epistemic: bool = False):
     """Moment-matched uniform Gaussian mixture over axis 0: returns ``(mu, sigma)``.
 
     Computed as ``var = mean(sigma_i^2) + mean((mu_i - mu)^2)``, which equals
-    ``mean(sigma_i^2 + mu_i^2) - mu^2`` and cannot go negative by rounding.
+    ``mean(sigma_i^2 + mu_i^2) - mu^2`` and cannot go negative by rounding. With ``epistemic=True``
+    only the spread of the means counts, ``var = mean((mu_i - mu)^2)`` (the learners' disagreement,
+    without their own, aleatoric, variances).
     """
     if _is_torch(mus, sigmas):
         mu = mus.mean(dim=0)
-        var = (sigmas**2).mean(dim=0) + ((mus - mu) ** 2).mean(dim=0)
-        return mu, var.sqrt()
+        between = ((mus - mu) ** 2).mean(dim=0)
+        return mu, (between if epistemic else (sigmas**2).mean(dim=0) + between).sqrt()
     mus, sigmas = np.asarray(mus, dtype=float), np.asarray(sigmas, dtype=float)
     mu = mus.mean(axis=0)
-    var = np.square(sigmas).mean(axis=0) + np.square(mus - mu).mean(axis=0)
-    return mu, np.sqrt(var)
+    between = np.square(mus - mu).mean(axis=0)
+    return mu, np.sqrt(between if epistemic else np.square(sigmas).mean(axis=0) + between)
+
+
+def squash_moments(mu, sigma):
+    """Delta-method moments of ``tanh(X)`` for ``X ~ N(mu, sigma^2)``: ``(tanh mu, sigma (1 - tanh^2 mu))``.
+
+    First order in ``sigma``: exact as ``sigma -> 0``; for wide Gaussians it understates the spread.
+    """
+    if _is_torch(mu, sigma):
+        m = torch.tanh(mu)
+        return m, sigma * (1.0 - m**2)
+    m = np.tanh(np.asarray(mu, dtype=float))
+    return m, np.asarray(sigma, dtype=float) * (1.0 - m**2)
 
 
 def prior_to_pretanh(action, eps: float = 1e-3):

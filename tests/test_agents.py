@@ -75,7 +75,72 @@ def test_predict_rejects_bad_mode_and_missing_prior():
         model.predict(obs, mode="blended")
 
 
-@pytest.mark.parametrize(("kwargs", "name"), [({"sigma_prior": 0.0}, "sigma_prior"), ({"n_agents": 0}, "n_agents")])
+class FixedActor(torch.nn.Module):
+    """Every learner's pre-tanh Gaussian given: ``mus``, ``sigmas`` of shape (n_agents, A)."""
+
+    def __init__(self, mus, sigmas) -> None:
+        super().__init__()
+        self.mus, self.sigmas = torch.tensor(mus, dtype=torch.float32), torch.tensor(sigmas, dtype=torch.float32)
+
+    def forward(self, obs):
+        n = obs.shape[0]
+        return self.mus[:, None].expand(-1, n, -1), self.sigmas[:, None].expand(-1, n, -1)
+
+
+def fused_action(mus, sigmas, **kw):
+    model = small_sirl(pendulum(), **kw)
+    model.policy.actor = FixedActor(mus, sigmas)
+    prior = {"mean": PRIOR_MEAN, "std": np.array([1.0]), "fresh": True}  # normalised 0.4, sigma_psi 0.01
+    return model.predict(np.zeros(3, dtype=np.float32), prior=prior, deterministic=True)[0][0] / 2.0  # normalised
+
+
+def test_fusion_spaces_hand_values():
+    """Three learners agreeing on a saturated mean (pre-tanh 2, std 0.5) against the prior's 0.4."""
+    mus, sigmas = [[2.0]] * 3, [[0.5]] * 3
+    # pre-tanh: w = 0.01^2 / (0.5^2 + 0.01^2) = 3.998e-4; mean = w*2 + (1-w)*atanh(0.4) = 0.42432; tanh -> 0.40052
+    assert fused_action(mus, sigmas) == pytest.approx(
+        np.tanh(3.998e-4 * 2 + (1 - 3.998e-4) * np.arctanh(0.4)), abs=1e-5
+    )
+    assert fused_action(mus, sigmas) == pytest.approx(0.40052, abs=1e-4)
+    # action space: tanh(2) = 0.96403, std 0.5 (1 - 0.96403^2) = 0.035325; w = 1e-4 / (1e-4 + 0.0012479) = 0.074190
+    # mean = 0.074190 * 0.96403 + 0.925810 * 0.4 = 0.44184
+    assert fused_action(mus, sigmas, fusion_space="action") == pytest.approx(0.44184, abs=1e-4)
+    # raw prior (BCF's code): 0.4 taken as a pre-tanh mean, w as pre-tanh: tanh(w*2 + (1-w)*0.4) = tanh(0.40064)
+    assert fused_action(mus, sigmas, fusion_space="raw-prior") == pytest.approx(0.38050, abs=1e-5)
+    # epistemic: agreeing learners have no spread, w = 1, phi is the RL mean
+    assert fused_action(mus, sigmas, rl_uncertainty="epistemic") == pytest.approx(np.tanh(2.0), abs=1e-6)
+    # epistemic in action space, means -1 and 1 (pre-tanh): spread tanh(1) = 0.76159 -> w = 1.7e-4, phi near the prior
+    spread = fused_action([[-1.0], [1.0]], [[0.5]] * 2, rl_uncertainty="epistemic", fusion_space="action", n_agents=2)
+    assert spread == pytest.approx(0.4 * (1 - 1e-4 / (1e-4 + np.tanh(1.0) ** 2)), abs=1e-6)
+
+
+def test_action_space_samples_are_clipped_not_squashed():
+    model = small_sirl(pendulum(), fusion_space="action", sigma_prior=1e6)  # phi is the RL policy
+    model.policy.actor = FixedActor([[0.0]] * 3, [[3.0]] * 3)  # action std 3: most samples beyond [-1, 1]
+    obs = np.zeros((2000, 3), dtype=np.float32)
+    prior = [{"mean": PRIOR_MEAN, "std": np.array([1.0]), "fresh": True}] * len(obs)
+    a = model.predict(obs, prior=prior)[0][:, 0] / 2.0
+    assert np.all(np.abs(a) <= 1.0)
+    assert np.mean(np.abs(a) == 1.0) == pytest.approx(2 * 0.3694, abs=0.05)  # P(|N(0, 9)| > 1) = 0.739
+
+
+def test_behaviour_cloning_keeps_the_learners_at_the_buffers_actions():
+    """The prior drives (sigma_psi 0.01, normalised 0.4): with TD3+BC's term the learners' means go to it."""
+    far = []
+    for bc in (0.0, 5.0):
+        model = small_sirl(pendulum(), bc_weight=bc, learning_starts=20)
+        model.learn(400)
+        obs = np.random.default_rng(1).uniform(-1, 1, size=(64, 3)).astype(np.float32)
+        far.append(np.abs(model.predict(obs, deterministic=True, mode="rl-only")[0] / 2.0 - 0.4).mean())
+    assert far[1] < 0.1 < far[0], far
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [({"sigma_prior": 0.0}, "sigma_prior"), ({"n_agents": 0}, "n_agents"), ({"fusion_space": "tanh"}, "fusion_space"),
+     ({"rl_uncertainty": "aleatoric"}, "rl_uncertainty"), ({"bc_weight": -1.0}, "bc_weight"),
+     ({"bc_weight": float("nan")}, "bc_weight"), ({"rl_uncertainty": "epistemic", "n_agents": 1}, "epistemic")],
+)  # fmt: skip
 def test_sirl_rejects_bad_parameters(kwargs, name):
     with pytest.raises(ValueError, match=name):
         small_sirl(pendulum(), **kwargs)
@@ -92,7 +157,7 @@ def test_save_load_gives_the_same_actions(tmp_path):
     loaded = SIRL.load(tmp_path / "m.zip", env=pendulum())
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True, prior=prior, mode="fused")[0], before)
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True, mode="rl-only")[0], before_rl)
-    assert loaded.n_agents == 3 and loaded.sigma_prior == 0.01
+    assert loaded.n_agents == 3 and loaded.sigma_prior == 0.01 and loaded.fusion_space == "pretanh"
     torch.testing.assert_close(loaded.log_ent_coef, model.log_ent_coef)
 
 

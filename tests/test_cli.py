@@ -50,6 +50,9 @@ def test_render_writes_a_gif(tmp_path, capsys):
         (["drive", "--route", "A1,C1"], ["A1", "C1"]),
         (["render", "--out", "clip.mp4"], ["--out", "clip.mp4"]),
         (["fly"], ["fly"]),
+        (["train", "--steps", "10", "--out", "r", "--fusion-space", "tanh"], ["--fusion-space", "tanh"]),
+        (["train", "--steps", "10", "--out", "r", "--bc-weight", "-1"], ["--bc-weight", "-1"]),
+        (["train", "--steps", "10", "--out", "r", "--method", "sac", "--bc-weight", "1"], ["--bc-weight", "sac"]),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(args, names, capsys):

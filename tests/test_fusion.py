@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from sirl.fusion import fuse, fusion_weight, mixture, prior_to_pretanh
+from sirl.fusion import fuse, fusion_weight, mixture, prior_to_pretanh, squash_moments
 
 means = st.floats(-5, 5, allow_nan=False)
 stds = st.floats(1e-3, 10, allow_nan=False)
@@ -103,3 +103,47 @@ def test_prior_to_pretanh_is_finite_and_inverts_tanh():
     assert np.all(np.isfinite(u))
     np.testing.assert_allclose(np.tanh(u[1:4]), a[1:4])
     np.testing.assert_allclose(prior_to_pretanh(torch.tensor(a)).numpy(), u)
+
+
+def test_epistemic_mixture_hand_values_and_identical_members():
+    # means -1 and 1 with std 1: total var 1 + 1 = 2, the spread of the means alone 1
+    m, sd = mixture(np.array([[-1.0], [1.0]]), np.array([[1.0], [1.0]]), epistemic=True)
+    assert m[0] == pytest.approx(0.0) and sd[0] == pytest.approx(1.0)
+    m, sd = mixture(np.full((3, 2), 0.7), np.full((3, 2), 2.0), epistemic=True)  # agreeing members: no spread
+    np.testing.assert_allclose(sd, 0.0, atol=1e-12)
+    mus, sigmas = np.array([[0.1, -2.0], [0.5, 1.0], [0.3, 0.0]]), np.array([[0.2, 1.0], [0.1, 0.5], [0.3, 2.0]])
+    _, s_epi = mixture(torch.tensor(mus), torch.tensor(sigmas), epistemic=True)
+    _, s_np = mixture(mus, sigmas, epistemic=True)
+    np.testing.assert_allclose(s_epi.numpy(), s_np)
+    np.testing.assert_allclose(s_np, mus.std(axis=0))  # population std of the means
+
+
+@given(arrays(float, (4, 3), elements=means), arrays(float, (4, 3), elements=stds))
+def test_total_spread_at_least_epistemic(mus, sigmas):
+    _, total = mixture(mus, sigmas)
+    _, epi = mixture(mus, sigmas, epistemic=True)
+    assert np.all(total >= epi)
+
+
+def test_squash_moments_hand_values():
+    m, s = squash_moments(0.0, 0.3)  # tanh'(0) = 1: unchanged
+    assert m == pytest.approx(0.0) and s == pytest.approx(0.3)
+    t = np.tanh(2.0)  # tanh'(2) = 1 - tanh(2)^2 = 0.0706508...
+    m, s = squash_moments(2.0, 0.5)
+    assert m == pytest.approx(t) and s == pytest.approx(0.5 * (1 - t**2))
+    assert s == pytest.approx(0.0353254, rel=1e-5)
+    m_t, s_t = squash_moments(torch.tensor([2.0, -1.0]), torch.tensor([0.5, 0.1]))
+    m_n, s_n = squash_moments(np.array([2.0, -1.0]), np.array([0.5, 0.1]))
+    np.testing.assert_allclose(m_t.numpy(), m_n, rtol=1e-6)
+    np.testing.assert_allclose(s_t.numpy(), s_n, rtol=1e-6)
+
+
+@given(means, st.floats(1e-4, 1e-2))
+def test_squash_moments_match_sampled_tanh_for_narrow_gaussians(mu, sigma):
+    """Delta method vs Monte Carlo: for small sigma the sampled mean and std of tanh(X) agree."""
+    x = mu + sigma * np.random.default_rng(0).standard_normal(20_000)
+    m, s = squash_moments(mu, sigma)
+    y = np.tanh(x)
+    assert m == pytest.approx(y.mean(), abs=1e-4)
+    assert s == pytest.approx(y.std(), rel=0.05, abs=1e-9)
+    assert 0 <= s <= sigma  # tanh is 1-Lipschitz: it never widens the Gaussian

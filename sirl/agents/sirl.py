@@ -11,6 +11,21 @@
   normalised action units) wherever the prior gives one, and infinite where it gives none (``gap``
   mode between queries), so that phi is then the RL policy alone. With ``sigma_prior=None`` the prior's
   own ``std`` is used, read as normalised action units (as :class:`sirl.experts.SparseExpert` reports it).
+
+Options beyond the default (each documented in the README):
+
+- ``fusion_space``: ``"pretanh"`` (default, above); ``"raw-prior"`` (BCF's code: the prior's normalised
+  action is used as a pre-tanh mean as it is, without ``atanh``); ``"action"`` (each learner's Gaussian is
+  carried into action space by the delta method, :func:`sirl.fusion.squash_moments`, then mixed and fused
+  with the prior there; the sample is clipped to [-1, 1] instead of squashed). In pre-tanh space a mean deep
+  in tanh's saturation keeps its full std; in action space it reads as the confident action it is.
+- ``rl_uncertainty``: ``"total"`` (default, the mixture's variance) or ``"epistemic"`` (only the spread of
+  the learners' means, so that agreeing learners steer).
+- ``bc_weight``: adds TD3+BC's behaviour-cloning term (Fujimoto and Gu, 2021) to each learner's actor loss,
+  ``bc_weight * mean|Q| * ||a_pi - a_buffer||^2`` (``mean|Q|`` detached, so the weight is free of the
+  reward's scale; TD3+BC's default alpha = 2.5 is ``bc_weight = 0.4``). It keeps the learners near the
+  actions the buffer holds, which under a narrow prior are the prior's: without it their critics are never
+  shown other actions and the actors follow the critics' extrapolation (see the README).
 """
 
 from __future__ import annotations
@@ -27,9 +42,11 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import polyak_update
 
 from sirl.agents.networks import EnsembleActor, EnsembleCritic, squashed_sample
-from sirl.fusion import fuse, fusion_weight, mixture, prior_to_pretanh
+from sirl.fusion import fuse, fusion_weight, mixture, prior_to_pretanh, squash_moments
 
 MODES = ("fused", "rl-only")
+FUSION_SPACES = ("pretanh", "action", "raw-prior")
+UNCERTAINTIES = ("total", "epistemic")
 
 
 class SIRLPolicy(BasePolicy):
@@ -57,7 +74,9 @@ class SIRLPolicy(BasePolicy):
         return data
 
     def rl_distribution(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The ensemble moment matched into one pre-tanh Gaussian: ``(mu_pi, sigma_pi)``, shape ``(B, A)``."""
+        """The ensemble moment matched into one pre-tanh Gaussian: ``(mu_pi, sigma_pi)``, shape ``(B, A)``.
+
+        The policy's own view (SB3's ``policy.predict``); :meth:`SIRL.predict` follows the model's options."""
         mu, sigma = self.actor(obs.float())
         return mixture(mu, sigma)
 
@@ -78,6 +97,9 @@ class SIRL(OffPolicyAlgorithm):
         ``None`` uses the std the prior itself reports.
     :param n_agents: SAC learners in the ensemble (the paper: 3).
     :param use_prior: ``False`` trains the ensemble alone (the behaviour policy is then the mixture).
+    :param fusion_space: where the Gaussians are fused, one of :data:`FUSION_SPACES` (see the module).
+    :param rl_uncertainty: the RL policy's std in the fusion, one of :data:`UNCERTAINTIES`.
+    :param bc_weight: weight of TD3+BC's behaviour-cloning term in the actor loss (0: SAC's own loss).
     Other parameters as stable-baselines3's ``SAC`` (defaults: the paper's lr 1e-3 and gamma 0.99,
     BCF's batch of 100 and 256x256 networks). The actors' and critics' Adam is torch's fused
     implementation (``policy_kwargs={"optimizer_kwargs": {}}`` gives the default one).
@@ -87,7 +109,8 @@ class SIRL(OffPolicyAlgorithm):
     policy: SIRLPolicy
 
     def __init__(self, policy: str | type[SIRLPolicy], env, sigma_prior: float | None = 0.01, n_agents: int = 3,
-                 use_prior: bool = True, learning_rate: float = 1e-3, buffer_size: int = 1_000_000,
+                 use_prior: bool = True, fusion_space: str = "pretanh", rl_uncertainty: str = "total",
+                 bc_weight: float = 0.0, learning_rate: float = 1e-3, buffer_size: int = 1_000_000,
                  learning_starts: int = 100, batch_size: int = 100, tau: float = 0.005, gamma: float = 0.99,
                  train_freq: int = 1, gradient_steps: int = 1, target_entropy: str | float = "auto",
                  policy_kwargs: dict | None = None, tensorboard_log: str | None = None, verbose: int = 0,
@@ -100,6 +123,18 @@ class SIRL(OffPolicyAlgorithm):
             raise ValueError(f"sigma_prior: bad value {sigma_prior!r}; allowed: a number > 0 or None")
         if isinstance(n_agents, bool) or not (isinstance(n_agents, int) and n_agents >= 1):
             raise ValueError(f"n_agents: bad value {n_agents!r}; allowed: an integer >= 1")
+        if fusion_space not in FUSION_SPACES:
+            raise ValueError(f"fusion_space: bad value {fusion_space!r}; allowed: {list(FUSION_SPACES)}")
+        if rl_uncertainty not in UNCERTAINTIES:
+            raise ValueError(f"rl_uncertainty: bad value {rl_uncertainty!r}; allowed: {list(UNCERTAINTIES)}")
+        if rl_uncertainty == "epistemic" and n_agents < 2:
+            raise ValueError(f"rl_uncertainty 'epistemic' needs n_agents >= 2 (the learners' spread), got {n_agents}")
+        if (
+            isinstance(bc_weight, bool)
+            or not isinstance(bc_weight, Real)
+            or not (np.isfinite(bc_weight) and bc_weight >= 0)
+        ):
+            raise ValueError(f"bc_weight: bad value {bc_weight!r}; allowed: a number >= 0")
         # fused Adam: one kernel per parameter tensor instead of ~10 (same update rule; a fifth of the step on CPU)
         policy_kwargs = {"n_agents": n_agents, "optimizer_kwargs": {"fused": True}, **(policy_kwargs or {})}
         super().__init__(
@@ -108,6 +143,7 @@ class SIRL(OffPolicyAlgorithm):
             device=device, seed=seed, supported_action_spaces=(spaces.Box,), support_multi_env=True,
         )  # fmt: skip
         self.sigma_prior, self.n_agents, self.use_prior = sigma_prior, n_agents, use_prior
+        self.fusion_space, self.rl_uncertainty, self.bc_weight = fusion_space, rl_uncertainty, float(bc_weight)
         self.target_entropy = target_entropy
         self._last_prior: list[dict | None] | None = None
         self._episode_stats = {"w": [], "sigma_pi": []}
@@ -125,7 +161,7 @@ class SIRL(OffPolicyAlgorithm):
 
     # -- the composite policy -----------------------------------------------------------
     def _prior_tensors(self, priors: list[dict | None], n: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """Pre-tanh mean and std of the prior for ``n`` observations (std inf where there is none)."""
+        """Mean and std of the prior for ``n`` observations, in the fusion's space (std inf where there is none)."""
         act_dim = int(np.prod(self.action_space.shape))
         mu = np.zeros((n, act_dim))
         std = np.full((n, act_dim), np.inf)
@@ -134,7 +170,8 @@ class SIRL(OffPolicyAlgorithm):
                 continue
             mean = np.asarray(p["mean"], dtype=float).reshape(act_dim)
             given = np.asarray(p["std"], dtype=float).reshape(act_dim)
-            mu[i] = prior_to_pretanh(self.policy.scale_action(mean))
+            scaled = self.policy.scale_action(mean)
+            mu[i] = prior_to_pretanh(scaled) if self.fusion_space == "pretanh" else scaled
             if np.any(np.isnan(given)) or np.any(given < 0):
                 raise ValueError(f"info['prior']['std']: bad value {given.tolist()}; allowed: numbers >= 0 or inf")
             if self.sigma_prior is None:  # the prior's own std (normalised action units, as sigma_psi)
@@ -147,7 +184,10 @@ class SIRL(OffPolicyAlgorithm):
     def composite(self, obs: np.ndarray, priors: list[dict | None] | None, deterministic: bool = False):
         """Sample phi (or the RL mixture without a prior): actions in [-1, 1], fusion weight, sigma_pi."""
         obs_t, _ = self.policy.obs_to_tensor(obs)
-        mu_pi, sigma_pi = self.policy.rl_distribution(obs_t)
+        mus, sigmas = self.policy.actor(obs_t.float())
+        if self.fusion_space == "action":
+            mus, sigmas = squash_moments(mus, sigmas)
+        mu_pi, sigma_pi = mixture(mus, sigmas, epistemic=self.rl_uncertainty == "epistemic")
         mu_pi, sigma_pi = mu_pi.double(), sigma_pi.double()
         if priors is not None:
             mu_psi, sigma_psi = self._prior_tensors(priors, mu_pi.shape[0])
@@ -156,7 +196,8 @@ class SIRL(OffPolicyAlgorithm):
         else:
             mu, sigma, w = mu_pi, sigma_pi, torch.ones_like(mu_pi)
         u = mu if deterministic else mu + sigma * torch.randn_like(mu)
-        return torch.tanh(u).float().cpu().numpy(), w.cpu().numpy(), sigma_pi.cpu().numpy()
+        a = u.clamp(-1.0, 1.0) if self.fusion_space == "action" else torch.tanh(u)
+        return a.float().cpu().numpy(), w.cpu().numpy(), sigma_pi.cpu().numpy()
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False,
                 prior: dict | list[dict] | None = None, mode: str | None = None):  # fmt: skip
@@ -224,6 +265,8 @@ class SIRL(OffPolicyAlgorithm):
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer, self.ent_coef_optimizer])
         n = self.n_agents
         logs: dict[str, list[float]] = {"actor_loss": [], "critic_loss": [], "ent_coef": [], "ent_coef_loss": []}
+        if self.bc_weight > 0:
+            logs["bc_loss"] = []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size * n, env=self._vec_normalize_env)
             obs = data.observations.float().view(n, batch_size, -1)
@@ -253,6 +296,10 @@ class SIRL(OffPolicyAlgorithm):
             self.critic.requires_grad_(False)  # the actor loss needs no critic gradients
             q_pi = self.critic(obs, a_pi).min(dim=1).values.squeeze(-1)
             actor_loss = (alpha * logp - q_pi).mean(1).sum()
+            if self.bc_weight > 0:  # TD3+BC: the cloning term scaled by each learner's mean |Q|
+                bc = (a_pi - act).pow(2).sum(-1).mean(1)  # (n,)
+                actor_loss = actor_loss + (self.bc_weight * q_pi.abs().mean(1).detach() * bc).sum()
+                logs["bc_loss"].append(bc.mean().item())
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
             self.actor.optimizer.step()
