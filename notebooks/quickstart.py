@@ -40,7 +40,7 @@ import sirl  # noqa: F401  (registers sirl/Town-v0)
 from sirl import experiments as X
 from sirl.cli import main as sirl_cli
 from sirl.experts import DenseExpert, SparseExpert
-from sirl.plots import save_figure, town_map_figure
+from sirl.plots import save_figure, shown, town_map_figure
 from sirl.runner import eval_episodes, run_grid, training_episodes
 
 p, runs, data, figures = X.setup(profile, seeds, steps, runs_dir, data_dir, figures_dir)
@@ -51,8 +51,7 @@ gif_seconds = gif_seconds or (3 if p.name == "smoke" else 60)
 
 # %%
 town = town_map_figure()
-save_figure(town, figures / "town_routes.png")
-town
+shown(save_figure(town, figures / "town_routes.png"))
 
 # %% [markdown]
 # ## The experts drive route00 in dense traffic

@@ -38,6 +38,7 @@ ray_address = None  # a Ray cluster's address; None: a local Ray instance
 
 # %%
 from sirl import experiments as X
+from sirl.plots import shown
 from sirl.runner import eval_episodes, run_grid, training_episodes
 
 p, runs, data, figures = X.setup(profile, seeds, steps, runs_dir, data_dir, figures_dir)
@@ -69,6 +70,7 @@ gain
 curves = train[["method", "train_route", "train_seed", "episode", "timesteps", "total_reward", "route_completion"]]
 X.write_table(curves, data / "fig5_training_curves.csv")
 X.learning_curves(train, evals, p.routes, figures / "fig5_training_curves.png")
+shown(figures / "fig5_training_curves.png")
 
 # %%
 overall = gain[gain["train_route"] == "mean over routes"].iloc[0]

@@ -36,6 +36,7 @@ ray_address = None  # a Ray cluster's address; None: a local Ray instance
 
 # %%
 from sirl import experiments as X
+from sirl.plots import shown
 from sirl.runner import first_episode_actions, run_grid, training_episodes
 
 p, runs, data, figures = X.setup(profile, seeds, steps, runs_dir, data_dir, figures_dir)
@@ -56,6 +57,7 @@ X.show(t3)
 actions = first_episode_actions(specs, runs)
 X.write_table(actions, data / "fig6_first_episode_actions.csv")
 X.action_distributions(actions, figures / "fig6_first_episode_actions.png")
+shown(figures / "fig6_first_episode_actions.png")
 
 # %%
 sirl_rc = t3[(t3["method"] == "sirl") & (t3["metric"] == "route_completion")].iloc[0]

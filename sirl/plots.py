@@ -66,6 +66,14 @@ def save_figure(fig: plt.Figure, out: str | Path, dpi: int = 120) -> Path:
     return out
 
 
+def shown(path: str | Path):
+    """A saved figure as a notebook output (an ``IPython.display.Image``): shown inline in an executed notebook,
+    whatever matplotlib backend drew it."""
+    from IPython.display import Image
+
+    return Image(filename=str(path))
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m sirl.plots")
     p.add_argument("figure", choices=["town-map"])
