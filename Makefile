@@ -10,7 +10,7 @@ export PYGAME_HIDE_SUPPORT_PROMPT := 1
 
 .PHONY: setup test test-all lint format bench experts-table first-episode quickstart reproduce lock clean lab \
 	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6 \
-	beyond-target-entropy
+	beyond-target-entropy beyond-fusion-space
 
 setup: $(STAMP)
 
@@ -83,6 +83,9 @@ quickstart: setup
 # Beyond the paper (not part of reproduce): SIRL with lower entropy targets for its SAC learners.
 beyond-target-entropy: setup
 	$(call notebook,beyond_target_entropy)
+# Beyond the paper: SIRL fused in action space, its learners with TD3+BC's cloning term (quick: ~40 min on 2 cores).
+beyond-fusion-space: setup
+	$(call notebook,beyond_fusion_space)
 
 # The main job: every table and figure of the paper in PROFILE (default quick), then the quickstart tour.
 reproduce: setup

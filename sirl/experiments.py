@@ -122,6 +122,30 @@ def table4_specs(p: Profile) -> list[RunSpec]:
     return [s for s in table1_specs(p) if s.route in p.generalise_from]
 
 
+def variant_specs(p: Profile, variants: dict[str, dict], steps: int | None = None, eval_episodes: int | None = None,
+                  tags: dict[str, dict] | None = None) -> list[RunSpec]:  # fmt: skip
+    """Beyond the paper: SIRL on the profile's first route in each named variant (``{label: hyper-parameter
+    overrides}``, on top of the profile's; a ``sigma_prior`` key sets the spec's sigma_psi), for ``steps`` env
+    steps (default twice the profile's), every seed, evaluated on that route for ``eval_episodes`` episodes
+    (default the profile's); and the sparse expert on the same evaluation seeds. ``tags``: more labels per
+    variant (not in the run key)."""
+    if not variants or not all(isinstance(k, str) and isinstance(v, dict) for k, v in variants.items()):
+        raise ValueError(f"variants: bad value {variants!r}; allowed: a non-empty dict of label -> hyper dict")
+    route, budget = p.routes[0], 2 * p.steps if steps is None else steps
+    n_eval = p.eval_episodes if eval_episodes is None else eval_episodes
+    common = {"eval_routes": (route,), "eval_episodes": n_eval, "env_config": p.env_config}
+    more = tags or {}
+    sirl = []
+    for label, hyper in variants.items():
+        hyper = dict(hyper)
+        sigma = hyper.pop("sigma_prior", None)
+        sirl += [spec("sirl", route, s, budget, sigma_prior=sigma, hyper={**p.hyper, **hyper},
+                      tags={"variant": label, **more.get(label, {})}, **common) for s in p.seeds]  # fmt: skip
+    if n_eval == p.eval_episodes:  # Table 1's runs (evaluated on the test route too, which is not used here)
+        return sirl + [_run(p, "sparse-expert", route, s) for s in p.seeds]
+    return sirl + [spec("sparse-expert", route, s, **common) for s in p.seeds]
+
+
 def target_entropy_specs(p: Profile, targets, steps: int | None = None) -> list[RunSpec]:
     """Beyond the paper: SIRL on the first route with SAC's target entropy at each of ``targets`` (for
     ``steps`` env steps, default twice the profile's), evaluated on that route; and the sparse expert's runs of
@@ -129,23 +153,20 @@ def target_entropy_specs(p: Profile, targets, steps: int | None = None) -> list[
     targets = list(targets)
     if not targets or any(isinstance(t, bool) or not isinstance(t, int | float) or not np.isfinite(t) for t in targets):
         raise ValueError(f"targets: bad value {targets!r}; allowed: a non-empty list of finite numbers")
-    route, budget = p.routes[0], 2 * p.steps if steps is None else steps
-    sirl = [spec("sirl", route, s, budget, eval_routes=(route,), eval_episodes=p.eval_episodes,
-                 env_config=p.env_config, hyper={**p.hyper, "target_entropy": float(t)},
-                 tags={"target_entropy": float(t)}) for t in targets for s in p.seeds]  # fmt: skip
-    return sirl + [_run(p, "sparse-expert", route, s) for s in p.seeds]
+    labels = {f"sirl, target entropy {t:g}": float(t) for t in targets}
+    return variant_specs(p, {k: {"target_entropy": t} for k, t in labels.items()}, steps,
+                         tags={k: {"target_entropy": t} for k, t in labels.items()})  # fmt: skip
 
 
-def target_entropy_table(evals, train_episodes=None, route: str = "route00"):
-    """Per policy (SIRL at each target entropy, the sparse expert): evaluation TR, RC, collisions and red lights
-    on ``route``; SIRL's TR gain over the sparse expert in percent, paired by seed (as Table 1's); and over
-    training the fusion weight ``w``, ``sigma_pi`` and the training episodes' TR. Mean, 95% CI and n over seeds."""
+def variant_table(evals, train_episodes=None, route: str = "route00"):
+    """Per policy (each SIRL variant of :func:`variant_specs`, the sparse expert): evaluation TR, RC, collisions
+    and red lights on ``route``; each variant's TR gain over the sparse expert in percent, paired by seed (as
+    Table 1's); and over training the fusion weight ``w``, ``sigma_pi`` and the training episodes' TR. Mean, 95%
+    CI and n over seeds."""
     import pandas as pd
 
     def label(df):
-        te = df["target_entropy"] if "target_entropy" in df else pd.Series(np.nan, index=df.index)
-        sirl = "sirl, target entropy " + te.map("{:g}".format)
-        return np.where(df["method"] == "sparse-expert", "sparse-expert", sirl)
+        return np.where(df["method"] == "sparse-expert", "sparse-expert", df["variant"])
 
     e = evals[evals["eval_route"] == route].copy()
     e["policy"] = label(e)
@@ -169,30 +190,97 @@ def target_entropy_table(evals, train_episodes=None, route: str = "route00"):
     return out.assign(paper=None)  # not in the paper
 
 
+def rl_only_evals(specs, runs, episodes: int):
+    """The learned part alone (``mode="rl-only"``: SIRL's ensemble, no prior) of each trained SIRL run in ``specs``,
+    on the first ``episodes`` of the run's own evaluation episodes (same seeds). Cached per run in
+    ``eval_rl_only_{episodes}.csv`` beside its ``eval.csv``. Rows as :func:`sirl.runner.eval_episodes`'s."""
+    from pathlib import Path
+
+    from sirl.atomic import write_csv_atomic
+    from sirl.runner import _table
+    from sirl.training import evaluate
+
+    if isinstance(episodes, bool) or not (isinstance(episodes, int) and episodes >= 1):
+        raise ValueError(f"episodes: bad value {episodes!r}; allowed: an integer >= 1")
+    file, done = f"eval_rl_only_{episodes}.csv", []
+    for s in specs:
+        run_dir = Path(runs) / s.name()
+        if s.method != "sirl" or not (run_dir / "model.zip").exists():
+            continue
+        if not (run_dir / file).exists():
+            rows = evaluate(run_dir, s.route, episodes, s.eval_seed(), mode="rl-only", traffic=s.traffic)
+            write_csv_atomic(run_dir / file, [{"eval_route": s.route, **r} for r in rows])
+        done.append(s)
+    return _table(done, runs, file)
+
+
+target_entropy_table = variant_table  # the target-entropy experiment's variants are labelled by their target
+
+
+def variant_curves(train_episodes, evals, path, route: str = "route00", bins: int = 10):
+    """Each SIRL variant's training-episode TR against env steps on ``route`` (mean over seeds; shaded: the range
+    over seeds), with the sparse expert's evaluation TR there (mean; dotted: its range over seeds)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.0, 3.6))
+    t = train_episodes[(train_episodes["method"] == "sirl") & (train_episodes["train_route"] == route)]
+    for k, (variant, g) in enumerate(t.groupby("variant", sort=True)):
+        edges = np.linspace(0, g["timesteps"].max(), bins + 1)
+        g = g.assign(bin=np.clip(np.digitize(g["timesteps"], edges[1:-1]), 0, bins - 1))
+        per = g.groupby(["bin", "train_seed"])["total_reward"].mean().groupby("bin")
+        x = (edges[:-1] + edges[1:])[per.mean().index] / 2
+        ax.plot(x, per.mean().values, "o-", ms=3, color=f"C{k}", label=variant)
+        ax.fill_between(x, per.min().values, per.max().values, color=f"C{k}", alpha=0.15)
+    e = evals[(evals["eval_route"] == route) & (evals["method"] == "sparse-expert")]
+    if len(e):
+        per_seed_tr = e.groupby("train_seed")["total_reward"].mean()
+        ax.axhline(per_seed_tr.mean(), ls="--", color="k", label=f"{LABELS['sparse-expert']} (eval)")
+        for v in (per_seed_tr.min(), per_seed_tr.max()):
+            ax.axhline(v, ls=":", lw=0.8, color="k")
+    ax.set_title(route)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("total reward per training episode")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    from sirl.plots import save_figure
+
+    save_figure(fig, path)
+    return fig
+
+
 def ensemble_spread(specs, runs, route: str = "route00", seed: int = 123, steps: int = 600, every: int = 10):
     """What sigma_pi is made of, for each trained SIRL run in ``specs``: on the states of one episode driven by
     the sparse expert's prior (``route``, env seed ``seed``, every ``every``-th of its first ``steps`` steps), the
     learners' own pre-tanh std (root-mean-square over learners, the aleatoric part of the mixture's std), the
     spread of their means (the epistemic part), the mean |mu| (how deep into tanh's saturation the means sit) and
-    each learner's entropy coefficient alpha, per action dimension (steer, throttle)."""
+    each learner's entropy coefficient alpha, per action dimension (steer, throttle). In action space: the
+    delta-method std of the mixture (``*_action_std``), the median of the ensemble's mean action
+    (``*_rl_action``), its mean distance to the prior's action (``*_rl_vs_prior``), and the fusion weight ``w``
+    the model itself gives on those states (``*_w``, in its own fusion space)."""
     from pathlib import Path
 
     import pandas as pd
     import torch
 
     from sirl.agents import SIRL
+    from sirl.fusion import squash_moments
     from sirl.training import make_env
 
     env = make_env(route, "dense", seed)
     obs, info = env.reset(seed=seed)
-    states = []
+    states, priors = [], []
     for _ in range(steps):
         obs, _, term, trunc, info = env.step(info["prior"]["mean"])
         states.append(obs)
+        priors.append(info["prior"])
         if term or trunc:
             break
     env.close()
-    x = torch.as_tensor(np.array(states[::every]), dtype=torch.float32)
+    states, priors = np.array(states[::every]), priors[::every]
+    x = torch.as_tensor(states, dtype=torch.float32)
     rows = []
     for s in specs:
         path = Path(runs) / s.name() / "model.zip"
@@ -202,10 +290,18 @@ def ensemble_spread(specs, runs, route: str = "route00", seed: int = 123, steps:
         with torch.no_grad():
             mu, sigma = model.policy.actor(x)  # (n_agents, B, A)
         within, between = sigma.pow(2).mean(0).sqrt().mean(0), mu.var(0, unbiased=False).sqrt().mean(0)
-        row = {**dict(s.tags), "train_seed": s.seed, "alpha": float(model.log_ent_coef.exp().mean())}
+        m, sd = squash_moments(mu, sigma)
+        action_mean = m.mean(0)
+        action_std = (sd.pow(2).mean(0) + (m - action_mean).pow(2).mean(0)).sqrt().mean(0)
+        prior = model.policy.scale_action(np.array([p["mean"] for p in priors], dtype=float))
+        _, w, _ = model.composite(states, priors, deterministic=True)
+        row = {**dict(s.tags), "train_seed": s.seed, "alpha": float(model.log_ent_coef.detach().exp().mean())}
         for k, name in enumerate(("steer", "throttle")):
             row.update({f"{name}_within_std": float(within[k]), f"{name}_between_std": float(between[k]),
-                        f"{name}_abs_mu": float(mu[..., k].abs().mean())})  # fmt: skip
+                        f"{name}_abs_mu": float(mu[..., k].abs().mean()), f"{name}_action_std": float(action_std[k]),
+                        f"{name}_rl_action": float(action_mean[:, k].median()),
+                        f"{name}_rl_vs_prior": float(np.abs(action_mean[:, k].numpy() - prior[:, k]).mean()),
+                        f"{name}_w": float(w[:, k].mean())})  # fmt: skip
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -123,3 +123,21 @@ def test_beyond_target_entropy(shared):
     assert set(gain["policy"]) == policies - {"sparse-expert"} and (gain["n"] == 2).all()
     _in_range(t[t["metric"] == "route_completion"], "mean", 0, 100)
     _in_range(t[t["metric"] == "w"], "mean", 0, 1)
+
+
+def test_beyond_fusion_space(shared):
+    data = execute("beyond_fusion_space", shared, steps=200, eval_episodes=1)
+    t = pd.read_csv(data / "beyond_fusion_space.csv")
+    variants = {"sirl (paper: pre-tanh fusion)", "sirl, action-space fusion + TD3+BC, target entropy -6",
+                "same, sigma_psi 0.05", "same, sigma_psi 0.1"}  # fmt: skip
+    assert set(t["policy"]) == variants | {"sparse-expert"}
+    gain = t[t["metric"] == "tr_gain_over_sparse_pct"]
+    assert set(gain["policy"]) == variants and (gain["n"] == 2).all()
+    _in_range(t[t["metric"] == "w"], "mean", 0, 1)
+    curve = pd.read_csv(data / "beyond_fusion_space_curve.csv")
+    assert set(curve["variant"]) == variants and curve["timesteps"].between(1, 200).all()
+    spread = pd.read_csv(data / "beyond_fusion_space_spread.csv")
+    assert set(spread["variant"]) == variants and len(spread) == 8
+    _figure(shared, "beyond_fusion_space_curve.png")
+    deploy = pd.read_csv(data / "beyond_fusion_space_deployments.csv")
+    assert set(deploy["policy"]) == variants | {v + " [rl-only]" for v in variants} | {"sparse-expert"}

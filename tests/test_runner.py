@@ -199,11 +199,11 @@ def test_tr_gain_is_paired_by_seed_against_the_sparse_level():
     assert row["ci95"] == pytest.approx(12.706205 * np.sqrt(50) / np.sqrt(2), rel=1e-6)  # s = sqrt(50), t_{.975,1}
 
 
-def test_target_entropy_table_pairs_each_target_with_the_sparse_expert():
+def test_variant_table_pairs_each_variant_with_the_sparse_expert():
     ev = _evals({("sirl", 0): 11.0, ("sirl", 1): 12.0, ("sparse-expert", 0): 10.0, ("sparse-expert", 1): 12.0})
-    ev["target_entropy"] = np.where(ev["method"] == "sirl", -6.0, np.nan)
+    ev["variant"] = np.where(ev["method"] == "sirl", "sirl, target entropy -6", None)
     ev["collisions"], ev["red_lights"] = 0, 0
-    t = X.target_entropy_table(ev)
+    t = X.variant_table(ev)
     assert set(t["policy"]) == {"sirl, target entropy -6", "sparse-expert"}
     gain = t[t["metric"] == "tr_gain_over_sparse_pct"].iloc[0]
     # seed 0: 100 (11 - 10) / 11, seed 1: 0; the sparse level is the mean over seeds, 11
@@ -213,6 +213,29 @@ def test_target_entropy_table_pairs_each_target_with_the_sparse_expert():
     specs = X.target_entropy_specs(X.profile("smoke"), [-2, -6.5])
     assert [dict(s.hyper)["target_entropy"] for s in specs if s.method == "sirl"] == [-2.0, -2.0, -6.5, -6.5]
     assert {s.steps for s in specs if s.method == "sirl"} == {2 * X.profile("smoke").steps}
+    labels = {dict(s.tags)["variant"] for s in specs if s.method == "sirl"}
+    assert labels == {"sirl, target entropy -2", "sirl, target entropy -6.5"}
+
+
+def test_variant_specs_merge_hyper_and_evaluate_the_expert_on_the_same_episodes():
+    p = X.profile("smoke")
+    specs = X.variant_specs(p, {"a": {"fusion_space": "action", "sigma_prior": 0.05}, "b": {}}, steps=300,
+                            eval_episodes=4)  # fmt: skip
+    sirl = [s for s in specs if s.method == "sirl"]
+    assert [dict(s.tags)["variant"] for s in sirl] == ["a", "a", "b", "b"]
+    assert dict(sirl[0].hyper) == {**p.hyper, "fusion_space": "action"} and dict(sirl[2].hyper) == p.hyper
+    assert [s.sigma_prior for s in sirl] == [0.05, 0.05, None, None]
+    experts = [s for s in specs if s.method == "sparse-expert"]
+    assert [s.seed for s in experts] == list(p.seeds)
+    assert {s.eval_episodes for s in specs} == {4} and {s.steps for s in sirl} == {300}
+    assert all(s.eval_seed() == e.eval_seed() for s, e in zip(sirl[:2], experts, strict=True))
+    assert [s.key() for s in X.variant_specs(p, {"x": {}}) if s.method == "sparse-expert"] == [
+        s.key() for s in X.table1_specs(p) if s.method == "sparse-expert" and s.route == "route00"
+    ], "with the profile's evaluation episodes the expert runs are Table 1's"
+    with pytest.raises(ValueError, match="variants: bad value"):
+        X.variant_specs(p, {})
+    with pytest.raises(ValueError, match="episodes: bad value 0"):
+        X.rl_only_evals(specs, "runs", 0)
 
 
 def test_table1_averages_episodes_then_seeds_and_carries_the_paper():
