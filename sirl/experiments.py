@@ -228,12 +228,7 @@ def variant_curves(train_episodes, evals, path, route: str = "route00", bins: in
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
     t = train_episodes[(train_episodes["method"] == "sirl") & (train_episodes["train_route"] == route)]
     for k, (variant, g) in enumerate(t.groupby("variant", sort=True)):
-        edges = np.linspace(0, g["timesteps"].max(), bins + 1)
-        g = g.assign(bin=np.clip(np.digitize(g["timesteps"], edges[1:-1]), 0, bins - 1))
-        per = g.groupby(["bin", "train_seed"])["total_reward"].mean().groupby("bin")
-        x = (edges[:-1] + edges[1:])[per.mean().index] / 2
-        ax.plot(x, per.mean().values, "o-", ms=3, color=f"C{k}", label=variant)
-        ax.fill_between(x, per.min().values, per.max().values, color=f"C{k}", alpha=0.15)
+        _binned_curve(ax, g, bins, f"C{k}", variant)
     e = evals[(evals["eval_route"] == route) & (evals["method"] == "sparse-expert")]
     if len(e):
         per_seed_tr = e.groupby("train_seed")["total_reward"].mean()
@@ -266,7 +261,7 @@ def ensemble_spread(specs, runs, route: str = "route00", seed: int = 123, steps:
     import torch
 
     from sirl.agents import SIRL
-    from sirl.fusion import squash_moments
+    from sirl.fusion import mixture, squash_moments
     from sirl.training import make_env
 
     env = make_env(route, "dense", seed)
@@ -290,9 +285,8 @@ def ensemble_spread(specs, runs, route: str = "route00", seed: int = 123, steps:
         with torch.no_grad():
             mu, sigma = model.policy.actor(x)  # (n_agents, B, A)
         within, between = sigma.pow(2).mean(0).sqrt().mean(0), mu.var(0, unbiased=False).sqrt().mean(0)
-        m, sd = squash_moments(mu, sigma)
-        action_mean = m.mean(0)
-        action_std = (sd.pow(2).mean(0) + (m - action_mean).pow(2).mean(0)).sqrt().mean(0)
+        action_mean, action_std = mixture(*squash_moments(mu, sigma))
+        action_std = action_std.mean(0)
         prior = model.policy.scale_action(np.array([p["mean"] for p in priors], dtype=float))
         _, w, _ = model.composite(states, priors, deterministic=True)
         row = {**dict(s.tags), "train_seed": s.seed, "alpha": float(model.log_ent_coef.detach().exp().mean())}
@@ -482,6 +476,17 @@ def tr_gain_over_sparse(evals, route_column: str = "train_route", eval_route: st
 # ------------------------------------------------------------------------------------------------------- figures
 
 
+def _binned_curve(ax, episodes, bins: int, colour: str, label: str) -> None:
+    """Training-episode TR in ``bins`` equal bins of env steps: the mean over seeds of each seed's bin mean, and
+    the range over seeds shaded."""
+    edges = np.linspace(0, episodes["timesteps"].max(), bins + 1)
+    g = episodes.assign(bin=np.clip(np.digitize(episodes["timesteps"], edges[1:-1]), 0, bins - 1))
+    per = g.groupby(["bin", "train_seed"])["total_reward"].mean().groupby("bin")
+    x = (edges[:-1] + edges[1:])[per.mean().index] / 2
+    ax.plot(x, per.mean().values, "o-", ms=3, color=colour, label=label)
+    ax.fill_between(x, per.min().values, per.max().values, color=colour, alpha=0.15)
+
+
 def learning_curves(train_episodes, evals, routes: tuple[str, ...], path, bins: int = 10):
     """Figure 5: SIRL's (and the baselines') training-episode TR against env steps, per route, mean over seeds
     (shaded: the range over seeds), with the sparse and the dense expert's level on that route."""
@@ -498,12 +503,7 @@ def learning_curves(train_episodes, evals, routes: tuple[str, ...], path, bins: 
             g = t[t["method"] == m] if len(t) else t
             if not len(g):
                 continue
-            edges = np.linspace(0, g["timesteps"].max(), bins + 1)
-            g = g.assign(bin=np.clip(np.digitize(g["timesteps"], edges[1:-1]), 0, bins - 1))
-            per = g.groupby(["bin", "train_seed"])["total_reward"].mean().groupby("bin")
-            x = (edges[:-1] + edges[1:])[per.mean().index] / 2
-            ax.plot(x, per.mean().values, "o-", ms=3, color=colours[m], label=LABELS[m])
-            ax.fill_between(x, per.min().values, per.max().values, color=colours[m], alpha=0.15)
+            _binned_curve(ax, g, bins, colours[m], LABELS[m])
         e = evals[(evals["eval_route"] == route) & (evals["train_route"] == route)]
         for m, style in (("sparse-expert", "--"), ("dense-expert", ":")):
             level = e[e["method"] == m]["total_reward"]
