@@ -133,11 +133,19 @@ class DenseExpert:
     """Privileged autopilot for :class:`~sirl.envs.town_env.TownEnv` (wrapped or not).
 
     ``act()`` returns the env's action ``[steer, throttle]`` for the env's current state.
+
+    ``hold_m`` is how far [m] a command may be held before the next plan (0: replanned every step; a
+    :class:`SparseExpert` sets its query interval). A stop line that says stop is then approached as if it
+    were ``hold_m`` nearer, so that the car can still stop after holding the command that far: an approach
+    planned for a replanning driver would otherwise be held across the line.
     """
 
-    def __init__(self, env: gym.Env, params: ExpertParams | None = None) -> None:
+    def __init__(self, env: gym.Env, params: ExpertParams | None = None, hold_m: float = 0.0) -> None:
+        if not (isinstance(hold_m, Real) and not isinstance(hold_m, bool) and np.isfinite(hold_m) and hold_m >= 0):
+            raise ValueError(f"hold_m: bad value {hold_m!r}; allowed: a number of metres >= 0")
         self.env = env
         self.params = params or ExpertParams()
+        self.hold_m = float(hold_m)
         self.reason = ""  # what limited the speed at the last plan (for debugging and tests)
 
     def act(self) -> np.ndarray:
@@ -234,7 +242,7 @@ class DenseExpert:
         )
         candidates = {
             "obstacle": stop_accel(gap_obstacle),
-            "light": stop_accel(self._light_gaps(u, s0, v, z0)),
+            "light": stop_accel(self._light_gaps(u, s0, v, z0) - self.hold_m),  # a held command can still stop
             "vehicle": np.where(np.isfinite(gap_v), a_idm, np.inf).min(axis=1, initial=np.inf),
             "pedestrian": stop_accel(gap_ped).min(axis=1, initial=np.inf),
             "crossing": stop_accel(self._crossing_gaps(sc, offset, u.town, z0)),
@@ -265,8 +273,9 @@ class DenseExpert:
             if not here.any():
                 continue
             state = u.lights[u.town.junction_id[j], arm]
-            stop = (state == RED) | ((state == AMBER) & (gap > v * v / (2 * 0.8 * z.brake_decel) - 1.0))
-            stop &= here & (gap > -u.ego_params.length / 2)  # not yet past it
+            standing = (v < 0.5) & (s0 < s_stop)  # stopped before the line: it has not committed, whatever the gap
+            stop = (state == RED) | ((state == AMBER) & ((gap > v * v / (2 * 0.8 * z.brake_decel) - 1.0) | standing))
+            stop &= here & ((gap > -u.ego_params.length / 2) | standing)  # not yet past it
             gap_out = np.where(stop, gap, gap_out)
             pending &= ~here
             if not pending.any():
@@ -452,8 +461,8 @@ class SparseExpert:
         if not (isinstance(noise_scale, int | float) and np.isfinite(noise_scale) and noise_scale >= 0):
             raise ValueError(f"noise_scale: bad value {noise_scale!r}; allowed: a number >= 0")
         self.env = env
-        self.dense = DenseExpert(env, params)
         self.interval_m, self.mode, self.n_samples = float(interval_m), mode, n_samples
+        self.dense = DenseExpert(env, params, hold_m=self.interval_m)
         self.sigma, self.noise_scale, self.standstill_requery_s = float(sigma), float(noise_scale), standstill_requery_s
         self.rng = _expert_rng(seed)
         self._clear()

@@ -11,7 +11,7 @@ import pytest
 
 from sirl.envs.agents import Obstacles, Pedestrians
 from sirl.experts import DenseExpert, PriorInfoWrapper, SparseExpert
-from tests.helpers import LONG_GREEN, QUIET, force_light, make_env
+from tests.helpers import LONG_GREEN, QUIET, drive, force_light, make_env
 
 
 def _run(env, expert, steps: int, until=None) -> list[dict]:
@@ -38,6 +38,49 @@ def test_dense_expert_stops_at_the_stop_line_on_red_and_goes_on_green():
     force_light(env, junction, arm, green=True)
     _run(env, expert, 200, until=lambda e, i: e.route_s > s_stop + 10)
     assert env.route_s > s_stop + 10 and env.m["red_lights"] == 0
+
+
+def test_sparse_expert_stops_before_a_red_line_it_would_hold_a_creep_across():
+    """Held commands: the stop line is approached as if ``interval_m`` nearer, so a standstill re-query
+    that plans a slow approach cannot carry the car over the line before the next query."""
+    env = make_env(0, route="route00", **QUIET, **LONG_GREEN)
+    s_stop, junction, arm = env.route.stop_lines[0]
+    force_light(env, junction, arm, green=False)
+    expert = SparseExpert(env, interval_m=5.0, n_samples=1, seed=0)
+    assert expert.dense.hold_m == 5.0
+    infos = _run(env, expert, 600)
+    front = env.route_s + env.ego_params.length / 2
+    assert env.ego[3] < 0.05 and expert.standstill_queries > 10, "waits at the red light, re-querying"
+    assert s_stop - 5.0 - 4.0 < front <= s_stop, f"stopped with its front at {front:.2f}, stop line at {s_stop:.2f}"
+    assert infos[-1]["metrics"]["red_lights"] == 0
+    force_light(env, junction, arm, green=True)
+    _run(env, expert, 300, until=lambda e, i: e.route_s > s_stop + 10)
+    assert env.route_s > s_stop + 10 and env.m["red_lights"] == 0
+
+
+def test_a_car_standing_before_a_red_line_past_its_stop_point_stays():
+    """Stopped with the front over the stop point (an overshoot) but the centre before the line: not committed."""
+    env = make_env(0, route="route00", **QUIET, **LONG_GREEN)
+    s_stop, junction, arm = env.route.stop_lines[0]
+    force_light(env, junction, arm, green=True)
+    drive(env, until=lambda e, i: e.route_s > s_stop - 1.2, target_speed=3.0)
+    for _ in range(40):  # brake to a standstill about 1 m before the line
+        env.step(np.array([0.0, 0.0]))
+    assert env.ego[3] < 0.05 and s_stop - 1.5 < env.route_s < s_stop, env.route_s
+    force_light(env, junction, arm, green=False)
+    for expert in (DenseExpert(env), DenseExpert(env, hold_m=5.0)):
+        a = expert.act()
+        assert expert.reason == "light" and a[1] == 0.0, (expert.reason, a)
+    infos = _run(env, DenseExpert(env), 100)
+    assert env.route_s < s_stop and infos[-1]["metrics"]["red_lights"] == 0
+
+
+@pytest.mark.parametrize("hold_m", [-1.0, float("nan"), float("inf"), "5", True])
+def test_dense_expert_rejects_a_bad_hold_distance(hold_m):
+    env = make_env(0, **QUIET)
+    with pytest.raises(ValueError, match="hold_m") as e:
+        DenseExpert(env, hold_m=hold_m)
+    assert repr(hold_m) in str(e.value)
 
 
 def _pedestrian_behind_parked_car(env, s_ped: float, trigger_ahead: float) -> None:
