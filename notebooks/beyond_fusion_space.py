@@ -45,7 +45,7 @@
 # %% tags=["parameters"]
 profile = "quick"  # smoke | quick | paper
 seeds = None  # list of seeds; None: the profile's
-steps = None  # env steps per training run; None: ten times the profile's (quick: 30000)
+steps = None  # env steps per training run; None: the profile's long_steps (quick: 30000)
 eval_episodes = 10  # evaluation episodes per run (the sparse expert drives the same ones)
 rl_only_episodes = 3  # of those, driven again by each run's ensemble alone (mode rl-only)
 runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
@@ -71,7 +71,7 @@ VARIANTS = {
     "same, sigma_psi 0.05": {**VARIANT, "sigma_prior": 0.05},
     "same, sigma_psi 0.1": {**VARIANT, "sigma_prior": 0.1},
 }
-budget = 10 * p.steps if steps is None else steps
+budget = p.long_steps if steps is None else steps
 specs = X.variant_specs(p, VARIANTS, budget, eval_episodes)
 print(f"profile {p.name}: {len(specs)} runs, {budget} env steps, {len(p.seeds)} seeds, {eval_episodes} eval episodes")
 

@@ -45,7 +45,7 @@ print(f"profile {p.name}: {len(specs)} runs on {p.routes[0]} ({len(p.seeds)} see
 
 # %%
 run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
-t3 = X.table3(training_episodes(specs, runs))
+t3 = X.table3(training_episodes(specs, runs), seeds=p.seeds)
 X.write_table(t3, data / "table3_first_episode.csv")
 X.show(t3)
 

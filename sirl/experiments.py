@@ -59,6 +59,7 @@ class Profile:
     name: str
     seeds: tuple[int, ...]
     steps: int  # training budget of every learning run [env steps]
+    long_steps: int = 30_000  # budget of the longer runs beyond the paper (make beyond-fusion-space)
     routes: tuple[str, ...] = TRAIN_ROUTES  # Table 1's training routes
     sigmas: tuple[float, ...] = SIGMAS  # Table 2
     eval_episodes: int = 2  # per run and route, deterministic policy
@@ -70,8 +71,9 @@ class Profile:
     def __post_init__(self) -> None:
         if len(self.seeds) < 2:
             raise ValueError(f"seeds: bad value {self.seeds!r}; allowed: at least 2 seeds (for a confidence interval)")
-        if self.steps < 1:
-            raise ValueError(f"steps: bad value {self.steps!r}; allowed: an integer >= 1")
+        for name in ("steps", "long_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: bad value {getattr(self, name)!r}; allowed: an integer >= 1")
         bad = [r for r in self.generalise_from if r not in self.routes]
         if bad:
             raise ValueError(f"generalise_from: bad value {bad!r}; allowed: routes of the profile {self.routes}")
@@ -79,10 +81,11 @@ class Profile:
 
 PROFILES = {
     "smoke": Profile("smoke", seeds=(0, 1), steps=200, routes=("route00", "route01"), sigmas=(0.1, 0.01),
-                     eval_episodes=1, env_config={"time_limit_s": 8.0}, hyper={"learning_starts": 50}),
-    "quick": Profile("quick", seeds=(0, 1, 2), steps=3000, checkpoint_every=1000),
+                     eval_episodes=1, env_config={"time_limit_s": 8.0}, hyper={"learning_starts": 50}, long_steps=2000),
+    # quick: 3600 steps cover route00's time limit (352 s), so every seed finishes its first episode (Table 3)
+    "quick": Profile("quick", seeds=(0, 1, 2), steps=3600, checkpoint_every=1000),
     "paper": Profile("paper", seeds=(0, 1, 2, 3, 4), steps=100_000, eval_episodes=5, generalise_from=TRAIN_ROUTES,
-                     checkpoint_every=10_000),
+                     checkpoint_every=10_000, long_steps=1_000_000),
 }  # fmt: skip
 
 
@@ -417,11 +420,23 @@ def table2(evals, sigmas: tuple[float, ...] = SIGMAS, train_episodes=None, route
 TABLE3_METRICS = ("route_completion", "outside_route_lanes", "collisions", "red_lights")
 
 
-def table3(train_episodes, route: str = "route00"):
+def table3(train_episodes, route: str = "route00", seeds=None):
     """Table 3: the first training episode on ``route`` of each learning method (RC %, outside route lanes %,
-    collisions, red lights), mean and 95% CI over seeds, with the paper's numbers (SIRL at its default sigma_psi)."""
+    collisions, red lights), mean and 95% CI over seeds, with the paper's numbers (SIRL at its default sigma_psi).
+
+    ``seeds``: the seeds every method must have a first episode for; a run whose budget ended before its first
+    episode did is an error naming it (the table would silently average fewer seeds).
+    """
     t = train_episodes
     first = _default_sirl(t[(t["episode"] == 0) & (t["train_route"] == route)])
+    if seeds is not None:
+        have = set(zip(first["method"], first["train_seed"], strict=True))
+        missing = [f"{m} seed {s}" for m in LEARNERS for s in seeds if (m, s) not in have]
+        if missing:
+            raise ValueError(
+                f"no first training episode on {route} for {', '.join(missing)}: its budget ended "
+                "before the episode did; allowed: a budget of at least the route's time limit"
+            )
     out = summarise(first, ["method"], list(TABLE3_METRICS))
     out["paper"] = [PAPER["table3"].get(m, (None,) * 4)[TABLE3_METRICS.index(k)]
                     for m, k in zip(out["method"], out["metric"], strict=True)]  # fmt: skip

@@ -263,6 +263,27 @@ def test_profiles_and_their_grids_share_runs():
     assert X.profile("quick", seeds=[3, 4], steps=None).seeds == (3, 4)
 
 
+def test_table3_names_a_run_that_finished_no_first_episode():
+    rows = [{"method": m, "train_route": "route00", "sigma_prior": np.nan, "train_seed": s, "episode": 0,
+             "route_completion": 100.0, "outside_route_lanes": 0.0, "collisions": 0, "red_lights": 0}
+            for m in X.LEARNERS for s in (0, 1, 2) if (m, s) != ("sirl", 0)]  # fmt: skip
+    first = pd.DataFrame(rows)
+    with pytest.raises(ValueError, match=r"no first training episode on route00 for sirl seed 0: .*time limit"):
+        X.table3(first, seeds=(0, 1, 2))
+    t3 = X.table3(first, seeds=(1, 2))
+    assert set(t3["n"]) == {2, 3} and t3.loc[t3["method"] == "sirl", "n"].eq(2).all()
+    assert X.table3(first)["n"].min() == 2, "without seeds it averages what it has"
+    from sirl.envs import TownEnv
+
+    env = TownEnv(config={"route": "route00"})
+    env.reset(seed=0)
+    q = X.profile("quick")
+    assert q.steps >= env.time_limit * env.config["policy_frequency"], "quick covers route00's time limit"
+    assert q.long_steps == 30_000
+    with pytest.raises(ValueError, match="long_steps: bad value 0"):
+        X.profile("quick", long_steps=0)
+
+
 def test_setup_puts_each_profile_in_its_own_folders(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     _, runs, data, figures = X.setup("smoke")
