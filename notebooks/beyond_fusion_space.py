@@ -48,6 +48,7 @@ seeds = None  # list of seeds; None: the profile's
 steps = None  # env steps per training run; None: the profile's long_steps (quick: 30000)
 eval_episodes = 10  # evaluation episodes per run (the sparse expert drives the same ones)
 rl_only_episodes = 3  # of those, driven again by each run's ensemble alone (mode rl-only)
+variants = None  # labels of VARIANTS below to run (a subset); None: all of them
 runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
 data_dir = "data"  # tables (CSV) go here, under the profile's name
 figures_dir = "figures"  # figures go here, under the profile's name
@@ -71,6 +72,10 @@ VARIANTS = {
     "same, sigma_psi 0.05": {**VARIANT, "sigma_prior": 0.05},
     "same, sigma_psi 0.1": {**VARIANT, "sigma_prior": 0.1},
 }
+unknown = sorted(set(variants or ()) - set(VARIANTS))
+if unknown:
+    raise ValueError(f"variants: bad value {unknown!r}; allowed: labels of {list(VARIANTS)}")
+VARIANTS = {k: v for k, v in VARIANTS.items() if variants is None or k in variants}
 budget = p.long_steps if steps is None else steps
 specs = X.variant_specs(p, VARIANTS, budget, eval_episodes)
 print(f"profile {p.name}: {len(specs)} runs, {budget} env steps, {len(p.seeds)} seeds, {eval_episodes} eval episodes")
