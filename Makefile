@@ -83,7 +83,7 @@ quickstart: setup
 # Beyond the paper (not part of reproduce): SIRL with lower entropy targets for its SAC learners.
 beyond-target-entropy: setup
 	$(call notebook,beyond_target_entropy)
-# Beyond the paper: SIRL fused in action space, its learners with TD3+BC's cloning term (quick: ~40 min on 2 cores).
+# Beyond the paper: SIRL fused in action space, its learners with TD3+BC's cloning term (quick: 12 runs of 30k steps, about 65 min on 2 cores).
 beyond-fusion-space: setup
 	$(call notebook,beyond_fusion_space)
 
