@@ -8,7 +8,7 @@ PROFILE ?= quick
 FIND_LINKS := $(if $(wildcard /opt/wheels),--find-links /opt/wheels,)
 export PYGAME_HIDE_SUPPORT_PROMPT := 1
 
-.PHONY: setup test test-all lint format bench experts-table first-episode quickstart reproduce lock clean lab \
+.PHONY: setup test test-all lint format bench experts-table quickstart reproduce readme lock clean lab \
 	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6 \
 	beyond-target-entropy beyond-fusion-space
 
@@ -46,15 +46,9 @@ experts-table: setup
 	$(BIN)/python -m sirl.evaluation experts --seeds 20 --random-routes 50 --out data/experts \
 		--figure figures/expert_deviation.png
 
-# The paper's Table 3 on route00: every method's first training episode, 3 seeds (about 15 min on 2 cores).
-first-episode: setup
-	for m in sirl sac residual kl; do for s in 0 1 2; do \
-		$(BIN)/sirl train --method $$m --route route00 --steps 3600 --seed $$s --out runs/first_episode/$${m}_s$$s \
-			--no-progress || exit 1; done; done
-	$(BIN)/python -m sirl.training first-episode runs/first_episode --out data/first_episode_route00.csv
-
 # The notebooks, one per paper element: jupytext turns notebooks/NAME.py into a notebook, papermill runs it
-# with PROFILE (smoke | quick | paper) and keeps the executed copy in notebooks/executed/PROFILE/NAME.ipynb
+# with PROFILE (smoke | quick | paper: configs/profiles.yaml; each study's runs: configs/studies/*.yaml) and
+# keeps the executed copy in notebooks/executed/PROFILE/NAME.ipynb
 # (renamed into place when complete). Tables go to data/PROFILE/, figures to figures/PROFILE/, runs are
 # cached in runs/PROFILE/: a rerun, or a run after an interruption, computes only the missing runs.
 # BACKEND=ray (RAY_ADDRESS=host:port for a cluster) and WORKERS=n are passed on when set.
@@ -86,6 +80,10 @@ beyond-target-entropy: setup
 # Beyond the paper: SIRL fused in action space, its learners with TD3+BC's cloning term (quick: 12 runs of 30k steps, about 65 min on 2 cores).
 beyond-fusion-space: setup
 	$(call notebook,beyond_fusion_space)
+
+# The README's generated blocks (results, claims, experts table) from data/quick and data/experts.
+readme: setup
+	$(BIN)/python -m sirl.experiments.report README.md
 
 # The main job: every table and figure of the paper in PROFILE (default quick), then the quickstart tour.
 reproduce: setup

@@ -11,16 +11,16 @@ at the same network size (256x256) and batch (100), i.e. ``SIRL time/step / SAC 
 Methods, built by :func:`sirl.training.make_model` (lr 1e-3, gamma 0.99, batch 100, learning_starts
 100, train_freq 1, one gradient step per env step, CPU):
 
-* ``sac``: ``make_model("sac", env, seed)``, stable-baselines3's ``SAC`` with ``net_arch`` [256, 256].
+* ``sac``: ``make_model(train_spec("sac", ...), env)``, stable-baselines3's ``SAC`` with ``net_arch`` [256, 256].
 * ``sac-fused``: the same SAC with torch's fused Adam (``optimizer_kwargs={"fused": True}``), as SIRL
   uses it; the ratio against it is reported too, so the gain from the optimiser is not hidden.
-* ``sirl-3``: ``make_model("sirl", env, seed)``, 3 SAC learners as one batched network; each learner
+* ``sirl-3``: ``make_model(train_spec("sirl", ...), env)``, 3 SAC learners as one batched network; each learner
   trains on its own minibatch of 100 (one buffer sample of 300 per gradient step).
-* ``sirl-1``: ``make_model("sirl", env, seed, n_agents=1)``.
+* ``sirl-1``: the same with ``hyper={"n_agents": 1}``.
 
 Envs:
 
-* ``pendulum``: ``Pendulum-v1`` (obs 3, action 1) in ``sirl.experts.PriorInfoWrapper`` with a constant
+* ``pendulum``: ``Pendulum-v1`` (obs 3, action 1) in ``sirl.wrappers.PriorInfoWrapper`` with a constant
   prior (mean 0, std 0.1): the env is nearly free, so this isolates the learners' own cost.
 * ``town``: ``sirl.training.make_env("route00", "dense", seed)``, the town with the sparse expert's
   prior in ``info["prior"]``, as in training.
@@ -65,7 +65,7 @@ def _make_env(env_name: str):
     import gymnasium as gym
 
     if env_name == "pendulum":
-        from sirl.experts import PriorInfoWrapper
+        from sirl.wrappers import PriorInfoWrapper
 
         return PriorInfoWrapper(gym.make("Pendulum-v1"), _constant_prior())
     from sirl.training import make_env
@@ -74,18 +74,15 @@ def _make_env(env_name: str):
 
 
 def _make_model(method: str, env):
+    from sirl.spec import train_spec
     from sirl.training import make_model
 
     if method == "sac":
-        return make_model("sac", env, SEED)
+        return make_model(train_spec("sac", "route00", SEED, 1), env)
     if method == "sac-fused":  # the same SAC with torch's fused Adam, as SIRL uses: the fairest pairing
-        from stable_baselines3 import SAC
-
-        from sirl.training import HYPER, NET
-
-        kw = {"net_arch": list(NET), "optimizer_kwargs": {"fused": True}}
-        return SAC("MlpPolicy", env, policy_kwargs=kw, seed=SEED, device="cpu", **HYPER)
-    return make_model("sirl", env, SEED, n_agents=int(method.split("-")[1]))
+        hyper = {"policy_kwargs": {"optimizer_kwargs": {"fused": True}}}
+        return make_model(train_spec("sac", "route00", SEED, 1, hyper=hyper), env)
+    return make_model(train_spec("sirl", "route00", SEED, 1, hyper={"n_agents": int(method.split("-")[1])}), env)
 
 
 def _run(env_name: str, method: str, steps: int, threads: int, profile: bool) -> dict:

@@ -37,54 +37,42 @@
 #   exp(-3 - ln(2 pi e)/2) = 0.012, about sigma_psi = 0.01, so a trained policy and the prior would steer about
 #   equally (w about 0.4). Chosen from this arithmetic before any run, not tuned.
 #
-# Both on route00 at sigma_psi = 0.01, 3 seeds, for `steps` env steps, evaluated with the deterministic
-# composite policy on `eval_episodes` episodes per seed, with the sparse expert on the same episodes. Then the
-# variant with a wider prior, sigma_psi = 0.05 and 0.1 (the top of the paper's Table 2 range), to see how
+# Both on route00 at sigma_psi = 0.01, for the profile's long budget, evaluated with the deterministic composite
+# policy on the study's `eval_episodes` episodes per seed (`configs/studies/beyond_fusion_space.yaml`), with the
+# sparse expert on the same episodes. Then the variant with a wider prior, sigma_psi = 0.05 and 0.1 (the top of the
+# paper's Table 2 range), to see how
 # much say the RL policy can take. Not in the paper.
 
 # %% tags=["parameters"]
-profile = "quick"  # smoke | quick | paper
-seeds = None  # list of seeds; None: the profile's
-steps = None  # env steps per training run; None: the profile's long_steps (quick: 30000)
-eval_episodes = 10  # evaluation episodes per run (the sparse expert drives the same ones)
-rl_only_episodes = 3  # of those, driven again by each run's ensemble alone (mode rl-only)
-variants = None  # labels of VARIANTS below to run (a subset); None: all of them
+profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
 runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
 data_dir = "data"  # tables (CSV) go here, under the profile's name
 figures_dir = "figures"  # figures go here, under the profile's name
 backend = "local"  # local (one process per core) | ray
 workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
+variants = None  # labels of the study's variants to run (a subset, with the same runs); None: all
 
 # %%
 import pandas as pd
 
 from sirl import experiments as X
 from sirl.plots import shown
-from sirl.runner import eval_episodes as eval_table
-from sirl.runner import run_grid, training_episodes
 
-p, runs, data, figures = X.setup(profile, seeds, None, runs_dir, data_dir, figures_dir)
-VARIANT = {"fusion_space": "action", "bc_weight": 0.4, "target_entropy": -6.0}
-VARIANTS = {
-    "sirl (paper: pre-tanh fusion)": {},
-    "sirl, action-space fusion + TD3+BC, target entropy -6": VARIANT,
-    "same, sigma_psi 0.05": {**VARIANT, "sigma_prior": 0.05},
-    "same, sigma_psi 0.1": {**VARIANT, "sigma_prior": 0.1},
-}
-unknown = sorted(set(variants or ()) - set(VARIANTS))
+study = X.study("beyond_fusion_space", profile, runs_dir, data_dir, figures_dir)
+labels = {dict(s.tags).get("variant") for s in study.specs} - {None}
+unknown = sorted(set(variants or ()) - labels)
 if unknown:
-    raise ValueError(f"variants: bad value {unknown!r}; allowed: labels of {list(VARIANTS)}")
-VARIANTS = {k: v for k, v in VARIANTS.items() if variants is None or k in variants}
-budget = p.long_steps if steps is None else steps
-specs = X.variant_specs(p, VARIANTS, budget, eval_episodes)
-print(f"profile {p.name}: {len(specs)} runs, {budget} env steps, {len(p.seeds)} seeds, {eval_episodes} eval episodes")
+    raise ValueError(f"variants: bad value {unknown!r}; allowed: labels of {sorted(labels)}")
+if variants is not None:  # a subset: its SIRL runs and every sparse-expert run
+    study.specs = [s for s in study.specs if dict(s.tags).get("variant", variants[0]) in variants]
+rl_only_episodes = study.study.param("rl_only_episodes")
+print(study)
 
 # %%
-run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
-evals, train = eval_table(specs, runs), training_episodes(specs, runs)
-table = X.variant_table(evals, train)
-X.write_table(table, data / "beyond_fusion_space.csv")
+study.run(backend, workers, ray_address)
+evals, train = study.evals(), study.training()
+table = study.save(X.variant_table(evals, train), "beyond_fusion_space")
 X.show(table)
 
 # %% [markdown]
@@ -93,17 +81,16 @@ X.show(table)
 # of its per-seed means). The training episodes and the evaluation episodes have different traffic seeds.
 
 # %%
-X.variant_curves(train, evals, figures / "beyond_fusion_space_curve.png")
-shown(figures / "beyond_fusion_space_curve.png")
+X.variant_curves(train, evals, study.figures / "beyond_fusion_space_curve.png")
+shown(study.figures / "beyond_fusion_space_curve.png")
 
 # %% [markdown]
 # The last training episode of each run, and every training episode in `beyond_fusion_space_curve.csv`.
 
 # %%
 curve = train.groupby(["variant", "train_seed"])[["timesteps", "total_reward", "route_completion", "w", "sigma_pi"]]
-X.write_table(train[["variant", "train_seed", "episode", "timesteps", "total_reward", "route_completion",
-                     "collisions", "red_lights", "outside_route_lanes", "w", "sigma_pi"]],
-              data / "beyond_fusion_space_curve.csv")  # fmt: skip
+study.save(train[["variant", "train_seed", "episode", "timesteps", "total_reward", "route_completion", "collisions",
+                  "red_lights", "outside_route_lanes", "w", "sigma_pi"]], "beyond_fusion_space_curve")  # fmt: skip
 curve.tail(1).round(3)
 
 # %% [markdown]
@@ -111,8 +98,7 @@ curve.tail(1).round(3)
 # spread of their means, how far into tanh's saturation their means sit, and their entropy coefficient.
 
 # %%
-spread = X.ensemble_spread(specs, runs)
-X.write_table(spread, data / "beyond_fusion_space_spread.csv")
+spread = study.save(X.ensemble_spread(study.specs, study.runs), "beyond_fusion_space_spread")
 spread.groupby("variant").mean(numeric_only=True).drop(columns="train_seed").round(3)
 
 # %% [markdown]
@@ -121,9 +107,8 @@ spread.groupby("variant").mean(numeric_only=True).drop(columns="train_seed").rou
 # episodes. TR counts only route completion and lane keeping; collisions are counted apart.
 
 # %%
-rl_only = X.rl_only_evals(specs, runs, rl_only_episodes)
+rl_only = X.rl_only_evals(study.specs, study.runs, rl_only_episodes)
 first = evals[evals["episode"] < rl_only_episodes]
 both = pd.concat([first, rl_only.assign(variant=rl_only["variant"] + " [rl-only]")], ignore_index=True)
-deployments = X.variant_table(both)
-X.write_table(deployments, data / "beyond_fusion_space_deployments.csv")
+deployments = study.save(X.variant_table(both), "beyond_fusion_space_deployments")
 X.show(deployments)

@@ -26,10 +26,7 @@
 # same evaluation seeds (Table 1's runs). Not in the paper; not tuned to any result.
 
 # %% tags=["parameters"]
-profile = "quick"  # smoke | quick | paper
-seeds = None  # list of seeds; None: the profile's
-steps = None  # env steps per training run; None: twice the profile's
-targets = [-2.0, -6.0, -10.0]  # SAC's target entropy for SIRL's learners (-2 = -dim(A), the default)
+profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
 runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
 data_dir = "data"  # tables (CSV) go here, under the profile's name
 figures_dir = "figures"  # figures go here, under the profile's name
@@ -39,16 +36,13 @@ ray_address = None  # a Ray cluster's address; None: a local Ray instance
 
 # %%
 from sirl import experiments as X
-from sirl.runner import eval_episodes, run_grid, training_episodes
 
-p, runs, data, figures = X.setup(profile, seeds, None, runs_dir, data_dir, figures_dir)
-specs = X.target_entropy_specs(p, targets, steps)
-print(f"profile {p.name}: {len(specs)} runs, target entropies {targets}, {len(p.seeds)} seeds")
+study = X.study("beyond_target_entropy", profile, runs_dir, data_dir, figures_dir)
+print(study)
 
 # %%
-run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
-table = X.target_entropy_table(eval_episodes(specs, runs), training_episodes(specs, runs))
-X.write_table(table, data / "beyond_target_entropy.csv")
+study.run(backend, workers, ray_address)
+table = study.save(X.target_entropy_table(study.evals(), study.training()), "beyond_target_entropy")
 X.show(table)
 
 # %% [markdown]
@@ -57,6 +51,5 @@ X.show(table)
 # (`*_abs_mu`; |mu| = 2 is tanh 0.96) and the learners' entropy coefficient alpha (mean over learners).
 
 # %%
-spread = X.ensemble_spread(specs, runs)
-X.write_table(spread, data / "beyond_target_entropy_spread.csv")
+spread = study.save(X.ensemble_spread(study.specs, study.runs), "beyond_target_entropy_spread")
 spread.groupby("target_entropy").mean(numeric_only=True).drop(columns="train_seed").round(3)

@@ -21,16 +21,13 @@
 # expert is worse than the dense one, but safe enough to learn from.
 
 # %% tags=["parameters"]
-profile = "quick"  # smoke | quick | paper
-seeds = None  # list of seeds; None: the profile's
-steps = None  # env steps per training run (10 per simulated second); None: the profile's
+profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
 runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
 data_dir = "data"  # tables (CSV) go here, under the profile's name
 figures_dir = "figures"  # figures go here, under the profile's name
 backend = "local"  # local (one process per core) | ray
 workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
-gif_seconds = None  # length of the GIF [simulated s]; None: 3 in smoke, 60 otherwise
 
 # %%
 import gymnasium as gym
@@ -39,12 +36,12 @@ import pandas as pd
 import sirl  # noqa: F401  (registers sirl/Town-v0)
 from sirl import experiments as X
 from sirl.cli import main as sirl_cli
-from sirl.experts import DenseExpert, SparseExpert
+from sirl.episode import ExpertDriver, run_episode
 from sirl.plots import save_figure, shown, town_map_figure
-from sirl.runner import eval_episodes, run_grid, training_episodes
 
-p, runs, data, figures = X.setup(profile, seeds, steps, runs_dir, data_dir, figures_dir)
-gif_seconds = gif_seconds or (3 if p.name == "smoke" else 60)
+study = X.study("quickstart", profile, runs_dir, data_dir, figures_dir)
+p, figures = study.profile, study.figures
+gif_seconds = 3 if profile == "smoke" else 60  # length of the GIF [simulated s]
 
 # %% [markdown]
 # ## The town and its routes
@@ -56,24 +53,19 @@ shown(save_figure(town, figures / "town_routes.png"))
 # %% [markdown]
 # ## The experts drive route00 in dense traffic
 # `info["metrics"]` holds the running episode metrics. An expert's `act()` gives the env's action for its
-# current state; `PriorInfoWrapper(env, SparseExpert(env))` would put the sparse expert's Gaussian prior
-# into `info["prior"]` instead, which is what the learners read.
+# current state; `sirl.wrappers.PriorInfoWrapper(env, SparseExpert(env))` would put the sparse expert's
+# Gaussian prior into `info["prior"]` instead, which is what the learners read. `sirl.episode.run_episode`
+# drives one episode with any driver (an expert, a trained model, random actions).
 
 # %%
 rows = []
 for driver in ("dense-expert", "sparse-expert"):
     for seed in p.seeds:
         env = gym.make("sirl/Town-v0", config={"route": "route00", "traffic": "dense", **p.env_config})
-        obs, info = env.reset(seed=seed)
-        expert = DenseExpert(env) if driver == "dense-expert" else SparseExpert(env, interval_m=5.0, seed=seed)
-        done = False
-        while not done:
-            obs, reward, term, trunc, info = env.step(expert.act())
-            done = term or trunc
+        info = run_episode(env, ExpertDriver(driver), seed).info
         rows.append({"driver": driver, "seed": seed, **info["metrics"]})
         env.close()
-experts = pd.DataFrame(rows)
-X.write_table(experts, data / "quickstart_experts.csv")
+experts = study.save(pd.DataFrame(rows), "quickstart_experts")
 experts[["driver", "seed", "total_reward", "route_completion", "collisions", "red_lights", "steps"]]
 
 # %% [markdown]
@@ -107,9 +99,7 @@ sirl_cli(
 # ## A short SIRL run (the profile's budget; the same run as Table 1's route00, seed 0, so it is cached)
 
 # %%
-specs = [s for s in X.table1_specs(p) if s.method == "sirl" and s.route == "route00"][:1]
-run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
-train = training_episodes(specs, runs)
-X.write_table(train, data / "quickstart_sirl_training.csv")
+study.run(backend, workers, ray_address)
+train = study.save(study.training(), "quickstart_sirl_training")
 print(train[["episode", "timesteps", "total_reward", "route_completion", "collisions", "w", "sigma_pi"]])
-print(eval_episodes(specs, runs)[["eval_route", "total_reward", "route_completion", "collisions"]])
+print(study.evals()[["eval_route", "total_reward", "route_completion", "collisions"]])

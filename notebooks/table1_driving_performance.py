@@ -26,9 +26,7 @@
 # beside them. Our TR and the paper's are on different towns and are not comparable in absolute terms.
 
 # %% tags=["parameters"]
-profile = "quick"  # smoke | quick | paper
-seeds = None  # list of seeds; None: the profile's
-steps = None  # env steps per training run (10 per simulated second); None: the profile's
+profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
 runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
 data_dir = "data"  # tables (CSV) go here, under the profile's name
 figures_dir = "figures"  # figures go here, under the profile's name
@@ -39,18 +37,16 @@ ray_address = None  # a Ray cluster's address; None: a local Ray instance
 # %%
 from sirl import experiments as X
 from sirl.plots import shown
-from sirl.runner import eval_episodes, run_grid, training_episodes
 
-p, runs, data, figures = X.setup(profile, seeds, steps, runs_dir, data_dir, figures_dir)
-specs = X.table1_specs(p)
-print(f"profile {p.name}: {len(specs)} runs, {len(p.seeds)} seeds, {p.steps} env steps per training run")
+study = X.study("table1", profile, runs_dir, data_dir, figures_dir)
+p = study.profile
+print(study)
 
 # %%
-run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
-evals, train = eval_episodes(specs, runs), training_episodes(specs, runs)
-X.write_table(evals, data / "table1_eval_episodes.csv")  # every evaluation episode, every metric
-t1 = X.table1(evals, p.routes)
-X.write_table(t1, data / "table1_driving_performance.csv")
+study.run(backend, workers, ray_address)
+evals, train = study.evals(), study.training()
+study.save(evals, "table1_eval_episodes")  # every evaluation episode, every metric
+t1 = study.save(X.table1(evals, p.routes), "table1_driving_performance")
 X.wide(t1)
 
 # %% [markdown]
@@ -58,8 +54,7 @@ X.wide(t1)
 # The paper: +15.79% on average over the four routes.
 
 # %%
-gain = X.tr_gain_over_sparse(evals)
-X.write_table(gain, data / "table1_tr_gain_over_sparse.csv")
+gain = study.save(X.tr_gain_over_sparse(evals), "table1_tr_gain_over_sparse")
 gain
 
 # %% [markdown]
@@ -68,9 +63,9 @@ gain
 
 # %%
 curves = train[["method", "train_route", "train_seed", "episode", "timesteps", "total_reward", "route_completion"]]
-X.write_table(curves, data / "fig5_training_curves.csv")
-X.learning_curves(train, evals, p.routes, figures / "fig5_training_curves.png")
-shown(figures / "fig5_training_curves.png")
+study.save(curves, "fig5_training_curves")
+X.learning_curves(train, evals, p.routes, study.figures / "fig5_training_curves.png")
+shown(study.figures / "fig5_training_curves.png")
 
 # %%
 overall = gain[gain["train_route"] == "mean over routes"].iloc[0]

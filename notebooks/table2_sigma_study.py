@@ -24,9 +24,7 @@
 # w = sigma_psi^2 / (sigma_pi^2 + sigma_psi^2) over training, i.e. how much the RL policy steers.
 
 # %% tags=["parameters"]
-profile = "quick"  # smoke | quick | paper
-seeds = None  # list of seeds; None: the profile's
-steps = None  # env steps per training run (10 per simulated second); None: the profile's
+profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
 runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
 data_dir = "data"  # tables (CSV) go here, under the profile's name
 figures_dir = "figures"  # figures go here, under the profile's name
@@ -36,21 +34,19 @@ ray_address = None  # a Ray cluster's address; None: a local Ray instance
 
 # %%
 from sirl import experiments as X
-from sirl.runner import eval_episodes, run_grid, training_episodes
 
-p, runs, data, figures = X.setup(profile, seeds, steps, runs_dir, data_dir, figures_dir)
-specs = X.table2_specs(p)
-print(f"profile {p.name}: {len(specs)} runs, sigmas {p.sigmas}, {len(p.seeds)} seeds, {p.steps} env steps each")
+study = X.study("table2", profile, runs_dir, data_dir, figures_dir)
+sigmas = tuple(study.study.param("sigmas"))
+print(study, f"sigmas {sigmas}")
 
 # %%
-run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
-t2 = X.table2(eval_episodes(specs, runs), p.sigmas, training_episodes(specs, runs))
-X.write_table(t2, data / "table2_sigma_study.csv")
+study.run(backend, workers, ray_address)
+t2 = study.save(X.table2(study.evals(), sigmas, study.training()), "table2_sigma_study")
 X.show(t2)
 
 # %%
 tr = t2[t2["metric"] == "total_reward"].set_index("sigma_psi")["mean"]
 best = tr.idxmax()
-interior = best not in (max(p.sigmas), min(p.sigmas))
+interior = best not in (max(sigmas), min(sigmas))
 where = "interior" if interior else "at an end of the range"
 print(f"best sigma_psi by mean TR: {best:g} ({where}); paper: 0.01 (interior)")

@@ -24,9 +24,7 @@
 # (for Residual RL: prior + residual, as executed) against the sparse expert's prior mean.
 
 # %% tags=["parameters"]
-profile = "quick"  # smoke | quick | paper
-seeds = None  # list of seeds; None: the profile's
-steps = None  # env steps per training run (10 per simulated second); None: the profile's
+profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
 runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
 data_dir = "data"  # tables (CSV) go here, under the profile's name
 figures_dir = "figures"  # figures go here, under the profile's name
@@ -37,16 +35,15 @@ ray_address = None  # a Ray cluster's address; None: a local Ray instance
 # %%
 from sirl import experiments as X
 from sirl.plots import shown
-from sirl.runner import first_episode_actions, run_grid, training_episodes
+from sirl.registry import labels, learners
 
-p, runs, data, figures = X.setup(profile, seeds, steps, runs_dir, data_dir, figures_dir)
-specs = X.table3_specs(p)
-print(f"profile {p.name}: {len(specs)} runs on {p.routes[0]} ({len(p.seeds)} seeds)")
+study = X.study("table3", profile, runs_dir, data_dir, figures_dir)
+p = study.profile
+print(study)
 
 # %%
-run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
-t3 = X.table3(training_episodes(specs, runs), seeds=p.seeds)
-X.write_table(t3, data / "table3_first_episode.csv")
+study.run(backend, workers, ray_address)
+t3 = study.save(X.table3(study.training(), p.routes[0], seeds=p.seeds), "table3_first_episode")
 X.show(t3)
 
 # %% [markdown]
@@ -54,15 +51,15 @@ X.show(t3)
 # control prior's.
 
 # %%
-actions = first_episode_actions(specs, runs)
-X.write_table(actions, data / "fig6_first_episode_actions.csv")
-X.action_distributions(actions, figures / "fig6_first_episode_actions.png")
-shown(figures / "fig6_first_episode_actions.png")
+fig6 = X.study("fig6", profile, runs_dir, data_dir, figures_dir)  # Table 3's runs
+actions = fig6.save(fig6.first_episode_actions(), "fig6_first_episode_actions")
+X.action_distributions(actions, fig6.figures / "fig6_first_episode_actions.png")
+shown(fig6.figures / "fig6_first_episode_actions.png")
 
 # %%
 sirl_rc = t3[(t3["method"] == "sirl") & (t3["metric"] == "route_completion")].iloc[0]
 print(f"SIRL's first-episode RC: {X.fmt(sirl_rc['mean'], sirl_rc['ci95'])} % (paper: 100 %; the bar: >= 90 %)")
-for m in ("sac", "residual", "kl"):
+for m in [m for m in learners() if m != "sirl"]:
     r = t3[(t3["method"] == m) & (t3["metric"] == "route_completion")]
     if len(r):
-        print(f"{X.LABELS[m]}: RC {X.fmt(r.iloc[0]['mean'], r.iloc[0]['ci95'])} %")
+        print(f"{labels()[m]}: RC {X.fmt(r.iloc[0]['mean'], r.iloc[0]['ci95'])} %")

@@ -22,9 +22,7 @@
 # the experts drive the same episodes.
 
 # %% tags=["parameters"]
-profile = "quick"  # smoke | quick | paper
-seeds = None  # list of seeds; None: the profile's
-steps = None  # env steps per training run (10 per simulated second); None: the profile's
+profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
 runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
 data_dir = "data"  # tables (CSV) go here, under the profile's name
 figures_dir = "figures"  # figures go here, under the profile's name
@@ -34,22 +32,18 @@ ray_address = None  # a Ray cluster's address; None: a local Ray instance
 
 # %%
 from sirl import experiments as X
-from sirl.runner import eval_episodes, run_grid
 
-p, runs, data, figures = X.setup(profile, seeds, steps, runs_dir, data_dir, figures_dir)
-specs = X.table4_specs(p)
-print(f"profile {p.name}: models trained on {p.generalise_from}, {len(p.seeds)} seeds, driven on 'test'")
+study = X.study("table4", profile, runs_dir, data_dir, figures_dir)
+print(study, f"(models trained on {list(study.profile.generalise_from)}, driven on 'test')")
 
 # %%
-run_grid(specs, runs, backend=backend, workers=workers, address=ray_address, checkpoint_every=p.checkpoint_every)
-evals = eval_episodes(specs, runs)
-t4 = X.table4(evals)
-X.write_table(t4, data / "table4_generalisation.csv")
+study.run(backend, workers, ray_address)
+evals = study.evals()
+t4 = study.save(X.table4(evals), "table4_generalisation")
 X.wide(t4)
 
 # %%
-gain = X.tr_gain_over_sparse(evals, eval_route="test")
-X.write_table(gain, data / "table4_tr_gain_over_sparse.csv")
+gain = study.save(X.tr_gain_over_sparse(evals, eval_route="test"), "table4_tr_gain_over_sparse")
 g = gain[gain["train_route"] == "mean over routes"].iloc[0]
 print(
     f"SIRL's TR gain over the sparse expert on 'test': {X.fmt(g['mean'], g['ci95'])} % (paper: +5.1 %): "

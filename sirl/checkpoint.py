@@ -34,7 +34,6 @@ from typing import Any
 import cloudpickle
 import numpy as np
 import torch
-from stable_baselines3.common.callbacks import BaseCallback
 
 KEEP = 2  # complete checkpoints kept per run
 EXTRA_ATTRS = ("_last_prior",)  # agent attributes that model.save leaves out but a resumed run needs
@@ -158,27 +157,6 @@ def restore(path: str | Path, cls) -> tuple[Any, list[dict]]:
 def clear(out: str | Path) -> None:
     """Remove all checkpoints of the run in ``out``."""
     shutil.rmtree(checkpoint_dir(out), ignore_errors=True)
-
-
-class Checkpointer(BaseCallback):
-    """Saves a checkpoint of the run in ``out`` every ``every`` env steps, with the rows of ``log``."""
-
-    def __init__(self, out: str | Path, every: int, log) -> None:
-        super().__init__()
-        self.out, self.every, self.log = Path(out), every, log
-        self._saved_at = -1
-
-    def _on_training_start(self) -> None:  # a resumed run does not save the checkpoint it starts from again
-        self._saved_at = self.num_timesteps
-
-    def _on_rollout_start(self) -> None:  # between two steps: the last transition is stored and trained on
-        n = self.num_timesteps
-        if n > 0 and n % self.every == 0 and n != self._saved_at:
-            save(self.out, self.model, self.log.rows)
-            self._saved_at = n
-
-    def _on_step(self) -> bool:
-        return True
 
 
 def _normalised(spec: dict) -> dict:

@@ -1,7 +1,8 @@
-"""The ``sirl`` command line (also ``python -m sirl``).
+"""The ``sirl`` command line (also ``python -m sirl``): ``drive``, ``render``, ``train``, ``evaluate``.
 
-Bad arguments exit with code 2 and a one-line message naming the argument and
-what is allowed; a run that fails exits with 1.
+Bad arguments exit with code 2 and a one-line message naming the argument and what is allowed; a run that
+fails exits with 1. The methods and the experts come from :mod:`sirl.registry`; every episode is driven by
+:func:`sirl.episode.run_episode`.
 """
 
 from __future__ import annotations
@@ -14,10 +15,13 @@ from collections.abc import Callable
 
 import numpy as np
 
+from sirl import __version__, registry
 from sirl.envs.config import TRAFFIC, WEATHERS
 from sirl.envs.town import NAMED_ROUTES
+from sirl.episode import MODES
+from sirl.spec import TRAFFIC_DEFAULT
 
-DRIVERS = ("dense-expert", "sparse-expert", "random")
+DRIVERS = (*registry.experts(), "random")
 ROUTES = [*NAMED_ROUTES, "random"]
 
 
@@ -96,90 +100,120 @@ def _driver(text: str) -> str:
     raise argparse.ArgumentTypeError(f"invalid driver {text!r}; allowed: {list(DRIVERS)}")
 
 
+class _Help(argparse.HelpFormatter):
+    """``--help`` shows every option's default."""
+
+    def _get_help_string(self, action) -> str:
+        text = action.help or ""
+        if action.default is argparse.SUPPRESS or not action.option_strings or "%(default)" in text:
+            return text
+        return f"{text} (default: %(default)s)".strip()
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="sirl", description="Sparse Imitation RL on a highway-env town.")
+    p = _Parser(prog="sirl", description="Sparse Imitation RL on a highway-env town.", formatter_class=_Help)
+    p.add_argument("--version", action="version", version=f"sirl {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     def scenario(q: argparse.ArgumentParser) -> None:
         q.add_argument("--route", type=_route, default="route00", help=f"one of {ROUTES} or comma-separated nodes")
-        q.add_argument("--driver", type=_driver, default="dense-expert", help=f"who drives: one of {list(DRIVERS)}")
+        q.add_argument("--driver", type=_driver, default=registry.role("reference"),
+                       help=f"who drives: one of {list(DRIVERS)}")  # fmt: skip
         q.add_argument("--seed", type=_seed, default=0, help="seed of the first episode (episode i uses seed + i)")
-        q.add_argument("--traffic", choices=list(TRAFFIC), default="light")
-        q.add_argument("--weather", choices=[*WEATHERS, "random"], default="clear")
+        q.add_argument("--traffic", choices=list(TRAFFIC), default=TRAFFIC_DEFAULT, help="traffic density")
+        q.add_argument("--weather", choices=[*WEATHERS, "random"], default="clear", help="weather preset")
         q.add_argument("--interval-m", type=_positive_float("--interval-m"), default=5.0, help="sparse expert")
         q.add_argument("--mode", choices=["hold", "gap"], default="hold", help="sparse expert between queries")
         q.add_argument("--n-samples", type=_positive_int("--n-samples"), default=8, help="sparse expert MC samples")
 
-    d = sub.add_parser("drive", help="drive episodes and print their metrics")
+    d = sub.add_parser("drive", help="drive episodes and print their metrics", formatter_class=_Help)
     scenario(d)
-    d.add_argument("--episodes", type=_positive_int("--episodes"), default=1)
+    d.add_argument("--episodes", type=_positive_int("--episodes"), default=1, help="episodes to drive")
     d.add_argument("--json", action="store_true", help="one JSON object of metrics per episode")
 
-    r = sub.add_parser("render", help="drive one episode and write it as a GIF")
+    r = sub.add_parser("render", help="drive one episode (an expert's, or a trained run's) and write it as a GIF",
+                       formatter_class=_Help)  # fmt: skip
     scenario(r)
+    r.add_argument(
+        "--run",
+        default=None,
+        metavar="DIR",
+        help="a directory written by sirl train: its model drives (on its own route unless --route)",
+    )
+    r.add_argument("--run-mode", choices=list(MODES), default="fused", help="with --run: how the model is deployed")
     r.add_argument("--out", required=True, help="output file, .gif")
     r.add_argument("--seconds", type=_positive_int("--seconds"), default=30, help="at most this many seconds")
-    r.add_argument("--view", choices=["ego", "town"], default="ego")
-    r.add_argument("--fps", type=_positive_int("--fps"), default=10)
+    r.add_argument("--view", choices=["ego", "town"], default="ego", help="follow the ego, or the whole town")
+    r.add_argument("--fps", type=_positive_int("--fps"), default=10, help="frames per second of the GIF")
     r.add_argument("--every", type=_positive_int("--every"), default=1, help="keep every n-th frame")
     r.add_argument("--size", type=_positive_int("--size"), default=600, help="frame width and height [px]")
-    t = sub.add_parser("train", help="train a method; writes DIR/episodes.csv and DIR/model.zip")
-    t.add_argument("--method", choices=["sirl", "sac", "residual", "kl"], default="sirl")
-    t.add_argument("--route", type=_route, default="route00")
+    t = sub.add_parser("train", help="train a method; writes DIR/run.json, DIR/episodes.csv and DIR/model.zip",
+                       formatter_class=_Help)  # fmt: skip
+    t.add_argument("--method", choices=list(registry.learners()), default=registry.role("ours"), help="the method")
+    t.add_argument("--route", type=_route, default="route00", help=f"one of {ROUTES} or comma-separated nodes")
     t.add_argument("--steps", type=_positive_int("--steps"), required=True, help="env steps")
-    t.add_argument("--seed", type=_seed, default=0)
+    t.add_argument("--seed", type=_seed, default=0, help="seed of everything in the run")
     t.add_argument("--out", required=True, help="run directory")
-    t.add_argument(
-        "--sigma-prior",
-        type=_positive_float("--sigma-prior"),
-        default=None,
-        help="the prior's std in normalised units (SIRL, kl); default: SIRL 0.01, kl 0.1",
-    )
-    t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=3, help="SIRL's ensemble size")
+    t.add_argument("--sigma-psi", "--sigma-prior", dest="sigma_psi", type=_positive_float("--sigma-psi"),
+                   default=None, help="the prior's std sigma_psi in normalised action units (methods that take one); "
+                   "None: the method's default (SIRL 0.01, kl 0.1)")  # fmt: skip
+    t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=None,
+                   help="SIRL: learners in the ensemble (None: configs/methods.yaml, 3)")  # fmt: skip
     t.add_argument("--fusion-space", choices=["pretanh", "action", "raw-prior"], default=None,
-                   help="SIRL: where the policy and the prior are fused (default pretanh)")  # fmt: skip
+                   help="SIRL: where the policy and the prior are fused (None: pretanh)")  # fmt: skip
     t.add_argument("--rl-uncertainty", choices=["total", "epistemic"], default=None,
-                   help="SIRL: the RL policy's std in the fusion (default total)")  # fmt: skip
+                   help="SIRL: the RL policy's std in the fusion (None: total)")  # fmt: skip
     t.add_argument("--bc-weight", type=_number("--bc-weight", float, 0, strict=False), default=None,
-                   help="SIRL: weight of TD3+BC's cloning term in the actor loss (default 0)")  # fmt: skip
-    t.add_argument("--traffic", choices=list(TRAFFIC), default="dense")
+                   help="SIRL: weight of TD3+BC's cloning term in the actor loss (None: 0)")  # fmt: skip
+    t.add_argument("--target-entropy", type=_number("--target-entropy", float, -1e6, strict=True), default=None,
+                   help="SIRL: SAC's target entropy of each learner (None: -dim(A) = -2)")  # fmt: skip
+    t.add_argument("--traffic", choices=list(TRAFFIC), default=TRAFFIC_DEFAULT, help="traffic density")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--env-config", type=_env_config, default=None, help='extra env config, JSON: {"time_limit_s": 8}')
-    t.add_argument("--net-arch", type=_net_arch, default=None, help="hidden layer widths (default 256,256)")
+    t.add_argument("--net-arch", type=_net_arch, default=None,
+                   help="hidden layer widths of every network (None: configs/methods.yaml, 256,256)")  # fmt: skip
     every = _positive_int("--checkpoint-every")
     t.add_argument("--checkpoint-every", type=every, default=None, help="a checkpoint every N env steps")
     t.add_argument("--resume", action="store_true", help="go on from the last checkpoint in DIR (same arguments)")
 
-    e = sub.add_parser("evaluate", help="drive episodes with a trained model")
+    e = sub.add_parser("evaluate", help="drive episodes with a trained model", formatter_class=_Help)
     e.add_argument("run_dir", help="a directory written by sirl train")
-    e.add_argument("--route", type=_route, default="route00")
-    e.add_argument("--episodes", type=_positive_int("--episodes"), default=1)
-    e.add_argument("--seed", type=_seed, default=1000)
-    e.add_argument("--mode", choices=["fused", "rl-only"], default="fused")
-    e.add_argument("--traffic", choices=list(TRAFFIC), default=None)
-    e.add_argument("--json", action="store_true")
+    e.add_argument("--route", type=_route, default=None, help="None: the run's own")
+    e.add_argument("--episodes", type=_positive_int("--episodes"), default=1, help="episodes to drive")
+    e.add_argument("--seed", type=_seed, default=1000, help="seed of the first episode (episode i uses seed + i)")
+    e.add_argument("--mode", choices=list(MODES), default="fused", help="fused: as trained; rl-only: the learned part")
+    e.add_argument("--traffic", choices=list(TRAFFIC), default=None, help="None: the run's own")
+    e.add_argument("--env-config", type=_env_config, default=None, help="JSON; None: the run's own (run.json)")
+    e.add_argument("--json", action="store_true", help="one JSON object of metrics per episode")
     return p
+
+
+SIRL_FLAGS = ("n_agents", "fusion_space", "rl_uncertainty", "bc_weight", "target_entropy")  # options of SIRL alone
 
 
 def train_cmd(args) -> int:
     from pathlib import Path
 
+    from sirl.spec import train_spec
     from sirl.training import train
 
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise UsageError(f"argument --out: {args.out!r} is a file; allowed: a run directory")
-    finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches
-    kw = {"n_agents": args.n_agents} if args.method == "sirl" else {}
-    for name in ("fusion_space", "rl_uncertainty", "bc_weight"):  # only when given: run.json stays as before
+    hyper = {}
+    for name in SIRL_FLAGS:  # only when given: the method's defaults stay in configs/methods.yaml
         if getattr(args, name) is not None:
-            if args.method != "sirl":
+            if registry.get(args.method).acts != "composite":
                 raise UsageError(f"argument --{name.replace('_', '-')}: only for --method sirl, got {args.method!r}")
-            kw[name] = getattr(args, name)
+            hyper[name] = getattr(args, name)
     if args.net_arch is not None:
-        kw["net_arch"] = args.net_arch
-    _, rows = train(args.method, args.route, args.steps, args.seed, args.out, sigma_prior=args.sigma_prior,
-                    traffic=args.traffic, progress_bar=not args.no_progress, env_config=args.env_config,
-                    checkpoint_every=args.checkpoint_every, resume=args.resume, **kw)  # fmt: skip
+        hyper["net_arch"] = args.net_arch
+    if args.sigma_psi is not None and not registry.get(args.method).takes_sigma_psi:
+        raise UsageError(f"argument --sigma-psi: {args.method!r} takes no prior std; allowed: with sirl or kl")
+    spec = train_spec(args.method, args.route, args.seed, args.steps, args.sigma_psi, args.traffic, args.env_config,
+                      hyper)  # fmt: skip
+    finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches
+    _, rows = train(spec, args.out, progress_bar=not args.no_progress, checkpoint_every=args.checkpoint_every,
+                    resume=args.resume)  # fmt: skip
     if finished:
         print(f"{args.out} is already complete: model.zip and episodes.csv ({len(rows)} episodes); nothing to do")
     else:
@@ -188,9 +222,9 @@ def train_cmd(args) -> int:
 
 
 def evaluate_cmd(args) -> int:
-    from sirl.training import evaluate
+    from sirl.evaluation import evaluate
 
-    rows = evaluate(args.run_dir, args.route, args.episodes, args.seed, args.mode, args.traffic)
+    rows = evaluate(args.run_dir, args.route, args.episodes, args.seed, args.mode, args.traffic, args.env_config)
     _print_rows(rows, args.json)
     return 0
 
@@ -215,59 +249,65 @@ def _make_env(args, render_mode=None, extra=None):
     return gym.make("sirl/Town-v0", config=config, render_mode=render_mode)
 
 
-def _policy(args, env, seed: int):
-    """A fresh driver for one episode: ``obs -> action``."""
-    if args.driver == "random":
-        rng = np.random.default_rng(seed)
-        low, high = env.action_space.low, env.action_space.high
-        return lambda obs: rng.uniform(low, high)
-    from sirl.experts import DenseExpert, SparseExpert
+def _driver_of(args):
+    """The driver ``--driver`` names (:mod:`sirl.episode`)."""
+    from sirl.episode import ExpertDriver, RandomDriver
 
-    if args.driver == "dense-expert":
-        expert = DenseExpert(env)
-    else:
-        expert = SparseExpert(env, interval_m=args.interval_m, mode=args.mode, n_samples=args.n_samples, seed=seed)
-    return lambda obs: expert.act()
+    if args.driver == "random":
+        return RandomDriver()
+    sparse = {"interval_m": args.interval_m, "mode": args.mode, "n_samples": args.n_samples}
+    return ExpertDriver(args.driver, **(sparse if args.driver == registry.role("prior") else {}))
 
 
 def drive(args) -> int:
-    env = _make_env(args)
+    from sirl.episode import run_episode
+
+    env, driver = _make_env(args), _driver_of(args)
     rows = []
     for ep in range(args.episodes):
-        seed = args.seed + ep
-        obs, info = env.reset(seed=seed)
-        act = _policy(args, env, seed)
-        done = False
-        while not done:
-            obs, _, term, trunc, info = env.step(act(obs))
-            done = term or trunc
-        row = {"episode": ep, "seed": seed, "route": info["route"], "weather": info["weather"], **info["metrics"]}
-        rows.append(row)
+        info = run_episode(env, driver, args.seed + ep).info
+        rows.append({"episode": ep, "seed": args.seed + ep, "route": info["route"], "weather": info["weather"],
+                     **info["metrics"]})  # fmt: skip
     env.close()
     _print_rows(rows, args.json)
     return 0
 
 
+def _run_env_and_driver(args, extra: dict):
+    """``sirl render --run DIR``: the run's env (its route unless ``--route`` was given, its traffic and config)
+    with its model as the driver."""
+    from sirl.episode import ModelDriver
+    from sirl.training import load, make_env
+
+    model, spec = load(args.run)
+    env_args = {**spec.env_args(), **extra, **({} if args.route_given is None else {"route": args.route})}
+    env = make_env(seed=args.seed, render_mode="rgb_array", **env_args)
+    return env, ModelDriver(model, spec.method, args.run_mode)
+
+
 def render(args) -> int:
+    from pathlib import Path
+
     import imageio.v2 as imageio
+
+    from sirl.episode import run_episode
 
     if not args.out.lower().endswith(".gif"):
         raise UsageError(f"argument --out: expected a .gif file, got {args.out!r}")
     extra = {"render_view": args.view, "screen_width": args.size, "screen_height": args.size}
-    env = _make_env(args, "rgb_array", extra)
-    obs, info = env.reset(seed=args.seed)
-    act = _policy(args, env, args.seed)
-    frames = [env.render()]
-    steps = args.seconds * env.unwrapped.config["policy_frequency"]
-    for k in range(1, steps + 1):
-        obs, _, term, trunc, info = env.step(act(obs))
-        if k % args.every == 0 or term or trunc:
-            frames.append(env.render())
-        if term or trunc:
-            break
-    env.close()
-    from pathlib import Path
+    if args.run is not None:
+        env, driver = _run_env_and_driver(args, extra)
+    else:
+        env, driver = _make_env(args, "rgb_array", extra), _driver_of(args)
+    frames = []
 
+    def frame(k, obs, info, done):
+        if k % args.every == 0 or done:
+            frames.append(env.render())
+
+    steps = args.seconds * env.unwrapped.config["policy_frequency"]
+    info = run_episode(env, driver, args.seed, on_step=frame, max_steps=steps).info
+    env.close()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(args.out).with_suffix(".tmp.gif")
     imageio.mimsave(tmp, frames, duration=1000 * args.every / args.fps, loop=0)
@@ -280,6 +320,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        if args.command == "render":  # --route given explicitly (a run renders its own route otherwise)
+            given = argv if argv is not None else sys.argv[1:]
+            args.route_given = args.route if any(a == "--route" or a.startswith("--route=") for a in given) else None
         commands = {"drive": drive, "render": render, "train": train_cmd, "evaluate": evaluate_cmd}
         return commands[args.command](args)
     except UsageError as e:

@@ -1,4 +1,6 @@
-"""Evaluating drivers on the town: episodes in parallel, cached per episode, summarised with pandas.
+"""Evaluation: trained models (:func:`evaluate`, behind ``sirl evaluate`` and the runner) and the experts table.
+
+Every episode is driven by the one episode loop (:func:`sirl.episode.run_episode`).
 
 ``python -m sirl.evaluation experts`` makes the experts table of the README (``data/experts/``):
 the dense and the sparse expert on every named route over many seeds, plus the dense expert on
@@ -10,7 +12,6 @@ resumes where it stopped and a rerun only computes what is missing.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 from concurrent.futures import ProcessPoolExecutor
@@ -20,7 +21,11 @@ from typing import Any
 
 import numpy as np
 
+from sirl import registry
+from sirl import spec as run_spec
 from sirl.atomic import write_json_atomic
+from sirl.episode import ExpertDriver, ModelDriver
+from sirl.episode import run_episode as drive_episode
 
 LAT_BINS = np.round(np.arange(0.0, 5.05, 0.05), 2)  # [m] |lateral deviation| histogram edges
 HEAD_BINS = np.round(np.arange(0.0, 0.505, 0.005), 3)  # [rad] |heading error| histogram edges
@@ -31,69 +36,84 @@ THRESHOLD_GRID = ((0.3, 0.1), (0.5, 0.15), (1.0, 0.3))  # (lateral m, heading ra
 class EpisodeSpec:
     """One evaluation episode: who drives where, with which seed and env config."""
 
-    driver: str  # "dense-expert" or "sparse-expert"
+    driver: str  # an expert of the registry (sirl.registry.experts())
     route: str | tuple[str, ...]
     seed: int
     config: dict = field(default_factory=dict)
     expert: dict = field(default_factory=dict)  # SparseExpert keyword arguments
 
     def key(self) -> str:
-        """Names the cached result: the spec and the code that drives an episode (env and experts)."""
-        blob = json.dumps(asdict(self), sort_keys=True, default=list) + _code_version()
+        """Names the cached result: the spec and the code that drives an episode (the env, the experts, the loop)."""
         route = self.route if isinstance(self.route, str) else "custom"
-        return f"{self.driver}_{route}_{self.seed}_{hashlib.sha1(blob.encode()).hexdigest()[:10]}"
-
-
-def _code_version() -> str:
-    """Hash of the source that determines an episode's outcome, so that a code change invalidates the cache."""
-    root = Path(__file__).parent
-    files = sorted([*(root / "envs").glob("*.py"), root / "experts.py"])
-    return hashlib.sha1(b"".join(f.read_bytes() for f in files)).hexdigest()[:12]
+        return f"{self.driver}_{route}_{self.seed}_{run_spec.key_of(asdict(self), run_spec.EPISODE_CODE)[:10]}"
 
 
 def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
-    """Drive one episode and return its metrics, deviation histograms and collision log."""
+    """Drive one expert episode and return its metrics, deviation histograms and collision log."""
     import gymnasium as gym
 
     import sirl  # noqa: F401
-    from sirl.experts import DenseExpert, SparseExpert
 
     env = gym.make("sirl/Town-v0", config={"route": spec.route, **spec.config})
-    env.reset(seed=spec.seed)
-    u = env.unwrapped
-    if spec.driver == "dense-expert":
-        expert = DenseExpert(env)
-    elif spec.driver == "sparse-expert":
-        expert = SparseExpert(env, seed=spec.seed, **spec.expert)
-    else:
-        raise ValueError(f"driver: bad value {spec.driver!r}; allowed: ['dense-expert', 'sparse-expert']")
+    driver = ExpertDriver(spec.driver, **spec.expert)
     lat, head, reasons = [], [], {}
-    while True:
-        action = expert.act()
+
+    def record(k, obs, info, done):
+        if k == 0:
+            return
+        expert = driver.expert
         why = getattr(expert, "reason", None) or getattr(getattr(expert, "dense", None), "reason", "")
-        _, _, term, trunc, info = env.step(action)
         lat.append(abs(info["lateral_error_m"]))
         head.append(abs(info["heading_error_rad"]))
         reasons[why] = reasons.get(why, 0) + 1
-        if term or trunc:
-            break
+
+    ep = drive_episode(env, driver, spec.seed, on_step=record)
+    u, info = env.unwrapped, ep.info
     lat, head = np.asarray(lat), np.asarray(head)
     out = {
         "driver": spec.driver, "route": u.route.name if isinstance(spec.route, str) else "custom",
         "route_nodes": list(u.route.nodes), "route_length_m": u.route.length, "seed": spec.seed,
-        "weather": u.weather_name, "terminated": bool(term), "truncated": bool(trunc), **info["metrics"],
+        "weather": u.weather_name, "terminated": ep.terminated, "truncated": ep.truncated, **info["metrics"],
         "lat_hist": np.histogram(np.minimum(lat, LAT_BINS[-1]), LAT_BINS)[0].tolist(),
         "head_hist": np.histogram(np.minimum(head, HEAD_BINS[-1]), HEAD_BINS)[0].tolist(),
         "collision_log": u.collision_log, "speed_limited_by": reasons,
     }  # fmt: skip
     for lt, ht in THRESHOLD_GRID:
         out[f"deviating_steps_{lt}m_{ht}rad"] = int(np.sum((lat > lt) | (head > ht)))
-    if spec.driver == "sparse-expert":
+    if spec.driver == registry.role("prior"):  # the sparse expert's queries
+        expert = driver.expert
         out["mean_query_interval_m"] = expert.mean_query_interval()
         out["distance_queries"] = len(expert.query_odometer)
         out["standstill_queries"] = expert.standstill_queries
     env.close()
     return out
+
+
+def evaluate(run_dir: str | Path, route=None, episodes: int = 1, seed: int = 0, mode: str = "fused",
+             traffic: str | None = None, env_config: dict | None = None,
+             deterministic: bool = True) -> list[dict]:  # fmt: skip
+    """Drive ``episodes`` episodes (seeds ``seed``, ``seed + 1``, ...) with the model trained in ``run_dir``.
+
+    ``route``, ``traffic`` and ``env_config``: default the run's own (``run.json``); ``env_config`` replaces the
+    run's. ``mode``: ``fused`` (as trained: SIRL's composite policy, Residual RL's prior + residual) or
+    ``rl-only`` (the learned part alone); see :class:`sirl.episode.ModelDriver`. A row per episode: ``episode``,
+    ``seed``, ``mode`` and every metric.
+    """
+    from sirl.training import load, make_env
+
+    model, spec = load(run_dir)
+    driver = ModelDriver(model, spec.method, mode, deterministic)  # checks mode before any env is made
+    args = spec.env_args()
+    if env_config is not None:
+        args = {"route": args["route"], "traffic": args["traffic"], **env_config}
+    args.update({k: v for k, v in (("route", route), ("traffic", traffic)) if v is not None})
+    env = make_env(seed=seed, **args)
+    rows = []
+    for ep in range(episodes):
+        info = drive_episode(env, driver, seed + ep).info
+        rows.append({"episode": ep, "seed": seed + ep, "mode": mode, **info["metrics"]})
+    env.close()
+    return rows
 
 
 def explain_collision(c: dict) -> str:
@@ -138,14 +158,15 @@ def expert_specs(seeds: int, random_routes: int, traffic: str = "dense", n_sampl
     from sirl.envs.town import NAMED_ROUTES
 
     config = {"traffic": traffic, "pedestrians": True, "obstacles": True, "red_light_runners": True}
-    sparse = {"interval_m": 5.0, "mode": "hold", "n_samples": n_samples}
+    dense, sparse = registry.role("reference"), registry.role("prior")
+    options = {"interval_m": 5.0, "mode": "hold", "n_samples": n_samples}
     specs = [
-        EpisodeSpec(driver, route, seed, config, sparse if driver == "sparse-expert" else {})
+        EpisodeSpec(driver, route, seed, config, options if driver == sparse else {})
         for route in NAMED_ROUTES
-        for driver in ("dense-expert", "sparse-expert")
+        for driver in (dense, sparse)
         for seed in range(seeds)
     ]
-    specs += [EpisodeSpec("dense-expert", "random", 1000 + k, config) for k in range(random_routes)]
+    specs += [EpisodeSpec(dense, "random", 1000 + k, config) for k in range(random_routes)]
     return specs
 
 
@@ -177,7 +198,7 @@ def experts_main(args) -> int:
     summary.to_csv(out / "summary.csv.tmp", index=False)
     (out / "summary.csv.tmp").replace(out / "summary.csv")
     hist = []
-    for driver in ("dense-expert", "sparse-expert"):
+    for driver in (registry.role("reference"), registry.role("prior")):
         sel = [r for r in rows if r["driver"] == driver and r["route"] != "random"]
         hist.append(pd.DataFrame({"driver": driver, "kind": "lateral_m", "bin_lo": LAT_BINS[:-1],
                                   "steps": np.sum([r["lat_hist"] for r in sel], 0)}))  # fmt: skip
@@ -191,25 +212,10 @@ def experts_main(args) -> int:
         from sirl.plots import deviation_figure, save_figure
 
         save_figure(deviation_figure(out / "deviation_hist.csv"), args.figure)
-    print(markdown_table(summary))
+    from sirl.experiments.report import experts_table
+
+    print(experts_table(summary))
     return 0
-
-
-def markdown_table(summary) -> str:
-    """The README's experts table: mean ± std over seeds."""
-    header = "| route | driver | episodes | TR | RC [%] | collisions | red lights | outside lanes [%] | driving score |"
-    lines = [header + " steps |", "| --- " * 10 + "|"]
-    for _, r in summary.sort_values(["route_group", "driver"]).iterrows():
-
-        def cell(c: str, f: str = ".2f", r=r) -> str:
-            return f"{r[c + '_mean']:{f}} ± {r[c + '_std']:{f}}"
-
-        lines.append(
-            f"| {r['route_group']} | {r['driver']} | {r['episodes']} | {cell('total_reward')} | "
-            f"{cell('route_completion', '.1f')} | {cell('collisions')} | {cell('red_lights')} | "
-            f"{cell('outside_route_lanes')} | {cell('driving_score', '.1f')} | {cell('steps', '.0f')} |"
-        )
-    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:

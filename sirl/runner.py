@@ -6,8 +6,9 @@ and then drives evaluation episodes; the experts only drive. Its results live in
 written last and atomically, ``result.json``. A run whose ``result.json`` exists is finished and is
 skipped, so a rerun of a grid computes only what is missing, and an interrupted grid resumes.
 
-The key hashes the spec and the source of the code that makes the numbers (the env, the experts, the
-agents, the fusion and the training glue): change any of them and the run is computed afresh.
+The key hashes the spec and the source of the code that makes the numbers (:data:`sirl.spec.RUN_CODE`: the
+env, the experts, the agents, the fusion, training, evaluation and ``configs/methods.yaml``): change any of
+them and the run is computed afresh.
 
 Backends, behind one switch (``backend=``): ``"local"`` (one process per core, the default) and
 ``"ray"`` (``ray.init(address=...)`` for a cluster, a local Ray instance otherwise). Every run seeds
@@ -17,7 +18,6 @@ everything from its spec, so both backends give the same numbers.
 from __future__ import annotations
 
 import fcntl
-import hashlib
 import json
 import os
 import time
@@ -28,13 +28,11 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from stable_baselines3.common.callbacks import BaseCallback
-
+from sirl import registry
+from sirl import spec as run_spec
 from sirl.atomic import write_json_atomic
-from sirl.training import METHODS
+from sirl.spec import TRAFFIC_DEFAULT, TrainSpec, freeze, thaw
 
-EXPERTS = ("dense-expert", "sparse-expert")
-ALL_METHODS = (*METHODS, *EXPERTS)
 BACKENDS = ("local", "ray")
 EVAL_SEED = 10_000  # evaluation episodes of a run with seed s use seeds EVAL_SEED + 100 s + episode
 
@@ -44,92 +42,72 @@ class RunSpec:
     """One run: ``method`` trained on ``route`` for ``steps`` env steps with ``seed``, then evaluated.
 
     ``eval_routes`` (default: the training route) are each driven for ``eval_episodes`` episodes with the
-    deterministic policy (for SIRL: the composite policy). ``hyper`` overrides stable-baselines3 keyword
-    arguments (e.g. ``(("learning_starts", 50),)``); ``env_config`` adds env config keys. Both are tuples
-    of ``(key, value)`` pairs, so that a spec is hashable; :func:`spec` builds one from plain dicts.
+    deterministic policy (for SIRL: the composite policy). The training part is :meth:`train_spec`, with
+    ``sigma_psi`` and ``hyper`` resolved (the method's defaults filled in) and ``env_config`` as in
+    :class:`sirl.spec.TrainSpec`; an expert has steps 0, no sigma_psi and no hyper-parameters. Build one with
+    :func:`spec`.
     """
 
     method: str
     route: str
     seed: int
     steps: int = 0
-    sigma_prior: float | None = None
-    traffic: str = "dense"
+    sigma_psi: float | None = None
+    traffic: str = TRAFFIC_DEFAULT
     eval_routes: tuple[str, ...] = ()
     eval_episodes: int = 1
     env_config: tuple[tuple[str, Any], ...] = ()
     hyper: tuple[tuple[str, Any], ...] = ()
     tags: tuple[tuple[str, Any], ...] = field(default=(), compare=False)  # labels for tables, not in the key
 
-    def __post_init__(self) -> None:
-        _check(self)
-
     @property
     def routes(self) -> tuple[str, ...]:
         return self.eval_routes or (self.route,)
 
+    @property
+    def learns(self) -> bool:
+        return registry.get(self.method).learns
+
+    def train_spec(self) -> TrainSpec:
+        return TrainSpec(self.method, self.route, self.seed, self.steps, self.sigma_psi, self.traffic,
+                         self.env_config, self.hyper)  # fmt: skip
+
     def key(self) -> str:
         d = asdict(self)
         d.pop("tags")
-        blob = json.dumps(d, sort_keys=True, default=list) + code_version()
-        return hashlib.sha1(blob.encode()).hexdigest()[:12]
+        return run_spec.key_of(d)
 
     def name(self) -> str:
         """The run's directory name: readable, and unique by its key."""
-        sigma = "" if self.sigma_prior is None else f"_sp{self.sigma_prior:g}"
+        sigma = "" if self.sigma_psi is None else f"_sp{self.sigma_psi:g}"
         return f"{self.method}_{self.route}_s{self.seed}{sigma}_{self.key()}"
 
     def eval_seed(self) -> int:
         return EVAL_SEED + 100 * self.seed
 
 
-def spec(method: str, route: str, seed: int, steps: int = 0, *, env_config: dict | None = None,
-         hyper: dict | None = None, tags: dict | None = None, **kw) -> RunSpec:  # fmt: skip
-    """A :class:`RunSpec` from plain dicts."""
-
-    def items(d):
-        return tuple(sorted((d or {}).items()))
-
-    return RunSpec(method, route, seed, steps, env_config=items(env_config), hyper=items(hyper), tags=items(tags), **kw)
-
-
-def _check(s: RunSpec) -> None:
-    def bad(name, value, allowed):
-        raise ValueError(f"{name}: bad value {value!r}; allowed: {allowed}")
-
-    if s.method not in ALL_METHODS:
-        bad("method", s.method, list(ALL_METHODS))
-    if not (isinstance(s.seed, int) and s.seed >= 0):
-        bad("seed", s.seed, "an integer >= 0")
-    if not isinstance(s.steps, int) or s.steps < 0 or (s.method in METHODS) != (s.steps >= 1):
-        bad("steps", s.steps, "an integer >= 1 for a learning method, 0 for an expert")
-    if s.method in EXPERTS and (s.sigma_prior is not None or s.hyper):
-        bad("sigma_prior" if s.sigma_prior is not None else "hyper", s.sigma_prior if s.sigma_prior is not None
-            else dict(s.hyper), f"None and no hyper-parameters for {s.method} (it does not learn)")  # fmt: skip
-    if not (isinstance(s.eval_episodes, int) and s.eval_episodes >= 0):
-        bad("eval_episodes", s.eval_episodes, "an integer >= 0")
-    clash = sorted({"route", "traffic"} & {k for k, _ in s.env_config})
-    if clash:
-        bad("env_config", clash, "env config keys other than 'route' and 'traffic' (they are the spec's own fields)")
-    if s.sigma_prior is not None and not (isinstance(s.sigma_prior, int | float) and s.sigma_prior > 0):
-        bad("sigma_prior", s.sigma_prior, "None or a number > 0")
-
-
-_CODE_FILES = ("envs/*.py", "agents/*.py", "experts.py", "fusion.py", "training.py", "recording.py", "checkpoint.py",
-               "evaluation.py", "runner.py")  # fmt: skip
-_VERSION: str | None = None
-
-
-def code_version() -> str:
-    """A hash of the source that determines a run's numbers (the env, the experts and their evaluation, the
-    agents, training, checkpoints and this runner), computed once per process: a grid's workers get the grid's
-    own (so a file edited while a grid runs cannot change the names of its runs)."""
-    global _VERSION
-    if _VERSION is None:
-        root = Path(__file__).parent
-        files = sorted(f for pattern in _CODE_FILES for f in root.glob(pattern))
-        _VERSION = hashlib.sha1(b"".join(f.read_bytes() for f in files)).hexdigest()[:12]
-    return _VERSION
+def spec(method: str, route: str, seed: int, steps: int = 0, *, sigma_psi: float | None = None,
+         traffic: str = TRAFFIC_DEFAULT, eval_routes: tuple[str, ...] = (), eval_episodes: int = 1,
+         env_config: dict | None = None, hyper: dict | None = None, tags: dict | None = None) -> RunSpec:  # fmt: skip
+    """A checked :class:`RunSpec` from plain values, the method's defaults filled in (:func:`sirl.spec.train_spec`);
+    ``ValueError`` naming a bad field."""
+    m = registry.get(method)
+    if m.learns:
+        t = run_spec.train_spec(method, route, seed, steps, sigma_psi, traffic, env_config, hyper)
+        sigma_psi, env_items, hyper_items = t.sigma_psi, t.env_config, t.hyper
+    else:
+        if steps != 0:
+            raise ValueError(f"steps: bad value {steps!r}; allowed: 0 for {method} (it does not learn)")
+        run_spec.check_seed(seed)
+        m.resolve(sigma_psi, hyper)  # raises for a sigma_psi or hyper-parameters
+        clash = sorted({"route", "traffic"} & set(env_config or {}))
+        if clash:
+            raise ValueError(f"env_config: bad value {clash!r}; allowed: keys other than 'route' and 'traffic'")
+        env_items, hyper_items = freeze(env_config or {}), ()
+    if isinstance(eval_episodes, bool) or not (isinstance(eval_episodes, int) and eval_episodes >= 0):
+        raise ValueError(f"eval_episodes: bad value {eval_episodes!r}; allowed: an integer >= 0")
+    return RunSpec(method, route, seed, steps, sigma_psi, traffic, tuple(eval_routes), eval_episodes, env_items,
+                   hyper_items, freeze(tags or {}))  # fmt: skip
 
 
 def is_done(s: RunSpec, root: str | Path) -> bool:
@@ -159,24 +137,25 @@ def execute(s: RunSpec, root: str | Path, position: int | None = None,
 def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: int | None) -> dict[str, Any]:
     done = run_dir / "result.json"
     t0 = time.perf_counter()
-    config = {"traffic": s.traffic, **dict(s.env_config)}
-    if s.method in EXPERTS:
+    config = {"traffic": s.traffic, **thaw(s.env_config)}
+    if not s.learns:
         eval_rows = _drive_expert(s, config)
         n_train = 0
     else:
         from sirl import checkpoint
-        from sirl.training import evaluate, train
+        from sirl.callbacks import RunBar
+        from sirl.evaluation import evaluate
+        from sirl.training import train
 
         bars = [] if position is None else [RunBar(s.steps, position, f"{s.method} {s.route} s{s.seed}")]
         resume = (run_dir / "model.zip").exists() or checkpoint.latest(run_dir) is not None
-        _, rows = train(s.method, s.route, s.steps, s.seed, run_dir, sigma_prior=s.sigma_prior, traffic=s.traffic,
-                        env_config=dict(s.env_config), record_first_episode=True, callbacks=bars,
-                        checkpoint_every=checkpoint_every, resume=resume, **dict(s.hyper))  # fmt: skip
+        _, rows = train(s.train_spec(), run_dir, record_first_episode=True, callbacks=bars,
+                        checkpoint_every=checkpoint_every, resume=resume)  # fmt: skip
         n_train = len(rows)
         eval_rows = []
         for route in s.routes:
             if s.eval_episodes:
-                for row in evaluate(run_dir, route, s.eval_episodes, s.eval_seed(), traffic=s.traffic):
+                for row in evaluate(run_dir, route, s.eval_episodes, s.eval_seed()):
                     eval_rows.append({"eval_route": route, **row})
     from sirl.atomic import write_csv_atomic
 
@@ -202,30 +181,9 @@ def _drive_expert(s: RunSpec, config: dict) -> list[dict]:
     return rows
 
 
-class RunBar(BaseCallback):
-    """A tqdm bar of one run's env steps at line ``position``, as a stable-baselines3 callback."""
-
-    def __init__(self, total: int, position: int, desc: str) -> None:
-        super().__init__()
-        self.total, self.position, self.desc = total, position, desc
-
-    def _on_training_start(self) -> None:
-        from tqdm.auto import tqdm
-
-        self.bar = tqdm(total=self.total, initial=self.num_timesteps, position=self.position, leave=False,
-                        desc=self.desc, unit="step", mininterval=2.0)  # fmt: skip
-
-    def _on_step(self) -> bool:
-        self.bar.update(self.training_env.num_envs)
-        return True
-
-    def _on_training_end(self) -> None:
-        self.bar.close()
-
-
 def _worker(args: tuple[RunSpec, str, int | None, int | None, str]) -> dict[str, Any]:
-    global _VERSION
-    *run, _VERSION = args  # the grid's code version, not this process's
+    *run, version = args
+    run_spec._HASHES[run_spec.RUN_CODE] = version  # the grid's code version, not this process's
     return execute(*run)
 
 
@@ -257,7 +215,7 @@ def run_grid(specs: Iterable[RunSpec], root: str | Path, backend: str = "local",
     todo = [s for s in specs if not is_done(s, root)]
     workers = workers or os.cpu_count() or 1
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="runs", unit="run", disable=not progress)
-    args = [(s, str(root.resolve()), None, checkpoint_every, code_version()) for s in todo]
+    args = [(s, str(root.resolve()), None, checkpoint_every, run_spec.code_version()) for s in todo]
     failed: list[str] = []
     if todo:
         if backend == "ray":
@@ -333,10 +291,11 @@ def _spec_columns(s: RunSpec) -> dict[str, Any]:
     """The spec's columns in tables: ``train_route``, ``train_seed`` and ``budget`` (steps), beside the episode's own
     ``seed`` and ``steps``."""
     return {"method": s.method, "train_route": s.route, "train_seed": s.seed, "budget": s.steps,
-            "sigma_prior": s.sigma_prior, "run": s.name(), **dict(s.tags)}  # fmt: skip
+            "sigma_psi": s.sigma_psi, "run": s.name(), **dict(s.tags)}  # fmt: skip
 
 
-def _table(specs: Iterable[RunSpec], root: str | Path, file: str):
+def run_table(specs: Iterable[RunSpec], root: str | Path, file: str):
+    """The CSV ``file`` of every run in ``specs`` that has one, concatenated, with the spec's columns in front."""
     import pandas as pd
 
     frames = []
@@ -352,14 +311,14 @@ def _table(specs: Iterable[RunSpec], root: str | Path, file: str):
 
 def training_episodes(specs: Iterable[RunSpec], root: str | Path):
     """Every training episode of the runs (``episodes.csv``), with the spec's columns in front."""
-    return _table(specs, root, "episodes.csv")
+    return run_table(specs, root, "episodes.csv")
 
 
 def eval_episodes(specs: Iterable[RunSpec], root: str | Path):
     """Every evaluation episode of the runs (``eval.csv``), with the spec's columns in front."""
-    return _table(specs, root, "eval.csv")
+    return run_table(specs, root, "eval.csv")
 
 
 def first_episode_actions(specs: Iterable[RunSpec], root: str | Path):
     """The executed actions and the prior of each run's first training episode."""
-    return _table(specs, root, "first_episode_actions.csv")
+    return run_table(specs, root, "first_episode_actions.csv")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import gymnasium as gym
 import numpy as np
@@ -11,9 +12,9 @@ import torch
 
 from sirl.agents import SIRL
 from sirl.agents.networks import BatchedMLP
-from sirl.agents.residual import ResidualActionWrapper, ResidualSAC, residual_action
+from sirl.agents.residual import ResidualSAC, residual_action
 from sirl.envs import METRIC_KEYS
-from sirl.experts import PriorInfoWrapper
+from sirl.wrappers import PriorInfoWrapper, ResidualActionWrapper
 
 PRIOR_MEAN = np.array([0.8], dtype=np.float32)  # Pendulum torque in [-2, 2]: normalised 0.4
 
@@ -45,13 +46,13 @@ def test_batched_mlp_members_are_independent_networks():
 
 
 def test_first_actions_follow_the_prior_not_uniform_noise():
-    model = small_sirl(pendulum(), sigma_prior=0.01)
+    model = small_sirl(pendulum(), sigma_psi=0.01)
     model.learn(60)
     first = model.replay_buffer.actions[:50, 0, 0]  # normalised actions of the warm-up steps
     np.testing.assert_allclose(first, 0.4, atol=0.05)  # uniform warm-up would spread over [-1, 1]
 
 
-def test_sigma_prior_limits_and_gap_mode():
+def test_sigma_psi_limits_and_gap_mode():
     model = small_sirl(pendulum())
     obs = np.zeros(3, dtype=np.float32)
     prior = {"mean": PRIOR_MEAN, "std": np.array([1.0]), "fresh": True}
@@ -61,7 +62,7 @@ def test_sigma_prior_limits_and_gap_mode():
     no_prior = {"mean": PRIOR_MEAN, "std": np.array([np.inf]), "fresh": False}  # gap mode between queries
     a_gap, _ = model.predict(obs, prior=no_prior, deterministic=True)
     np.testing.assert_allclose(a_gap, a_rl, atol=1e-6)
-    weak = small_sirl(pendulum(), sigma_prior=1e6)
+    weak = small_sirl(pendulum(), sigma_psi=1e6)
     a_weak, _ = weak.predict(obs, prior=prior, deterministic=True)
     np.testing.assert_allclose(a_weak, weak.predict(obs, deterministic=True, mode="rl-only")[0], atol=1e-4)
 
@@ -115,7 +116,7 @@ def test_fusion_spaces_hand_values():
 
 
 def test_action_space_samples_are_clipped_not_squashed():
-    model = small_sirl(pendulum(), fusion_space="action", sigma_prior=1e6)  # phi is the RL policy
+    model = small_sirl(pendulum(), fusion_space="action", sigma_psi=1e6)  # phi is the RL policy
     model.policy.actor = FixedActor([[0.0]] * 3, [[3.0]] * 3)  # action std 3: most samples beyond [-1, 1]
     obs = np.zeros((2000, 3), dtype=np.float32)
     prior = [{"mean": PRIOR_MEAN, "std": np.array([1.0]), "fresh": True}] * len(obs)
@@ -137,7 +138,7 @@ def test_behaviour_cloning_keeps_the_learners_at_the_buffers_actions():
 
 @pytest.mark.parametrize(
     ("kwargs", "name"),
-    [({"sigma_prior": 0.0}, "sigma_prior"), ({"n_agents": 0}, "n_agents"), ({"fusion_space": "tanh"}, "fusion_space"),
+    [({"sigma_psi": 0.0}, "sigma_psi"), ({"n_agents": 0}, "n_agents"), ({"fusion_space": "tanh"}, "fusion_space"),
      ({"rl_uncertainty": "aleatoric"}, "rl_uncertainty"), ({"bc_weight": -1.0}, "bc_weight"),
      ({"bc_weight": float("nan")}, "bc_weight"), ({"rl_uncertainty": "epistemic", "n_agents": 1}, "epistemic")],
 )  # fmt: skip
@@ -157,7 +158,7 @@ def test_save_load_gives_the_same_actions(tmp_path):
     loaded = SIRL.load(tmp_path / "m.zip", env=pendulum())
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True, prior=prior, mode="fused")[0], before)
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True, mode="rl-only")[0], before_rl)
-    assert loaded.n_agents == 3 and loaded.sigma_prior == 0.01 and loaded.fusion_space == "pretanh"
+    assert loaded.n_agents == 3 and loaded.sigma_psi == 0.01 and loaded.fusion_space == "pretanh"
     torch.testing.assert_close(loaded.log_ent_coef, model.log_ent_coef)
 
 
@@ -195,13 +196,16 @@ def test_residual_executes_clipped_prior_plus_residual():
 
 @pytest.mark.parametrize("method", ["sirl", "sac", "residual", "kl"])
 def test_train_writes_episodes_csv_and_model_and_evaluate_reads_them(method, tmp_path):
-    from sirl.training import evaluate, train
+    from sirl.evaluation import evaluate
+    from sirl.spec import TrainSpec, train_spec
+    from sirl.training import train
 
     env_config = {"time_limit_s": 6.0, "pedestrians": False, "obstacles": False}
-    kw = {"n_agents": 2} if method == "sirl" else {}
-    _, rows = train(method, "route03", 130, 0, tmp_path, traffic="none", env_config=env_config,
-                    learning_starts=40, batch_size=16, **kw)  # fmt: skip
+    hyper = {"learning_starts": 40, "batch_size": 16, **({"n_agents": 2} if method == "sirl" else {})}
+    spec = train_spec(method, "route03", 0, 130, traffic="none", env_config=env_config, hyper=hyper)
+    _, rows = train(spec, tmp_path)
     assert (tmp_path / "model.zip").exists()
+    assert TrainSpec.from_json(json.loads((tmp_path / "run.json").read_text())) == spec, "run.json is the spec"
     with (tmp_path / "episodes.csv").open() as f:
         table = list(csv.DictReader(f))
     assert len(table) == len(rows) == 2  # 60 steps per episode

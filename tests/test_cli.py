@@ -61,3 +61,49 @@ def test_bad_arguments_exit_2_with_one_line(args, names, capsys):
     assert len(err.splitlines()) == 1, err
     for n in names:
         assert n in err
+
+
+def test_version_and_defaults_in_help(capsys):
+    import sirl
+
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.strip() == f"sirl {sirl.__version__}"
+    for command in ("drive", "render", "train", "evaluate"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = capsys.readouterr().out
+        assert "(default: " in text and "--traffic" in text, command
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--method {sirl,sac,residual,kl}" in text and "(default: sirl)" in text and "(default: dense)" in text
+
+
+SMALL = ["--route", "route03", "--traffic", "light", "--env-config", '{"time_limit_s": 4}', "--net-arch", "16,16",
+         "--no-progress", "--steps", "60"]  # fmt: skip
+
+
+def test_a_trained_run_evaluates_on_its_own_route_and_renders(tmp_path, capsys):
+    """``sirl evaluate DIR`` defaults to the run's route and env config; ``sirl render --run DIR`` draws it."""
+    run = tmp_path / "run"
+    assert main(["train", "--method", "sirl", "--n-agents", "2", "--out", str(run), *SMALL]) == 0
+    spec = json.loads((run / "run.json").read_text())
+    assert spec["route"] == "route03" and spec["sigma_psi"] == 0.01 and spec["hyper"]["n_agents"] == 2
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--json"]) == 0
+    (row,) = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert row["steps"] == 40 and row["mode"] == "fused", "the run's own 4-second episodes"
+    gif = tmp_path / "run.gif"
+    assert main(["render", "--run", str(run), "--seconds", "2", "--size", "120", "--out", str(gif)]) == 0
+    import imageio.v2 as imageio
+
+    frames = imageio.mimread(gif)
+    assert len(frames) == 21 and frames[0].std() > 0
+    assert main(["render", "--run", str(tmp_path / "nothing"), "--out", str(gif)]) == 2
+
+
+def test_sigma_psi_only_where_a_method_takes_one(tmp_path, capsys):
+    assert main(["train", "--method", "sac", "--sigma-psi", "0.1", "--out", str(tmp_path / "r"), *SMALL]) == 2
+    assert "--sigma-psi" in capsys.readouterr().err
+    assert not (tmp_path / "r" / "run.json").exists()

@@ -10,9 +10,9 @@ from helpers import LONG_GREEN, QUIET, drive, force_light, make_env, pursuit_act
 
 import sirl  # noqa: F401  (registers sirl/Town-v0)
 from sirl.envs import METRIC_KEYS, NAMED_ROUTES, TownEnv
-from sirl.envs.agents import NPC_LENGTH, Pedestrians
 from sirl.envs.dynamics import RED
 from sirl.envs.geometry import to_local
+from sirl.envs.traffic import NPC_LENGTH, Pedestrians
 
 ROUTES = [*NAMED_ROUTES, "random"]
 
@@ -499,7 +499,7 @@ def test_npc_brakes_for_the_ego_on_its_turning_path():
 
 def test_without_the_path_check_the_turning_npc_hits_the_ego(monkeypatch):
     """The control for the test above: with only the straight cone the same NPC drives into the ego."""
-    from sirl.envs.agents import Traffic
+    from sirl.envs.traffic import Traffic
 
     monkeypatch.setattr(Traffic, "_ego_on_path", lambda self, ego: (np.full(self.n, np.inf), np.zeros(self.n)))
     env = make_env(0, traffic="light", pedestrians=False, obstacles=False, red_light_runners=False,

@@ -50,4 +50,6 @@ def test_summary_and_table():
     ]  # fmt: skip
     _, summary = ev.summarise(rows)
     assert summary.loc[0, "total_reward_mean"] == 16.0 and summary.loc[0, "episodes"] == 2
-    assert "| route00 | dense-expert | 2 | 16.00 ± 1.41 |" in ev.markdown_table(summary)
+    from sirl.experiments.report import experts_table
+
+    assert "| route00 | dense-expert | 2 | 16.00 ± 1.41 |" in experts_table(summary)

@@ -9,8 +9,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from sirl.envs.agents import Obstacles, Pedestrians
-from sirl.experts import DenseExpert, PriorInfoWrapper, SparseExpert
+from sirl.envs.traffic import Obstacles, Pedestrians
+from sirl.experts import DenseExpert, SparseExpert
+from sirl.wrappers import PriorInfoWrapper
 from tests.helpers import LONG_GREEN, QUIET, drive, force_light, make_env
 
 
@@ -247,7 +248,7 @@ def test_prior_wrapper_works_with_any_env_and_callable():
 def test_batched_plan_equals_planning_each_sample_alone():
     from dataclasses import replace
 
-    from sirl.experts import _SAMPLED, Perception
+    from sirl.experts.perception import _SAMPLED, Perception
 
     env = make_env(4, route="route02", traffic="dense", weather="fog")
     expert, rng = DenseExpert(env), np.random.default_rng(0)

@@ -11,7 +11,7 @@ import torch
 from stable_baselines3 import SAC
 
 from sirl.agents.kl import KLSAC, PriorReplayBuffer, gaussian_kl
-from sirl.experts import PriorInfoWrapper
+from sirl.wrappers import PriorInfoWrapper
 
 PRIOR_MEAN = np.array([1.6], dtype=np.float32)  # Pendulum torque in [-2, 2]: normalised 0.8
 NET = {"net_arch": [16, 16]}
@@ -107,7 +107,7 @@ def test_buffer_stores_prior_at_t_and_t_plus_1():
 
 
 def test_divergence_is_the_kl_where_the_prior_is_present_and_uniform_kl_in_gaps():
-    model = small_kl(pendulum(), sigma_prior=0.2)
+    model = small_kl(pendulum(), sigma_psi=0.2)
     obs = torch.as_tensor(np.random.default_rng(1).normal(size=(6, 3)), dtype=torch.float32)
     means = torch.full((6, 1), 0.8)
     present = torch.tensor([[1.0], [1.0], [1.0], [0.0], [0.0], [0.0]])
@@ -127,7 +127,7 @@ def test_divergence_is_the_kl_where_the_prior_is_present_and_uniform_kl_in_gaps(
 
 
 def test_kl_gradient_moves_the_policy_toward_the_prior():
-    model = small_kl(pendulum(), sigma_prior=0.1)
+    model = small_kl(pendulum(), sigma_psi=0.1)
     obs = torch.as_tensor(np.random.default_rng(2).normal(size=(64, 3)), dtype=torch.float32)
     means, present = torch.full((64, 1), 0.8), torch.ones(64, 1)
     target = math.atanh(0.8)
@@ -168,14 +168,14 @@ def test_gap_mode_trains_without_a_prior():
 
 
 def test_save_load_gives_the_same_actions(tmp_path):
-    model = small_kl(pendulum(), sigma_prior=0.2, target_kl=2.0)
+    model = small_kl(pendulum(), sigma_psi=0.2, target_kl=2.0)
     model.learn(80)
     obs = np.random.default_rng(0).normal(size=(6, 3)).astype(np.float32)
     before = model.predict(obs, deterministic=True)[0]
     model.save(tmp_path / "m.zip")
     loaded = KLSAC.load(tmp_path / "m.zip", env=pendulum(), device="cpu")
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], before)
-    assert loaded.sigma_prior == 0.2 and loaded.target_kl == 2.0
+    assert loaded.sigma_psi == 0.2 and loaded.target_kl == 2.0
     torch.testing.assert_close(loaded.log_ent_coef, model.log_ent_coef)
     loaded.learn(20)  # and it trains on
 
@@ -186,8 +186,8 @@ def test_save_load_gives_the_same_actions(tmp_path):
         ({"target_kl": 0.0}, "target_kl"),
         ({"target_kl": -1.0}, "target_kl"),
         ({"target_kl": float("nan")}, "target_kl"),
-        ({"sigma_prior": 0.0}, "sigma_prior"),
-        ({"sigma_prior": float("inf")}, "sigma_prior"),
+        ({"sigma_psi": 0.0}, "sigma_psi"),
+        ({"sigma_psi": float("inf")}, "sigma_psi"),
         ({"ent_coef": -0.1}, "ent_coef"),
     ],
 )

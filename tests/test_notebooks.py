@@ -115,9 +115,9 @@ def test_quickstart(shared):
 
 
 def test_beyond_target_entropy(shared):
-    data = execute("beyond_target_entropy", shared, targets=[-2.0, -10.0])
+    data = execute("beyond_target_entropy", shared)
     t = pd.read_csv(data / "beyond_target_entropy.csv")
-    policies = {"sirl, target entropy -2", "sirl, target entropy -10", "sparse-expert"}
+    policies = {"sirl, target entropy -2", "sirl, target entropy -6", "sirl, target entropy -10", "sparse-expert"}
     assert set(t["policy"]) == policies
     gain = t[t["metric"] == "tr_gain_over_sparse_pct"]
     assert set(gain["policy"]) == policies - {"sparse-expert"} and (gain["n"] == 2).all()
@@ -126,7 +126,7 @@ def test_beyond_target_entropy(shared):
 
 
 def test_beyond_fusion_space(shared):
-    data = execute("beyond_fusion_space", shared, steps=200, eval_episodes=1)
+    data = execute("beyond_fusion_space", shared)  # the study's smoke overrides: 200 steps, 1 evaluation episode
     t = pd.read_csv(data / "beyond_fusion_space.csv")
     variants = {"sirl (paper: pre-tanh fusion)", "sirl, action-space fusion + TD3+BC, target entropy -6",
                 "same, sigma_psi 0.05", "same, sigma_psi 0.1"}  # fmt: skip

@@ -35,7 +35,9 @@ from sirl import checkpoint
 from sirl.cli import main
 from sirl.envs import METRIC_KEYS, NAMED_ROUTES
 from sirl.envs.config import TRAFFIC, WEATHERS
-from sirl.training import load, train
+from sirl.spec import train_spec
+from sirl.training import load
+from sirl.training import train as train_spec_run
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {"time_limit_s": 8.0}  # 80 steps per episode at most: several episodes per run
@@ -47,6 +49,15 @@ def train_args(out, method: str, seed: int = 0, steps: int = STEPS, *extra: str)
     return ["train", "--method", method, "--route", "route03", "--steps", str(steps), "--seed", str(seed),
             "--out", str(out), "--traffic", "light", "--env-config", json.dumps(ENV), "--net-arch", "32,32",
             "--no-progress", *(["--n-agents", "2"] if method == "sirl" else []), *extra]  # fmt: skip
+
+
+RUN_ARGS = ("progress_bar", "record_first_episode", "callbacks", "checkpoint_every", "resume")
+
+
+def train(method, route, steps, seed, out, sigma_psi=None, traffic="dense", env_config=None, **kw):
+    """:func:`sirl.training.train` of the spec these arguments name (the rest of ``kw``: hyper-parameters)."""
+    run = {k: kw.pop(k) for k in RUN_ARGS if k in kw}
+    return train_spec_run(train_spec(method, route, seed, steps, sigma_psi, traffic, env_config, kw), out, **run)
 
 
 def train_kwargs(method: str) -> dict:
@@ -251,9 +262,9 @@ BAD_CLI = [
     (None, ["drive", "--n-samples", "0"], ["--n-samples", "0", ">= 1"]),
     (None, ["drive", "--mode", "sometimes"], ["--mode", "sometimes", "hold"]),
     # agent config
-    (None, quick("--sigma-prior", "0"), ["--sigma-prior", "0", "> 0"]),
-    (None, quick("--sigma-prior", "-0.1"), ["--sigma-prior", "-0.1"]),
-    (None, quick("--sigma-prior", "inf"), ["--sigma-prior", "inf"]),
+    (None, quick("--sigma-psi", "0"), ["--sigma-psi", "0", "> 0"]),
+    (None, quick("--sigma-prior", "-0.1"), ["--sigma-psi", "-0.1"]),
+    (None, quick("--sigma-psi", "inf"), ["--sigma-psi", "inf"]),
     (None, quick("--method", "sirl", "--n-agents", "0"), ["--n-agents", "0", ">= 1"]),
     (None, quick("--steps", "0"), ["--steps", "0", ">= 1"]),
     (None, quick("--steps", "-5"), ["--steps", "-5"]),
@@ -384,15 +395,15 @@ BAD_API = [
     (lambda tmp: _sparse(n_samples=True), ["n_samples", "True"]),
     (lambda tmp: _sparse(mode="sometimes"), ["mode", "'sometimes'", "hold"]),
     (lambda tmp: _sparse(sigma=0.0), ["sigma", "0.0"]),
-    (lambda tmp: _agent("sirl", sigma_prior=0.0), ["sigma_prior", "0.0"]),
-    (lambda tmp: _agent("sirl", sigma_prior=-1.0), ["sigma_prior", "-1.0"]),
-    (lambda tmp: _agent("sirl", sigma_prior=math.nan), ["sigma_prior", "nan"]),
-    (lambda tmp: _agent("sirl", sigma_prior="0.1"), ["sigma_prior", "'0.1'"]),
+    (lambda tmp: _agent("sirl", sigma_psi=0.0), ["sigma_psi", "0.0"]),
+    (lambda tmp: _agent("sirl", sigma_psi=-1.0), ["sigma_psi", "-1.0"]),
+    (lambda tmp: _agent("sirl", sigma_psi=math.nan), ["sigma_psi", "nan"]),
+    (lambda tmp: _agent("sirl", sigma_psi="0.1"), ["sigma_psi", "'0.1'"]),
     (lambda tmp: _agent("sirl", n_agents=0), ["n_agents", "0"]),
     (lambda tmp: _agent("sirl", n_agents=2.5), ["n_agents", "2.5"]),
     (lambda tmp: _agent("sirl", n_agents=True), ["n_agents", "True"]),
-    (lambda tmp: _agent("kl", sigma_prior=0.0), ["sigma_prior", "0.0"]),
-    (lambda tmp: _agent("kl", sigma_prior=math.inf), ["sigma_prior", "inf"]),
+    (lambda tmp: _agent("kl", sigma_psi=0.0), ["sigma_psi", "0.0"]),
+    (lambda tmp: _agent("kl", sigma_psi=math.inf), ["sigma_psi", "inf"]),
     (lambda tmp: _agent("kl", target_kl=0.0), ["target_kl", "0.0"]),
     (lambda tmp: _agent("kl", ent_coef=-1.0), ["ent_coef", "-1.0"]),
     (lambda tmp: _train(tmp, method="ppo"), ["method", "'ppo'", "sirl"]),

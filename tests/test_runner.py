@@ -1,5 +1,5 @@
-"""The experiment runner and the experiments' statistics: cache keys, skipping finished runs, resuming an
-interrupted grid, the Ray backend giving the local backend's numbers, and the tables' maths."""
+"""The experiment runner: cache keys, skipping finished runs, resuming an interrupted grid, the Ray backend giving
+the local backend's numbers."""
 
 from __future__ import annotations
 
@@ -9,13 +9,10 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 
-from sirl import experiments as X
 from sirl.runner import RunSpec, eval_episodes, run_grid, spec, training_episodes
 
 SHORT = {"time_limit_s": 6.0}  # 60-step episodes
@@ -36,7 +33,8 @@ def test_key_names_the_config_and_ignores_tags():
     a, b = tiny("sac"), tiny("sac", tags={"table": "1"})
     assert a.key() == b.key() and a == b
     assert tiny("sac", seed=1).key() != a.key()
-    assert spec("sirl", "route00", 0, 10, sigma_prior=0.1).key() != spec("sirl", "route00", 0, 10).key()
+    assert spec("sirl", "route00", 0, 10, sigma_psi=0.1).key() != spec("sirl", "route00", 0, 10).key()
+    assert spec("sirl", "route00", 0, 10, sigma_psi=0.01) == spec("sirl", "route00", 0, 10), "the default, resolved"
     assert a.name().startswith("sac_route00_s0_") and a.key() in a.name()
 
 
@@ -47,7 +45,7 @@ def test_key_names_the_config_and_ignores_tags():
         ({"method": "sac", "route": "route00", "seed": -1, "steps": 10}, "seed"),
         ({"method": "sac", "route": "route00", "seed": 0, "steps": 0}, "steps"),
         ({"method": "dense-expert", "route": "route00", "seed": 0, "steps": -5}, "steps"),
-        ({"method": "sirl", "route": "route00", "seed": 0, "steps": 10, "sigma_prior": 0.0}, "sigma_prior"),
+        ({"method": "sirl", "route": "route00", "seed": 0, "steps": 10, "sigma_psi": 0.0}, "sigma_psi"),
         ({"method": "sirl", "route": "route00", "seed": 0, "steps": 10, "eval_episodes": -1}, "eval_episodes"),
         (
             {"method": "sac", "route": "route00", "seed": 0, "steps": 10, "env_config": {"traffic": "none"}},
@@ -151,197 +149,6 @@ def test_a_killed_grid_resumes_with_only_the_missing_runs(tmp_path):
         pd.testing.assert_frame_equal(a, b)
 
 
-# ----------------------------------------------------------------------------------------------------- statistics
-
-
-def test_mean_ci_against_hand_values():
-    mean, half, n = X.mean_ci([1.0, 2.0, 3.0])
-    # s = 1, t_{0.975, 2} = 4.302653
-    assert (mean, n) == (2.0, 3) and half == pytest.approx(4.302653 / np.sqrt(3), rel=1e-6)
-    assert X.mean_ci([5.0, 5.0])[1] == 0.0
-    m1, h1, n1 = X.mean_ci([4.0, np.nan])
-    assert (m1, n1) == (4.0, 1) and np.isnan(h1)
-    assert X.mean_ci([])[2] == 0
-    with pytest.raises(ValueError, match="confidence"):
-        X.mean_ci([1, 2], confidence=1.5)
-
-
-def test_mean_ci_narrows_with_confidence_and_samples():
-    rng = np.random.default_rng(0)
-    x = rng.normal(size=20)
-    assert X.mean_ci(x, 0.9)[1] < X.mean_ci(x, 0.95)[1] < X.mean_ci(x, 0.99)[1]
-    assert X.mean_ci(np.tile(x, 4))[1] < X.mean_ci(x)[1]
-
-
-def test_verdict_needs_the_whole_interval_on_one_side():
-    assert X.verdict(5.0, 1.0, 0.0) == "agrees"
-    assert X.verdict(-5.0, 1.0, 0.0) == "disagrees"
-    assert X.verdict(0.5, 1.0, 0.0) == "inconclusive"
-    assert X.verdict(0.5, float("nan"), 0.0) == "inconclusive"
-    assert X.verdict(-5.0, 1.0, 0.0, higher=False) == "agrees"
-
-
-def _evals(tr: dict[tuple[str, int], float], route="route00", eval_route=None):
-    rows = []
-    for (m, seed), v in tr.items():
-        for ep, dv in enumerate((-0.5, 0.5)):  # two episodes per run, averaging to v
-            rows.append({"method": m, "train_route": route, "eval_route": eval_route or route, "train_seed": seed,
-                         "episode": ep, "total_reward": v + dv, "route_completion": 100.0,
-                         "sigma_prior": np.nan})  # fmt: skip
-    return pd.DataFrame(rows)
-
-
-def test_tr_gain_is_paired_by_seed_against_the_sparse_level():
-    ev = _evals({("sirl", 0): 12.0, ("sirl", 1): 11.0, ("sparse-expert", 0): 10.0, ("sparse-expert", 1): 10.0})
-    gain = X.tr_gain_over_sparse(ev)
-    row = gain[gain["train_route"] == "route00"].iloc[0]
-    assert row["mean"] == pytest.approx(15.0) and row["n"] == 2  # (20 % + 10 %) / 2
-    assert row["ci95"] == pytest.approx(12.706205 * np.sqrt(50) / np.sqrt(2), rel=1e-6)  # s = sqrt(50), t_{.975,1}
-
-
-def test_variant_table_pairs_each_variant_with_the_sparse_expert():
-    ev = _evals({("sirl", 0): 11.0, ("sirl", 1): 12.0, ("sparse-expert", 0): 10.0, ("sparse-expert", 1): 12.0})
-    ev["variant"] = np.where(ev["method"] == "sirl", "sirl, target entropy -6", None)
-    ev["collisions"], ev["red_lights"] = 0, 0
-    t = X.variant_table(ev)
-    assert set(t["policy"]) == {"sirl, target entropy -6", "sparse-expert"}
-    gain = t[t["metric"] == "tr_gain_over_sparse_pct"].iloc[0]
-    # seed 0: 100 (11 - 10) / 11, seed 1: 0; the sparse level is the mean over seeds, 11
-    assert gain["mean"] == pytest.approx(100 / 22) and gain["n"] == 2
-    with pytest.raises(ValueError, match="targets: bad value"):
-        X.target_entropy_specs(X.profile("smoke"), [])
-    specs = X.target_entropy_specs(X.profile("smoke"), [-2, -6.5])
-    assert [dict(s.hyper)["target_entropy"] for s in specs if s.method == "sirl"] == [-2.0, -2.0, -6.5, -6.5]
-    assert {s.steps for s in specs if s.method == "sirl"} == {2 * X.profile("smoke").steps}
-    labels = {dict(s.tags)["variant"] for s in specs if s.method == "sirl"}
-    assert labels == {"sirl, target entropy -2", "sirl, target entropy -6.5"}
-
-
-def test_variant_specs_merge_hyper_and_evaluate_the_expert_on_the_same_episodes():
-    p = X.profile("smoke")
-    specs = X.variant_specs(p, {"a": {"fusion_space": "action", "sigma_prior": 0.05}, "b": {}}, steps=300,
-                            eval_episodes=4)  # fmt: skip
-    sirl = [s for s in specs if s.method == "sirl"]
-    assert [dict(s.tags)["variant"] for s in sirl] == ["a", "a", "b", "b"]
-    assert dict(sirl[0].hyper) == {**p.hyper, "fusion_space": "action"} and dict(sirl[2].hyper) == p.hyper
-    assert [s.sigma_prior for s in sirl] == [0.05, 0.05, None, None]
-    experts = [s for s in specs if s.method == "sparse-expert"]
-    assert [s.seed for s in experts] == list(p.seeds)
-    assert {s.eval_episodes for s in specs} == {4} and {s.steps for s in sirl} == {300}
-    assert all(s.eval_seed() == e.eval_seed() for s, e in zip(sirl[:2], experts, strict=True))
-    assert [s.key() for s in X.variant_specs(p, {"x": {}}) if s.method == "sparse-expert"] == [
-        s.key() for s in X.table1_specs(p) if s.method == "sparse-expert" and s.route == "route00"
-    ], "with the profile's evaluation episodes the expert runs are Table 1's"
-    with pytest.raises(ValueError, match="variants: bad value"):
-        X.variant_specs(p, {})
-    with pytest.raises(ValueError, match="episodes: bad value 0"):
-        X.rl_only_evals(specs, "runs", 0)
-
-
-def test_table1_averages_episodes_then_seeds_and_carries_the_paper():
-    ev = _evals({("sirl", 0): 12.0, ("sirl", 1): 14.0, ("sac", 0): -1.0, ("sac", 1): -3.0})
-    t1 = X.table1(ev, ("route00",))
-    tr = t1[(t1["method"] == "sirl") & (t1["metric"] == "total_reward")].iloc[0]
-    assert (tr["mean"], tr["n"], tr["paper"]) == (13.0, 2, 12.30)
-    assert list(dict.fromkeys(t1["method"])) == ["sirl", "sac"], "the paper's row order"
-    wide = X.wide(t1)
-    assert wide.loc["SIRL (ours)", "route00 TR paper"] == "12.3" and wide.loc["SAC", "route00 TR paper"] == "-"
-
-
-def test_profiles_and_their_grids_share_runs():
-    p = X.profile("quick")
-    t1, t2 = X.table1_specs(p), X.table2_specs(p)
-    assert len(t1) == 6 * 4 * 3 and len(set(t1)) == len(t1)
-    assert len(set(t2) - set(t1)) == 4 * 3, "sigma_psi = 0.01 is Table 1's SIRL"
-    assert set(X.table3_specs(p)) <= set(t1) and set(X.table4_specs(p)) <= set(t1)
-    assert all("test" in s.routes for s in X.table4_specs(p))
-    assert len(X.profile("paper").seeds) >= 5 and len(p.seeds) >= 3
-    with pytest.raises(ValueError, match=r"profile.*'smoke', 'quick', 'paper'"):
-        X.profile("huge")
-    with pytest.raises(ValueError, match="seeds"):
-        X.profile("quick", seeds=[0])
-    assert X.profile("quick", seeds=[3, 4], steps=None).seeds == (3, 4)
-
-
-def test_table3_names_a_run_that_finished_no_first_episode():
-    rows = [{"method": m, "train_route": "route00", "sigma_prior": np.nan, "train_seed": s, "episode": 0,
-             "route_completion": 100.0, "outside_route_lanes": 0.0, "collisions": 0, "red_lights": 0}
-            for m in X.LEARNERS for s in (0, 1, 2) if (m, s) != ("sirl", 0)]  # fmt: skip
-    first = pd.DataFrame(rows)
-    with pytest.raises(ValueError, match=r"no first training episode on route00 for sirl seed 0: .*time limit"):
-        X.table3(first, seeds=(0, 1, 2))
-    t3 = X.table3(first, seeds=(1, 2))
-    assert set(t3["n"]) == {2, 3} and t3.loc[t3["method"] == "sirl", "n"].eq(2).all()
-    assert X.table3(first)["n"].min() == 2, "without seeds it averages what it has"
-    from sirl.envs import TownEnv
-
-    env = TownEnv(config={"route": "route00"})
-    env.reset(seed=0)
-    q = X.profile("quick")
-    assert q.steps >= env.time_limit * env.config["policy_frequency"], "quick covers route00's time limit"
-    assert q.long_steps == 30_000
-    with pytest.raises(ValueError, match="long_steps: bad value 0"):
-        X.profile("quick", long_steps=0)
-
-
-def test_setup_puts_each_profile_in_its_own_folders(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    _, runs, data, figures = X.setup("smoke")
-    assert (runs, data, figures) == (tmp_path / "runs/smoke", tmp_path / "data/smoke", tmp_path / "figures/smoke")
-    (tmp_path / "notebooks").mkdir()
-    monkeypatch.chdir(tmp_path / "notebooks")
-    assert X.setup("smoke")[2] == Path(tmp_path / "data/smoke")
-    p, _, data, _ = X.setup("smoke", seeds=[3, 4], steps=50)
-    assert data.name == p.name == "smoke+seeds=3,4+steps=50" and p.seeds == (3, 4) and p.steps == 50
-
-
-def _write_tables(d: Path, sirl_tr: float, sirl_rc: float, sigma_tr: dict[float, float]) -> None:
-    ev = _evals({("sirl", 0): sirl_tr, ("sirl", 1): sirl_tr + 0.2, ("sparse-expert", 0): 10.0,
-                 ("sparse-expert", 1): 10.2, ("sac", 0): -1.0, ("sac", 1): -1.0})  # fmt: skip
-    ev.loc[ev["method"] == "sirl", "route_completion"] = sirl_rc
-    ev.loc[ev["method"] == "sac", "route_completion"] = 3.0
-    X.write_table(X.table1(ev, ("route00",)), d / "table1_driving_performance.csv")
-    X.write_table(X.tr_gain_over_sparse(ev), d / "table1_tr_gain_over_sparse.csv")
-    test = ev.assign(eval_route="test")
-    X.write_table(X.table4(test), d / "table4_generalisation.csv")
-    X.write_table(X.tr_gain_over_sparse(test, eval_route="test"), d / "table4_tr_gain_over_sparse.csv")
-    first = pd.DataFrame([{"method": "sirl", "train_route": "route00", "sigma_prior": np.nan, "train_seed": s,
-                           "episode": 0, "route_completion": sirl_rc,
-                           "outside_route_lanes": 0.0, "collisions": 1, "red_lights": 0} for s in (0, 1)])  # fmt: skip
-    X.write_table(X.table3(first), d / "table3_first_episode.csv")
-    rows = [{"method": "sirl", "train_route": "route00", "eval_route": "route00", "train_seed": s,
-             "sigma_prior": x, "total_reward": v + 0.01 * s, "route_completion": 100.0}
-            for x, v in sigma_tr.items() for s in (0, 1)]  # fmt: skip
-    X.write_table(X.table2(pd.DataFrame(rows), tuple(sigma_tr)), d / "table2_sigma_study.csv")
-
-
-def test_claims_verdicts_follow_the_numbers(tmp_path):
-    _write_tables(tmp_path, 12.0, 100.0, {0.1: 10.0, 0.01: 12.0, 0.001: 11.0})
-    v = {c["claim"].split(" (")[0]: c["verdict"] for c in X.claims(tmp_path)}
-    assert v == {"SIRL's TR beats the sparse expert's": "agrees", "SIRL completes every route": "agrees",
-                 "SAC, Residual RL and KL-SAC fail at the same budget": "agrees",
-                 "A safe first training episode": "agrees", "An interior optimum of sigma_psi": "agrees",
-                 "Generalisation to the unseen test route": "agrees"}  # fmt: skip
-    _write_tables(tmp_path, 8.0, 50.0, {0.1: 12.0, 0.01: 10.0, 0.001: 10.0})
-    v = {c["claim"].split(" (")[0]: c["verdict"] for c in X.claims(tmp_path)}
-    assert v["SIRL's TR beats the sparse expert's"] == "disagrees"
-    assert v["SIRL completes every route"] == v["A safe first training episode"] == "disagrees"
-    assert v["An interior optimum of sigma_psi"] == "disagrees"
-    assert "|" in X.markdown_table(X.claims(tmp_path)).splitlines()[2]
-
-
-def test_the_mean_over_routes_is_the_papers_pooled_gain():
-    sirl = {"route00": 12.30, "route01": 15.52, "route02": 12.00, "route03": 13.21}  # the paper's Table 1
-    sparse = {"route00": 8.73, "route01": 14.41, "route02": 10.39, "route03": 12.27}
-    ev = pd.concat([_evals({("sirl", s): sirl[r], ("sparse-expert", s): sparse[r]}, route=r) for r in sirl
-                    for s in (0, 1)])  # fmt: skip
-    sigma_study = _evals({("sirl", 0): 99.0}).assign(sigma_prior=0.1)  # not Table 1's SIRL: left out
-    gain = X.tr_gain_over_sparse(pd.concat([ev, sigma_study])).set_index("train_route")
-    assert gain.loc["mean over routes", "mean"] == pytest.approx(15.79, abs=0.005)  # the paper's 15.79%
-    assert gain.loc["route00", "mean"] == pytest.approx(100 * (12.30 - 8.73) / 8.73)
-    assert gain.loc["mean over routes", "n"] == 2
-
-
 def test_a_failed_run_is_named_and_the_others_finish(tmp_path):
     from sirl.runner import GridError
 
@@ -354,8 +161,12 @@ def test_a_failed_run_is_named_and_the_others_finish(tmp_path):
 
 
 def test_expert_runs_take_no_learning_parameters():
-    with pytest.raises(ValueError, match="sigma_prior"):
-        spec("dense-expert", "route00", 0, sigma_prior=0.1)
+    with pytest.raises(ValueError, match="sigma_psi"):
+        spec("dense-expert", "route00", 0, sigma_psi=0.1)
+    with pytest.raises(ValueError, match=r"sigma_psi.*sac"):
+        spec("sac", "route00", 0, 10, sigma_psi=0.1)
+    with pytest.raises(ValueError, match=r"hyper: unknown keys \['lerning_rate'\]"):
+        spec("sac", "route00", 0, 10, hyper={"lerning_rate": 1e-3})
     with pytest.raises(ValueError, match="hyper"):
         spec("sparse-expert", "route00", 0, hyper={"learning_starts": 5})
     with pytest.raises(ValueError, match="steps"):

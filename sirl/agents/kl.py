@@ -13,14 +13,14 @@ in both losses (same MlpPolicy, networks and hyper-parameters as SAC):
 
 KL divergences are invariant under the bijection ``tanh``, so the pre-tanh KL is also the KL between the two
 squashed distributions over actions. The prior's mean is ``prior_to_pretanh(scale_action(info["prior"]["mean"]))``;
-its std is ``sigma_prior`` (normalised action units, as SIRL's sigma_psi), a constructor parameter.
+its std is ``sigma_psi`` (normalised action units, as SIRL's sigma_psi), a constructor parameter.
 
 Choices (documented defaults):
 
-- ``sigma_prior = 0.1``: SIRL's 0.01 gives a KL of ~ 1/(2 * 0.01^2) = 5000 nats per unit deviation of the
+- ``sigma_psi = 0.1``: SIRL's 0.01 gives a KL of ~ 1/(2 * 0.01^2) = 5000 nats per unit deviation of the
   pre-tanh mean, which swamps the reward; 0.1 is the widest value of the paper's sigma_psi study.
 - ``target_kl = 1.0`` nats per action dimension (the summed KL is driven toward ``target_kl * action_dim``): with
-  ``sigma = sigma_prior`` this lets the pre-tanh mean sit ``sqrt(2) * sigma_prior`` away from the prior's.
+  ``sigma = sigma_psi`` this lets the pre-tanh mean sit ``sqrt(2) * sigma_psi`` away from the prior's.
 - No prior at a step (its reported std is inf in any dimension: ``gap`` mode between the sparse expert's queries):
   that sample's KL to the prior is replaced by the (one-sample) KL to the uniform distribution on the normalised
   action box, ``log pi(a|s) + action_dim * log 2``: SAC's own entropy term up to a constant, i.e. the
@@ -141,27 +141,30 @@ class PriorReplayBuffer(ReplayBuffer):
         return PriorReplayBufferSamples(*map(self.to_torch, data), None, *map(self.to_torch, extra))
 
 
+KL_SIGMA_PSI_DEFAULT = 0.1  # the prior's std for the KL term: the widest of the paper's sigma_psi study (above)
+
+
 class KLSAC(SAC):
     """SAC regularised toward the control prior by ``KL(pi || psi)`` in pre-tanh space (see the module docstring).
 
-    :param sigma_prior: the prior's std sigma_psi in normalised action units (default 0.1), a number > 0.
+    :param sigma_psi: the prior's std sigma_psi in normalised action units (default 0.1), a number > 0.
     :param target_kl: alpha is tuned so that the KL (summed over action dims) tends to ``target_kl * action_dim``
         nats (default 1.0 per dimension), a number > 0. Unused when ``ent_coef`` is a fixed number.
     :param ent_coef: alpha: ``"auto"`` (tuned from 1.0), ``"auto_<init>"`` or a fixed number > 0.
     Other parameters as stable-baselines3's ``SAC`` (no gSDE, no n-step replay; the buffer is
-    :class:`PriorReplayBuffer`). Needs ``info["prior"]`` from :class:`sirl.experts.PriorInfoWrapper`.
+    :class:`PriorReplayBuffer`). Needs ``info["prior"]`` from :class:`sirl.wrappers.PriorInfoWrapper`.
     """
 
     replay_buffer: PriorReplayBuffer
 
-    def __init__(self, policy, env, sigma_prior: float = 0.1, target_kl: float = 1.0, ent_coef: str | float = "auto",
-                 **kwargs) -> None:  # fmt: skip
+    def __init__(self, policy, env, sigma_psi: float = KL_SIGMA_PSI_DEFAULT, target_kl: float = 1.0,
+                 ent_coef: str | float = "auto", **kwargs) -> None:  # fmt: skip
         if (
-            isinstance(sigma_prior, bool)
-            or not isinstance(sigma_prior, Real)
-            or not (math.isfinite(sigma_prior) and sigma_prior > 0)
+            isinstance(sigma_psi, bool)
+            or not isinstance(sigma_psi, Real)
+            or not (math.isfinite(sigma_psi) and sigma_psi > 0)
         ):
-            raise ValueError(f"sigma_prior: bad value {sigma_prior!r}; allowed: a finite number > 0")
+            raise ValueError(f"sigma_psi: bad value {sigma_psi!r}; allowed: a finite number > 0")
         if (
             isinstance(target_kl, bool)
             or not isinstance(target_kl, (int, float))
@@ -176,7 +179,7 @@ class KLSAC(SAC):
         if kwargs.get("replay_buffer_class", PriorReplayBuffer) is not PriorReplayBuffer:
             raise ValueError("replay_buffer_class: KLSAC needs its PriorReplayBuffer")
         kwargs["replay_buffer_class"] = PriorReplayBuffer
-        self.sigma_prior, self.target_kl = float(sigma_prior), float(target_kl)
+        self.sigma_psi, self.target_kl = float(sigma_psi), float(target_kl)
         self._last_prior: list[dict | None] | None = None
         super().__init__(policy, env, ent_coef=ent_coef, **kwargs)
 
@@ -197,13 +200,13 @@ class KLSAC(SAC):
     def divergence(self, obs: torch.Tensor, prior_means: torch.Tensor, present: torch.Tensor):
         """Sample ``a ~ pi(.|obs)`` (reparameterised) and its per-sample divergence ``(B, 1)`` from the prior.
 
-        ``KL(pi || N(prior_to_pretanh(prior_means), sigma_prior))`` where ``present`` (``(B, 1)``) is 1;
+        ``KL(pi || N(prior_to_pretanh(prior_means), sigma_psi))`` where ``present`` (``(B, 1)``) is 1;
         ``log pi(a) + A log 2`` (one-sample KL to the uniform on the action box) where it is 0.
         """
         mean, log_std, kwargs = self.actor.get_action_dist_params(obs)
         actions, log_prob = self.actor.action_dist.log_prob_from_params(mean, log_std, **kwargs)
         mu_psi = prior_to_pretanh(prior_means.to(mean.dtype))
-        kl = gaussian_kl(mean, log_std.exp(), mu_psi, torch.full_like(mu_psi, self.sigma_prior)).reshape(-1, 1)
+        kl = gaussian_kl(mean, log_std.exp(), mu_psi, torch.full_like(mu_psi, self.sigma_psi)).reshape(-1, 1)
         uniform_kl = log_prob.reshape(-1, 1) + mean.shape[-1] * math.log(2.0)
         return actions, torch.where(present > 0.5, kl, uniform_kl)
 

@@ -6,10 +6,10 @@
   into one (:func:`sirl.fusion.mixture`), fused with the prior's Gaussian (:func:`sirl.fusion.fuse`),
   sampled and squashed with tanh. The very first actions come from phi too, never from uniform noise.
 - The prior is read from ``info["prior"]`` (``{"mean", "std", "fresh"}``, the env's action units), as
-  :class:`sirl.experts.PriorInfoWrapper` puts it there. Its mean is mapped into pre-tanh space by
-  ``atanh`` of the clipped normalised action; its std is ``sigma_prior`` (the paper's sigma_psi, in
+  :class:`sirl.wrappers.PriorInfoWrapper` puts it there. Its mean is mapped into pre-tanh space by
+  ``atanh`` of the clipped normalised action; its std is ``sigma_psi`` (the paper's sigma_psi, in
   normalised action units) wherever the prior gives one, and infinite where it gives none (``gap``
-  mode between queries), so that phi is then the RL policy alone. With ``sigma_prior=None`` the prior's
+  mode between queries), so that phi is then the RL policy alone. With ``sigma_psi=None`` the prior's
   own ``std`` is used, read as normalised action units (as :class:`sirl.experts.SparseExpert` reports it).
 
 Options beyond the default (each documented in the README):
@@ -44,6 +44,7 @@ from stable_baselines3.common.utils import polyak_update
 from sirl.agents.networks import EnsembleActor, EnsembleCritic, squashed_sample
 from sirl.fusion import fuse, fusion_weight, mixture, prior_to_pretanh, squash_moments
 
+SIGMA_PSI_DEFAULT = 0.01  # the prior's std sigma_psi in normalised action units: the paper's best (Table 2)
 MODES = ("fused", "rl-only")
 FUSION_SPACES = ("pretanh", "action", "raw-prior")
 UNCERTAINTIES = ("total", "epistemic")
@@ -93,7 +94,7 @@ class SIRLPolicy(BasePolicy):
 class SIRL(OffPolicyAlgorithm):
     """Sparse Imitation RL: SAC ensemble x control prior, with stable-baselines3's interface.
 
-    :param sigma_prior: the prior's std sigma_psi in normalised action units (the paper's best: 0.01);
+    :param sigma_psi: the prior's std sigma_psi in normalised action units (the paper's best: 0.01);
         ``None`` uses the std the prior itself reports.
     :param n_agents: SAC learners in the ensemble (the paper: 3).
     :param use_prior: ``False`` trains the ensemble alone (the behaviour policy is then the mixture).
@@ -108,19 +109,20 @@ class SIRL(OffPolicyAlgorithm):
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": SIRLPolicy}
     policy: SIRLPolicy
 
-    def __init__(self, policy: str | type[SIRLPolicy], env, sigma_prior: float | None = 0.01, n_agents: int = 3,
-                 use_prior: bool = True, fusion_space: str = "pretanh", rl_uncertainty: str = "total",
-                 bc_weight: float = 0.0, learning_rate: float = 1e-3, buffer_size: int = 1_000_000,
-                 learning_starts: int = 100, batch_size: int = 100, tau: float = 0.005, gamma: float = 0.99,
-                 train_freq: int = 1, gradient_steps: int = 1, target_entropy: str | float = "auto",
-                 policy_kwargs: dict | None = None, tensorboard_log: str | None = None, verbose: int = 0,
-                 seed: int | None = None, device: str = "cpu", _init_setup_model: bool = True) -> None:  # fmt: skip
-        if sigma_prior is not None and (
-            isinstance(sigma_prior, bool)
-            or not isinstance(sigma_prior, Real)
-            or not (np.isfinite(sigma_prior) and sigma_prior > 0)
+    def __init__(self, policy: str | type[SIRLPolicy], env, sigma_psi: float | None = SIGMA_PSI_DEFAULT,
+                 n_agents: int = 3, use_prior: bool = True, fusion_space: str = "pretanh",
+                 rl_uncertainty: str = "total", bc_weight: float = 0.0, learning_rate: float = 1e-3,
+                 buffer_size: int = 1_000_000, learning_starts: int = 100, batch_size: int = 100,
+                 tau: float = 0.005, gamma: float = 0.99, train_freq: int = 1, gradient_steps: int = 1,
+                 target_entropy: str | float = "auto", policy_kwargs: dict | None = None,
+                 tensorboard_log: str | None = None, verbose: int = 0, seed: int | None = None, device: str = "cpu",
+                 _init_setup_model: bool = True) -> None:  # fmt: skip
+        if sigma_psi is not None and (
+            isinstance(sigma_psi, bool)
+            or not isinstance(sigma_psi, Real)
+            or not (np.isfinite(sigma_psi) and sigma_psi > 0)
         ):
-            raise ValueError(f"sigma_prior: bad value {sigma_prior!r}; allowed: a number > 0 or None")
+            raise ValueError(f"sigma_psi: bad value {sigma_psi!r}; allowed: a number > 0 or None")
         if isinstance(n_agents, bool) or not (isinstance(n_agents, int) and n_agents >= 1):
             raise ValueError(f"n_agents: bad value {n_agents!r}; allowed: an integer >= 1")
         if fusion_space not in FUSION_SPACES:
@@ -142,7 +144,7 @@ class SIRL(OffPolicyAlgorithm):
             gradient_steps, policy_kwargs=policy_kwargs, tensorboard_log=tensorboard_log, verbose=verbose,
             device=device, seed=seed, supported_action_spaces=(spaces.Box,), support_multi_env=True,
         )  # fmt: skip
-        self.sigma_prior, self.n_agents, self.use_prior = sigma_prior, n_agents, use_prior
+        self.sigma_psi, self.n_agents, self.use_prior = sigma_psi, n_agents, use_prior
         self.fusion_space, self.rl_uncertainty, self.bc_weight = fusion_space, rl_uncertainty, float(bc_weight)
         self.target_entropy = target_entropy
         self._last_prior: list[dict | None] | None = None
@@ -174,10 +176,10 @@ class SIRL(OffPolicyAlgorithm):
             mu[i] = prior_to_pretanh(scaled) if self.fusion_space == "pretanh" else scaled
             if np.any(np.isnan(given)) or np.any(given < 0):
                 raise ValueError(f"info['prior']['std']: bad value {given.tolist()}; allowed: numbers >= 0 or inf")
-            if self.sigma_prior is None:  # the prior's own std (normalised action units, as sigma_psi)
+            if self.sigma_psi is None:  # the prior's own std (normalised action units, as sigma_psi)
                 std[i] = given
             else:
-                std[i] = np.where(np.isinf(given), np.inf, self.sigma_prior)
+                std[i] = np.where(np.isinf(given), np.inf, self.sigma_psi)
         return torch.as_tensor(mu, device=self.device), torch.as_tensor(std, device=self.device)
 
     @torch.no_grad()
@@ -233,7 +235,7 @@ class SIRL(OffPolicyAlgorithm):
         if self.use_prior and all(p is None for p in self._last_prior):
             raise ValueError(
                 "SIRL with use_prior=True needs info['prior'] from the env: wrap it in "
-                "sirl.experts.PriorInfoWrapper, or pass use_prior=False to train the ensemble alone"
+                "sirl.wrappers.PriorInfoWrapper, or pass use_prior=False to train the ensemble alone"
             )
         return out
 

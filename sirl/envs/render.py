@@ -13,9 +13,9 @@ import pygame
 from highway_env.road.graphics import LaneGraphics, WorldSurface
 from highway_env.vehicle.graphics import VehicleGraphics
 
-from sirl.envs.agents import NPC_LENGTH, NPC_WIDTH, Pedestrians
 from sirl.envs.dynamics import AMBER, GREEN, RED
 from sirl.envs.town import CONNECTOR
+from sirl.envs.traffic import NPC_LENGTH, NPC_WIDTH, Pedestrians
 
 GRASS = (96, 128, 86)
 ASPHALT = (110, 110, 110)

@@ -12,7 +12,19 @@ from highway_env.road.road import Road
 from highway_env.vehicle.kinematics import Vehicle
 
 from sirl.envs import observation as ob
-from sirl.envs.agents import (
+from sirl.envs.config import (
+    OBSTACLES_PER_M,
+    PEDESTRIANS_PER_M,
+    RED_LIGHT_RUNNER_SHARE,
+    TRAFFIC,
+    WEATHERS,
+    resolve_count,
+    validate_config,
+)  # fmt: skip
+from sirl.envs.dynamics import RED, EgoParams, driving_score, ego_step, light_states
+from sirl.envs.geometry import rectangle_corners, rectangles_overlap, to_local, wrap_to_pi
+from sirl.envs.town import Route, TownMap, default_town
+from sirl.envs.traffic import (
     NPC_LENGTH,
     NPC_WIDTH,
     PARKED_LENGTH,
@@ -23,18 +35,6 @@ from sirl.envs.agents import (
     Traffic,
     route_slots,
 )  # fmt: skip
-from sirl.envs.config import (
-    OBSTACLES_PER_M,
-    PEDESTRIANS_PER_M,
-    RED_LIGHT_RUNNER_SHARE,
-    TRAFFIC,
-    WEATHERS,
-    resolve_count,
-    validate_config,
-)  # fmt: skip
-from sirl.envs.dynamics import GREEN, RED, EgoParams, driving_score, ego_step, light_states
-from sirl.envs.geometry import rectangle_corners, rectangles_overlap, to_local, wrap_to_pi
-from sirl.envs.town import Route, TownMap, default_town
 
 METRIC_KEYS = (
     "total_reward", "route_completion", "outside_route_lanes", "collisions", "collisions_vehicle",
@@ -366,86 +366,11 @@ class TownEnv(AbstractEnv):
 
     # -- observation, info --------------------------------------------------------------
     def _observe(self) -> np.ndarray:
-        _, _, h, v = self.ego
-        r, rng, w = self.route, self.np_random, self.weather
-        L = max(r.length, 1e-6)
-        head = [
-            v / ob.SPEED_SCALE,
-            self.lateral / 5.0,
-            self.heading_error / np.pi,
-            *self.last_action,
-            self.progress / L,
-        ]
-        ahead, _ = r.polyline.at(self.route_s + np.asarray(ob.ROUTE_LOOKAHEAD_M))
-        geo = ob.to_ego_frame(ahead, self.ego[:2], h) / ob.POS_SCALE
-        # next light on the route
-        light = [0.0, 0.0, 0.0, 0.0, 1.0]
-        for s_stop, j, arm in r.stop_lines[self._next_stop :]:
-            d = s_stop - self.route_s
-            if 0 <= d <= ob.LIGHT_RANGE:
-                state = self.lights[self.town.junction_id[j], arm]
-                light = [1.0, float(state == GREEN), float(state == 1), float(state == RED), d / ob.LIGHT_RANGE]
-            break
-        noise = w.position_noise
-        # vehicles
-        t = self.traffic
-        rel = ob.to_ego_frame(t.xy, self.ego[:2], h) if t.n else np.zeros((0, 2))
-        rel = rel + rng.normal(0.0, noise, rel.shape)
-        vis = np.einsum("ij,ij->i", rel, rel) <= w.sensing_range**2
-        vel = np.stack([t.v * np.cos(t.heading), t.v * np.sin(t.heading)], 1) if t.n else np.zeros((0, 2))
-        rel_v = ob.vel_to_ego_frame(vel, h) - np.array([v, 0.0])
-        veh = ob.agent_block(
-            rel, rel_v, wrap_to_pi(t.heading - h), ob.nearest_slots(rel, vis, ob.N_VEHICLES), ob.N_VEHICLES, True, True
-        )
-        # pedestrians, behind occluders or not
-        p = self.peds
-        live = p.state != Pedestrians.HIT
-        rel_p = ob.to_ego_frame(p.pos, self.ego[:2], h) + rng.normal(0.0, noise, (len(p), 2))
-        vis_p = live & (np.einsum("ij,ij->i", rel_p, rel_p) <= w.sensing_range**2)
-        if vis_p.any():
-            occ = self._occluders()
-            idx = np.flatnonzero(vis_p)
-            vis_p[idx] = ob.line_of_sight(self.ego[:2], p.pos[idx], occ)
-        rel_pv = ob.vel_to_ego_frame(p.velocity, h) - np.array([v, 0.0])
-        ped = ob.agent_block(
-            rel_p, rel_pv, None, ob.nearest_slots(rel_p, vis_p, ob.N_PEDESTRIANS), ob.N_PEDESTRIANS, True, False
-        )
-        # static obstacles
-        o = self.obstacles
-        rel_o = ob.to_ego_frame(np.stack([o.x, o.y], 1), self.ego[:2], h) if len(o) else np.zeros((0, 2))
-        rel_o = rel_o + rng.normal(0.0, noise, rel_o.shape)
-        vis_o = np.einsum("ij,ij->i", rel_o, rel_o) <= w.sensing_range**2
-        obs_ = ob.agent_block(
-            rel_o,
-            None,
-            wrap_to_pi(o.heading - h),
-            ob.nearest_slots(rel_o, vis_o, ob.N_OBSTACLES),
-            ob.N_OBSTACLES,
-            False,
-            True,
-        )
-        vec = np.concatenate([head, geo.ravel(), light, veh, ped, obs_])
-        return np.clip(vec, -1.0, 1.0).astype(np.float32)
-
-    def _occluders(self) -> tuple:
-        o, t = self.obstacles, self.traffic
-        near = np.linalg.norm(t.xy - self.ego[:2], axis=1) < self.weather.sensing_range if t.n else np.zeros(0, bool)
-        return (
-            np.concatenate([o.x, t.xy[near, 0]]), np.concatenate([o.y, t.xy[near, 1]]),
-            np.concatenate([o.heading, t.heading[near]]),
-            np.concatenate([np.full(len(o), o.length), np.full(int(near.sum()), NPC_LENGTH)]),
-            np.concatenate([np.full(len(o), o.width), np.full(int(near.sum()), NPC_WIDTH)]),
-        )  # fmt: skip
+        return ob.build_observation(self)
 
     def pedestrian_visible(self) -> np.ndarray:
         """Which pedestrians the ego can see now (range and line of sight; no noise)."""
-        p = self.peds
-        d = np.linalg.norm(p.pos - self.ego[:2], axis=1)
-        vis = (p.state != Pedestrians.HIT) & (d <= self.weather.sensing_range)
-        if vis.any():
-            idx = np.flatnonzero(vis)
-            vis[idx] = ob.line_of_sight(self.ego[:2], p.pos[idx], self._occluders())
-        return vis
+        return ob.pedestrian_visible(self)
 
     def _info(self, obs=None, action=None) -> dict:
         m = self.m

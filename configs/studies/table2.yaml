@@ -1,0 +1,14 @@
+# Table 2: SIRL on the first route with each sigma_psi of the paper's study (in the agent's normalised action
+# units). sigma_psi = 0.01 is SIRL's default, so those runs are Table 1's.
+description: "Table 2: SIRL's RC and TR on route00 for each sigma_psi"
+notebook: table2_sigma_study
+parameters:
+  sigmas: [0.1, 0.05, 0.01, 0.005, 0.001]
+runs:
+  - methods: [sirl]
+    routes: first
+    budget: steps
+    eval_routes: train+generalise
+    sigma_psi: {param: sigmas}
+profiles:
+  smoke: {parameters: {sigmas: [0.1, 0.01]}}

@@ -1,0 +1,121 @@
+"""The experiments: studies as data (``configs/``), their runs, statistics, tables, figures, probes and claims.
+
+One module a job:
+
+- :mod:`~sirl.experiments.config`: ``configs/`` loaded and validated (profiles, the paper's numbers, studies);
+- :mod:`~sirl.experiments.grids`: the runs of a study;
+- :mod:`~sirl.experiments.stats`: means and Student-t intervals over seeds;
+- :mod:`~sirl.experiments.tables`, :mod:`~sirl.experiments.figures`: the paper's tables and figures, the studies';
+- :mod:`~sirl.experiments.probes`: the only part that loads models and drives the env beyond evaluation;
+- :mod:`~sirl.experiments.claims`: the paper's claims against one profile's tables;
+- :mod:`~sirl.experiments.report`: the README's generated blocks.
+
+A notebook loads a study, runs it and shows it::
+
+    from sirl import experiments as X
+    s = X.study("table1", "smoke")      # configs/studies/table1.yaml under the smoke profile
+    s.run()                             # trains and evaluates what is not cached in runs/smoke/
+    X.table1(s.evals(), s.profile.routes)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from sirl.experiments.config import Profile, Study, load_study, paper, profile, profiles
+from sirl.experiments.figures import action_distributions, learning_curves, variant_curves
+from sirl.experiments.grids import study_specs
+from sirl.experiments.probes import ensemble_spread, rl_only_evals
+from sirl.experiments.stats import fmt, mean_ci, per_seed, summarise, verdict
+from sirl.experiments.tables import (
+    TABLE3_METRICS,
+    show,
+    table1,
+    table2,
+    table3,
+    table4,
+    target_entropy_table,
+    tr_gain_over_sparse,
+    variant_table,
+    wide,
+    write_table,
+)
+from sirl.registry import CONFIGS
+
+__all__ = [
+    "TABLE3_METRICS", "Profile", "Study", "StudyRun", "action_distributions", "ensemble_spread", "fmt",
+    "learning_curves", "load_study", "mean_ci", "paper", "per_seed", "profile", "profiles", "rl_only_evals", "show",
+    "study", "study_specs", "summarise", "table1", "table2", "table3", "table4", "target_entropy_table",
+    "tr_gain_over_sparse", "variant_curves", "variant_table", "verdict", "wide", "write_table",
+]  # fmt: skip
+
+
+@dataclass
+class StudyRun:
+    """A study under a profile, with its runs and the folders its runs, tables and figures go to."""
+
+    study: Study
+    specs: list
+    runs: Path
+    data: Path
+    figures: Path
+
+    @property
+    def profile(self) -> Profile:
+        return self.study.profile
+
+    def run(self, backend: str = "local", workers: int | None = None, address: str | None = None,
+            progress: bool = True) -> StudyRun:  # fmt: skip
+        """Compute every run that is not cached yet (:func:`sirl.runner.run_grid`)."""
+        from sirl.runner import run_grid
+
+        run_grid(self.specs, self.runs, backend=backend, workers=workers, address=address, progress=progress,
+                 checkpoint_every=self.profile.checkpoint_every)  # fmt: skip
+        return self
+
+    def evals(self):
+        """Every evaluation episode of the study's runs."""
+        from sirl.runner import eval_episodes
+
+        return eval_episodes(self.specs, self.runs)
+
+    def training(self):
+        """Every training episode of the study's runs."""
+        from sirl.runner import training_episodes
+
+        return training_episodes(self.specs, self.runs)
+
+    def first_episode_actions(self):
+        """The executed actions and the prior of each run's first training episode."""
+        from sirl.runner import first_episode_actions
+
+        return first_episode_actions(self.specs, self.runs)
+
+    def save(self, df, name: str):
+        """``df`` as ``data/PROFILE/NAME.csv`` (atomically); returns ``df``."""
+        write_table(df, self.data / f"{name}.csv")
+        return df
+
+    def __str__(self) -> str:
+        p = self.profile
+        learners = {s.steps for s in self.specs if s.steps}
+        budget = f", {'/'.join(map(str, sorted(learners)))} env steps per training run" if learners else ""
+        return f"{self.study.name} ({p.name}): {len(self.specs)} runs, seeds {list(p.seeds)}{budget}"
+
+
+def study(name: str, profile_name: str = "quick", runs_dir: str = "runs", data_dir: str = "data",
+          figures_dir: str = "figures", configs: str | Path = CONFIGS) -> StudyRun:  # fmt: skip
+    """Study ``name`` (``configs/studies/NAME.yaml``) under profile ``profile_name``, with its folders.
+
+    Relative folders are taken from the repository root (the folder above ``notebooks/`` when a notebook runs
+    there); each gets the profile's name as a sub-folder, so the profiles never mix their files.
+    """
+    s = load_study(name, profile_name, Path(configs))
+    here = Path.cwd()
+    root = here.parent if here.name == "notebooks" else here
+    runs, data, figures = ((Path(d) if Path(d).is_absolute() else root / d) / profile_name
+                           for d in (runs_dir, data_dir, figures_dir))  # fmt: skip
+    for f in (data, figures):
+        f.mkdir(parents=True, exist_ok=True)
+    return StudyRun(s, study_specs(s, Path(configs)), runs, data, figures)

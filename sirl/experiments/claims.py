@@ -1,0 +1,98 @@
+"""The paper's claims, each beside what one profile's tables show, with a verdict.
+
+``python -m sirl.experiments.claims data/quick`` prints them as a markdown table (the README's claims table).
+"""
+
+from __future__ import annotations
+
+from sirl import registry
+from sirl.experiments.stats import fmt, verdict
+
+
+def claims(data_dir) -> list[dict[str, str]]:
+    """The paper's claims, each beside what the tables in ``data_dir`` (one profile's) show, with a verdict.
+
+    Verdicts (:func:`verdict` where a gain is tested: the 95% CI over seeds must lie wholly on one side of 0):
+    1. TR gain over the sparse expert, mean over the training routes (paper +15.79%): CI vs 0.
+    2. SIRL's RC 100% on every route: 'agrees' if SIRL's mean RC is >= 99% on every route.
+    3. The baselines fail at equal budget (paper RC 4-12%): 'agrees' if every baseline's mean RC is < 20%
+       on every route.
+    4. A safe first episode (paper: SIRL RC 100%, 0% outside lanes, 0 red lights): 'agrees' if SIRL's mean
+       first-episode RC >= 90%, outside lanes < 5% and red lights 0.
+    5. An interior optimum of sigma_psi (paper: 0.01): 'agrees' if the best sigma_psi by mean TR is interior and
+       its CI's lower end is above the mean TR at both ends of the range; 'disagrees' if the best is at an end
+       and its CI's lower end is above every interior mean; 'inconclusive' otherwise.
+    6. Generalisation to the test route with a TR gain (paper +5.1%, RC 100%): the gain's CI vs 0.
+    """
+    from pathlib import Path
+
+    import pandas as pd
+
+    d = Path(data_dir)
+    ours, labels = registry.role("ours"), registry.labels()
+    out = []
+
+    def add(claim, paper, ours, v):
+        out.append({"claim": claim, "paper": paper, "ours": ours, "verdict": v})
+
+    t1 = pd.read_csv(d / "table1_driving_performance.csv")
+    gain = pd.read_csv(d / "table1_tr_gain_over_sparse.csv").set_index("train_route")
+    g = gain.loc["mean over routes"]
+    per_route = ", ".join(f"{r} {fmt(gain.loc[r, 'mean'], gain.loc[r, 'ci95'], 1)}" for r in gain.index[:-1])
+    add("SIRL's TR beats the sparse expert's (Table 1)", "+15.79% on average", f"{fmt(g['mean'], g['ci95'], 1)}% "
+        f"({per_route})", verdict(g["mean"], g["ci95"], 0.0))  # fmt: skip
+    rc = t1[t1["metric"] == "route_completion"].set_index(["method", "route"])["mean"]
+    sirl_rc = rc.loc[ours]
+    add("SIRL completes every route (Table 1)", "RC 100% on all 4", ", ".join(f"{r} {v:.1f}%" for r, v in
+        sirl_rc.items()), "agrees" if (sirl_rc >= 99).all() else "disagrees")  # fmt: skip
+    base = {m: rc.loc[m] for m in registry.learners() if m != ours and m in rc.index.get_level_values(0)}
+    add("SAC, Residual RL and KL-SAC fail at the same budget (Table 1)", "RC 4.5-12.3%",
+        "; ".join(f"{labels[m]} RC {v.min():.1f}-{v.max():.1f}%" for m, v in base.items()),
+        "agrees" if all((v < 20).all() for v in base.values()) else "disagrees")  # fmt: skip
+    t3 = pd.read_csv(d / "table3_first_episode.csv").set_index(["method", "metric"])
+    s3 = t3.loc[ours]
+    rc3, out3, red3 = (s3.loc[k, "mean"] for k in ("route_completion", "outside_route_lanes", "red_lights"))
+    add("A safe first training episode (Table 3)", "SIRL RC 100%, 0% outside lanes, 0 red lights",
+        f"SIRL RC {rc3:.1f}%, {out3:.1f}% outside lanes, {red3:.2f} red lights, "
+        f"{s3.loc['collisions', 'mean']:.2f} collisions",
+        "agrees" if rc3 >= 90 and out3 < 5 and red3 == 0 else "disagrees")  # fmt: skip
+    t2 = pd.read_csv(d / "table2_sigma_study.csv")
+    tr = t2[t2["metric"] == "total_reward"].set_index("sigma_psi").sort_index()
+    best = tr["mean"].idxmax()
+    ends, inner = [tr.index[0], tr.index[-1]], list(tr.index[1:-1])
+    lo = tr.loc[best, "mean"] - tr.loc[best, "ci95"]
+    if best in inner:
+        v = "agrees" if all(lo > tr.loc[e, "mean"] for e in ends) else "inconclusive"
+    else:
+        v = "disagrees" if inner and all(lo > tr.loc[i, "mean"] for i in inner) else "inconclusive"
+    add(
+        "An interior optimum of sigma_psi (Table 2)",
+        "best TR at 0.01 of 0.001-0.1",
+        "TR " + ", ".join(f"{s:g}: {fmt(r['mean'], r['ci95'])}" for s, r in tr.iterrows()) + f"; best {best:g}",
+        v,
+    )
+    g4 = pd.read_csv(d / "table4_tr_gain_over_sparse.csv").set_index("train_route").loc["mean over routes"]
+    t4 = pd.read_csv(d / "table4_generalisation.csv").set_index(["method", "metric"])
+    add("Generalisation to the unseen test route (Table 4)", "TR +5.1% over the sparse expert, RC 100%",
+        f"TR {fmt(g4['mean'], g4['ci95'], 1)}% over the sparse expert, RC "
+        f"{t4.loc[(ours, 'route_completion'), 'mean']:.1f}%", verdict(g4["mean"], g4["ci95"], 0.0))  # fmt: skip
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m sirl.experiments.claims",
+        description="the paper's claims against one profile's tables, as a markdown table",
+    )
+    p.add_argument("data_dir", help="e.g. data/quick")
+    args = p.parse_args(argv)
+    from sirl.experiments.report import markdown_table
+
+    print(markdown_table(claims(args.data_dir)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

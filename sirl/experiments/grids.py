@@ -1,0 +1,112 @@
+"""The runs of a study: its run groups (``configs/studies/NAME.yaml``) expanded into :class:`sirl.runner.RunSpec`.
+
+A run group names ``methods`` and ``routes`` (``train``: the profile's routes; ``first``: its first; or a list),
+and optionally ``budget`` (``steps``, ``long_steps``, ``N*steps``, ``N*long_steps`` or a number of env steps;
+experts take none), ``eval_routes`` (``train``: the training route; ``train+generalise``: and ``test`` where the
+route is one of the profile's ``generalise_from``; or a list), ``eval_episodes`` (default the profile's),
+``sigma_psi`` (a list: one run per value), ``variants`` (``{label: hyper-parameter overrides}``, where a
+``sigma_psi`` key sets the run's sigma_psi; labels go to the ``variant`` column) and ``tag_hyper`` (hyper keys
+copied into columns of their own). Each expands over the profile's seeds. A value ``{param: NAME}`` is the
+study's parameter NAME. A group ``{from: STUDY}`` takes another study's runs, filtered by ``methods`` (a list or
+``learners``), ``routes`` (``first``, ``generalise_from`` or a list) and ``seeds`` (``first`` or a list), so
+that the studies share runs.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from sirl import registry
+from sirl.experiments.config import Study, load_study
+from sirl.registry import CONFIGS
+from sirl.runner import RunSpec, spec
+
+
+def _value(study: Study, v):
+    return study.param(v["param"]) if isinstance(v, dict) and set(v) == {"param"} else v
+
+
+def _routes(study: Study, v, where: str) -> tuple[str, ...]:
+    p = study.profile
+    named = {"train": p.routes, "first": p.routes[:1], "generalise_from": p.generalise_from}
+    if isinstance(v, str) and v in named:
+        return tuple(named[v])
+    if isinstance(v, list) and v and all(isinstance(r, str) for r in v):
+        return tuple(v)
+    raise ValueError(f"{study.path.name}: {where}: bad value {v!r}; allowed: {list(named)} or a list of routes")
+
+
+def _budget(study: Study, v, where: str) -> int:
+    p = study.profile
+    if isinstance(v, int) and not isinstance(v, bool) and v >= 1:
+        return v
+    m = re.fullmatch(r"(?:(\d+)\*)?(steps|long_steps)", str(v))
+    if m is None:
+        raise ValueError(f"{study.path.name}: {where}: bad value {v!r}; allowed: steps, long_steps, N*steps, "
+                         "N*long_steps or an integer >= 1")  # fmt: skip
+    return int(m.group(1) or 1) * getattr(p, m.group(2))
+
+
+def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
+    p, where = study.profile, f"runs[{i}]"
+    methods = _value(study, g["methods"])
+    for m in methods:
+        registry.get(m)
+    routes = _routes(study, _value(study, g.get("routes", "train")), f"{where}.routes")
+    eval_routes = _value(study, g.get("eval_routes", "train"))
+    n_eval = _value(study, g.get("eval_episodes", p.eval_episodes))
+    sigmas = _value(study, g.get("sigma_psi", [None]))
+    variants = _value(study, g.get("variants")) or {None: {}}
+    tag_keys = _value(study, g.get("tag_hyper", []))
+    if not isinstance(sigmas, list) or not isinstance(variants, dict) or not isinstance(tag_keys, list):
+        raise ValueError(f"{study.path.name}: {where}: sigma_psi must be a list, variants a mapping, tag_hyper a list")
+    out = []
+    for method in methods:
+        learns = registry.get(method).learns
+        steps = _budget(study, _value(study, g.get("budget", "steps")), f"{where}.budget") if learns else 0
+        for route in routes:
+            if eval_routes == "train":
+                evals = (route,)
+            elif eval_routes == "train+generalise":
+                evals = (route, "test") if route in p.generalise_from else (route,)
+            else:
+                evals = _routes(study, eval_routes, f"{where}.eval_routes")
+            for label, overrides in variants.items():
+                hyper = dict(overrides or {})
+                variant_sigma = hyper.pop("sigma_psi", None)
+                tags = {"variant": label} if label is not None else {}
+                tags.update({k: hyper[k] for k in tag_keys if k in hyper})
+                for sigma in sigmas:
+                    sigma = variant_sigma if sigma is None else sigma
+                    for seed in p.seeds:
+                        common = {"eval_routes": evals, "eval_episodes": n_eval, "env_config": p.env_config}
+                        if learns:
+                            out.append(spec(method, route, seed, steps, sigma_psi=sigma, hyper={**p.hyper, **hyper},
+                                            tags=tags, **common))  # fmt: skip
+                        else:
+                            out.append(spec(method, route, seed, tags=tags, **common))
+    return out
+
+
+def _derived(study: Study, g: dict, configs: Path) -> list[RunSpec]:
+    source = study_specs(load_study(g["from"], study.profile.name, configs), configs)
+    methods = g.get("methods")
+    if methods == "learners":
+        methods = list(registry.learners())
+    routes = g.get("routes")
+    if routes is not None:
+        routes = _routes(study, routes, "runs.routes")
+    seeds = g.get("seeds")
+    if seeds == "first":
+        seeds = [min(s.seed for s in source)] if source else []
+    return [s for s in source if (methods is None or s.method in methods) and (routes is None or s.route in routes)
+            and (seeds is None or s.seed in seeds)]  # fmt: skip
+
+
+def study_specs(study: Study, configs: Path = CONFIGS) -> list[RunSpec]:
+    """Every run of ``study``, in the order of its groups (each run once)."""
+    out: list[RunSpec] = []
+    for i, g in enumerate(study.runs):
+        out += _derived(study, g, configs) if "from" in g else _group(study, g, i)
+    return list(dict.fromkeys(out))

@@ -1,0 +1,137 @@
+"""The sparse expert: the dense expert queried every few metres, as a Monte Carlo Gaussian control prior.
+
+:class:`SparseExpert` queries the dense expert only every ``interval_m`` metres of driving and holds its
+command in between (``mode="hold"``) or gives no prior in between (``mode="gap"``). Each query is a Monte
+Carlo estimate: the dense expert is run on ``n_samples`` noisy copies of its measurements (noise scale from
+the weather); the mean action is the prior's mean mu_psi, the sample std is reported. :class:`ControlPrior`
+is the interface any prior offers to :class:`sirl.wrappers.PriorInfoWrapper`.
+"""
+
+from __future__ import annotations
+
+from numbers import Real
+from typing import Any, Protocol
+
+import gymnasium as gym
+import numpy as np
+
+from sirl.experts.dense import DenseExpert
+from sirl.experts.perception import ExpertParams, Perception
+
+
+class ControlPrior(Protocol):
+    """Any prior usable with :class:`~sirl.wrappers.PriorInfoWrapper`: ``reset(seed)`` and ``__call__() -> dict``."""
+
+    def reset(self, seed: int | None = None) -> None: ...
+
+    def __call__(self) -> dict[str, Any]: ...
+
+
+class SparseExpert:
+    """The dense expert queried every ``interval_m`` metres of driving (the paper's control prior).
+
+    ``mode="hold"`` holds the last query's command in between; ``mode="gap"`` gives no prior in between
+    (its ``std`` is infinite there, so a product of Gaussians falls back on the other factor; as a
+    driver it still holds the last command). A query also happens every ``standstill_requery_s``
+    seconds while the ego stands still, or a held brake would never be released.
+
+    Each query runs the dense expert on ``n_samples`` noisy copies of its measurements (see
+    :meth:`Perception.noisy`; every std times ``noise_scale``), or once noise-free when ``n_samples == 1``;
+    ``mean`` is the prior's mu_psi, ``sample_std`` the spread across samples. ``sigma`` (the paper's
+    sigma_psi, a hyper-parameter in the agent's normalised action units) is what ``__call__`` reports as
+    ``std`` in ``hold`` mode and at query points.
+    """
+
+    MODES = ("hold", "gap")
+
+    def __init__(self, env: gym.Env, interval_m: float = 5.0, mode: str = "hold", n_samples: int = 8,
+                 sigma: float = 0.01, noise_scale: float = 1.0, standstill_requery_s: float = 1.0,
+                 params: ExpertParams | None = None, seed: int | None = None) -> None:  # fmt: skip
+        ok = isinstance(interval_m, Real) and not isinstance(interval_m, bool)
+        if not (ok and np.isfinite(interval_m) and interval_m > 0):
+            raise ValueError(f"interval_m: bad value {interval_m!r}; allowed: a number of metres > 0")
+        if mode not in self.MODES:
+            raise ValueError(f"mode: bad value {mode!r}; allowed: {list(self.MODES)}")
+        if not (isinstance(n_samples, int) and not isinstance(n_samples, bool) and n_samples >= 1):
+            raise ValueError(f"n_samples: bad value {n_samples!r}; allowed: an integer >= 1")
+        if not (isinstance(sigma, int | float) and np.isfinite(sigma) and sigma > 0):
+            raise ValueError(f"sigma: bad value {sigma!r}; allowed: a number > 0")
+        if not (isinstance(noise_scale, int | float) and np.isfinite(noise_scale) and noise_scale >= 0):
+            raise ValueError(f"noise_scale: bad value {noise_scale!r}; allowed: a number >= 0")
+        self.env = env
+        self.interval_m, self.mode, self.n_samples = float(interval_m), mode, n_samples
+        self.dense = DenseExpert(env, params, hold_m=self.interval_m)
+        self.sigma, self.noise_scale, self.standstill_requery_s = float(sigma), float(noise_scale), standstill_requery_s
+        self.rng = _expert_rng(seed)
+        self._clear()
+
+    def _clear(self) -> None:
+        self.mean = np.zeros(2, dtype=np.float32)
+        self.sample_std = np.zeros(2, dtype=np.float32)
+        self.fresh = False
+        self._odometer = 0.0
+        self._last_xy: np.ndarray | None = None
+        self._next_query = 0.0
+        self._last_query_time = -np.inf
+        self.query_odometer: list[float] = []  # odometer [m] at each distance-triggered query
+        self.standstill_queries = 0
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget the held command; call after ``env.reset`` (the wrapper does)."""
+        if seed is not None:
+            self.rng = _expert_rng(seed)
+        self._clear()
+
+    def query(self) -> tuple[np.ndarray, np.ndarray]:
+        """Monte Carlo estimate of the dense expert's action: ``(mean, sample std)``."""
+        z = Perception.from_env(self.env)
+        if self.n_samples == 1 or self.noise_scale == 0.0:
+            a = self.dense.plan(z)
+            return a.astype(np.float32), np.zeros(2, dtype=np.float32)
+        std = self.env.unwrapped.weather.position_noise
+        acts = self.dense.plan_batch(z.noisy(self.rng, std, self.noise_scale, k=self.n_samples))
+        return acts.mean(0).astype(np.float32), acts.std(0, ddof=1).astype(np.float32)
+
+    def update(self) -> bool:
+        """Advance the odometer to the env's current state and query if due; returns ``fresh``."""
+        u = self.env.unwrapped
+        xy = u.ego[:2].copy()
+        if self._last_xy is not None:
+            self._odometer += float(np.hypot(*(xy - self._last_xy)))
+        self._last_xy = xy
+        due = self._odometer >= self._next_query
+        standstill = not due and u.ego[3] < 0.3 and u.time - self._last_query_time >= self.standstill_requery_s - 1e-9
+        if due or standstill:
+            self.mean, self.sample_std = self.query()
+            self._last_query_time = u.time
+            if due:
+                self.query_odometer.append(self._odometer)
+                # from where the query was due, so that the mean interval is interval_m, not more
+                self._next_query = max(self._next_query + self.interval_m, self._odometer)
+            else:
+                self.standstill_queries += 1
+        self.fresh = bool(due or standstill)
+        return self.fresh
+
+    def __call__(self) -> dict[str, Any]:
+        """The prior at the env's current state: ``{"mean", "std", "fresh", "sample_std"}``."""
+        fresh = self.update()
+        std = np.full(2, self.sigma, dtype=np.float32)
+        if self.mode == "gap" and not fresh:
+            std = np.full(2, np.inf, dtype=np.float32)
+        return {"mean": self.mean.copy(), "std": std, "fresh": fresh, "sample_std": self.sample_std.copy()}
+
+    def act(self) -> np.ndarray:
+        """Drive: the held (or fresh) command."""
+        self.update()
+        return self.mean.copy()
+
+    def mean_query_interval(self) -> float:
+        """Mean distance [m] between consecutive distance-triggered queries of this episode."""
+        q = np.asarray(self.query_odometer)
+        return float(np.diff(q).mean()) if len(q) > 1 else float("nan")
+
+
+def _expert_rng(seed: int | None) -> np.random.Generator:
+    """The expert's own stream: seeded from the episode's seed but not the same bits as the env's ``np_random``."""
+    return np.random.default_rng(None if seed is None else [seed, 0x5EED])

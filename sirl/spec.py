@@ -1,0 +1,163 @@
+"""What one training run is: :class:`TrainSpec`, the object that travels from the command line or a study to
+:func:`sirl.training.train` and is written as ``run.json`` unchanged; and the hash of the code behind a run.
+
+A spec holds resolved values: the method's default sigma_psi and hyper-parameters (``configs/methods.yaml``,
+through :mod:`sirl.registry`) are filled in when it is made, so ``run.json`` says everything the run used, and
+a run asked for with ``sigma_psi=None`` is the same run as one asked for with the default's value.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from sirl import registry
+
+TRAFFIC_DEFAULT = "dense"  # the paper's tables: dense traffic
+ROOT = Path(__file__).parent
+
+
+class Pairs(tuple):
+    """A frozen dict: sorted ``(key, value)`` pairs (:func:`freeze`), turned back into a dict by :func:`thaw`."""
+
+    __slots__ = ()
+
+
+def freeze(value: Any) -> Any:
+    """Lists as tuples and dicts as :class:`Pairs`, recursively: hashable."""
+    if isinstance(value, dict):
+        return Pairs(sorted((k, freeze(v)) for k, v in value.items()))
+    if isinstance(value, list | tuple):
+        return tuple(freeze(v) for v in value)
+    return value
+
+
+def thaw(pairs: tuple) -> dict[str, Any]:
+    """:class:`Pairs` (or any ``(key, value)`` pairs) as a dict; tuples as lists, as JSON holds them."""
+
+    def plain(v):
+        if isinstance(v, Pairs):
+            return {k: plain(x) for k, x in v}
+        return [plain(x) for x in v] if isinstance(v, tuple) else v
+
+    return {k: plain(v) for k, v in pairs}
+
+
+def _hyper_keys(cls: type) -> set[str] | None:
+    """The keyword arguments ``cls`` accepts (following ``**kwargs`` up the class hierarchy); None: any."""
+    keys: set[str] = set()
+    for klass in cls.__mro__:
+        if "__init__" not in vars(klass):
+            continue
+        params = inspect.signature(klass.__init__).parameters
+        keys |= {n for n, p in params.items() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+            return keys - {"self", "policy", "env", "seed", "tensorboard_log", "_init_setup_model"}
+    return None
+
+
+@dataclass(frozen=True)
+class TrainSpec:
+    """One training run: ``method`` on ``route`` for ``steps`` env steps with ``seed``.
+
+    ``sigma_psi``: the prior's std (methods that take one; resolved to the method's default).
+    ``env_config``: env config keys beside ``route`` and ``traffic``; ``hyper``: the method's keyword arguments,
+    resolved (``configs/methods.yaml`` with the run's overrides on top). Both as sorted ``(key, value)`` pairs,
+    so that a spec is hashable; build one with :func:`train_spec`.
+    """
+
+    method: str
+    route: str | tuple[str, ...]
+    seed: int
+    steps: int
+    sigma_psi: float | None = None
+    traffic: str = TRAFFIC_DEFAULT
+    env_config: tuple[tuple[str, Any], ...] = ()
+    hyper: tuple[tuple[str, Any], ...] = ()
+
+    def env_args(self) -> dict[str, Any]:
+        """The env's config as :func:`sirl.training.make_env` takes it: ``route``, ``traffic`` and ``env_config``."""
+        route = self.route if isinstance(self.route, str) else list(self.route)
+        return {"route": route, "traffic": self.traffic, **thaw(self.env_config)}
+
+    def to_json(self) -> dict[str, Any]:
+        """The spec as ``run.json`` holds it."""
+        d = asdict(self)
+        d["route"] = self.route if isinstance(self.route, str) else list(self.route)
+        d["env_config"], d["hyper"] = thaw(self.env_config), thaw(self.hyper)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> TrainSpec:
+        """The spec a ``run.json`` holds (as written by :meth:`to_json`)."""
+        fields = {"method", "route", "seed", "steps", "sigma_psi", "traffic", "env_config", "hyper"}
+        if not isinstance(d, dict) or set(d) != fields:
+            got = sorted(d) if isinstance(d, dict) else type(d).__name__
+            raise ValueError(f"run.json: bad value {got!r}; allowed: an object with the keys {sorted(fields)}")
+        return cls(**{**d, "route": freeze(d["route"]), "env_config": freeze(d["env_config"]),
+                      "hyper": freeze(d["hyper"])})  # fmt: skip
+
+
+def train_spec(method: str, route, seed: int, steps: int, sigma_psi: float | None = None,
+               traffic: str = TRAFFIC_DEFAULT, env_config: dict | None = None,
+               hyper: dict | None = None) -> TrainSpec:  # fmt: skip
+    """A checked :class:`TrainSpec` with the method's defaults filled in; ``ValueError`` naming a bad field."""
+    m = registry.get(method)
+    if not m.learns:
+        raise ValueError(f"method: bad value {method!r}; allowed: a learning method {list(registry.learners())}")
+    check_seed(seed)
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"steps: bad value {steps!r}; allowed: an integer >= 1 (env steps)")
+    check_sigma_psi(sigma_psi)
+    sigma_psi, hyper = m.resolve(sigma_psi, hyper)
+    allowed = _hyper_keys(m.cls())
+    unknown = sorted(set(hyper) - {"net_arch"} - (allowed or set(hyper)))
+    if unknown:
+        raise ValueError(f"hyper: unknown keys {unknown} for {method}; allowed: {sorted(allowed | {'net_arch'})}")
+    clash = sorted({"route", "traffic"} & set(env_config or {}))
+    if clash:
+        raise ValueError(f"env_config: bad value {clash!r}; allowed: env config keys other than 'route' and 'traffic'")
+    return TrainSpec(method, freeze(route), seed, steps, sigma_psi, traffic, freeze(env_config or {}), freeze(hyper))
+
+
+def check_seed(seed) -> None:
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
+        raise ValueError(f"seed: bad value {seed!r}; allowed: an integer in [0, 2**32 - 1]")
+
+
+def check_sigma_psi(sigma_psi) -> None:
+    ok = sigma_psi is None or (
+        not isinstance(sigma_psi, bool) and isinstance(sigma_psi, int | float) and math.isfinite(sigma_psi)
+        and sigma_psi > 0
+    )  # fmt: skip
+    if not ok:
+        raise ValueError(f"sigma_psi: bad value {sigma_psi!r}; allowed: None (the method's default) or a number > 0")
+
+
+# The source that makes a run's numbers: the env, the experts, the agents and the fusion, the wrappers, training
+# and its callbacks, checkpoints, the episode loop, evaluation, the registry (and configs/methods.yaml) and the
+# runner. A change to any of them gives every run a new key, so it is computed afresh.
+RUN_CODE = ("envs/*.py", "experts/*.py", "agents/*.py", "fusion.py", "wrappers.py", "callbacks.py", "training.py",
+            "checkpoint.py", "episode.py", "evaluation.py", "registry.py", "spec.py", "runner.py",
+            "../configs/methods.yaml")  # fmt: skip
+EPISODE_CODE = ("envs/*.py", "experts/*.py", "wrappers.py", "episode.py")  # what an expert's episode depends on
+_HASHES: dict[tuple[str, ...], str] = {}
+
+
+def code_version(patterns: tuple[str, ...] = RUN_CODE) -> str:
+    """A hash of the files matching ``patterns`` (relative to the package), computed once per process."""
+    if patterns not in _HASHES:
+        files = sorted({f.resolve() for p in patterns for f in (ROOT.glob(p) if "*" in p else [ROOT / p])})
+        _HASHES[patterns] = hashlib.sha1(b"".join(f.read_bytes() for f in files)).hexdigest()[:12]
+    return _HASHES[patterns]
+
+
+def key_of(d: dict[str, Any], patterns: tuple[str, ...] = RUN_CODE) -> str:
+    """A short hash of ``d`` (JSON) and of the code behind it."""
+    blob = json.dumps(d, sort_keys=True, default=list) + code_version(patterns)
+    return hashlib.sha1(blob.encode()).hexdigest()[:12]

@@ -1,0 +1,141 @@
+"""Every gym wrapper of the package.
+
+- :class:`PriorInfoWrapper` puts any prior's output (e.g. :class:`sirl.experts.SparseExpert`) in
+  ``info["prior"]`` on reset and every step.
+- :class:`ResidualActionWrapper` executes ``clip(prior + residual)`` for Residual RL
+  (:class:`sirl.agents.residual.ResidualSAC`).
+- :class:`FirstEpisodeRecorder` records what a policy does in its first episode (the paper's Figure 6). It
+  sits between the env with the prior (:class:`PriorInfoWrapper`) and the learner, so it sees the action the
+  env executes (for Residual RL: prior + residual) and the prior that was in force when the action was
+  chosen. At the end of the first episode it writes one row per step to a CSV (atomically) and then stays
+  out of the way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+
+if TYPE_CHECKING:
+    from sirl.experts import ControlPrior
+
+ACTION_NAMES = ("steer", "throttle")  # the town's action: steer in [-1, 1], throttle in [0, 1]
+
+
+class PriorInfoWrapper(gym.Wrapper):
+    """Puts ``prior()`` into ``info["prior"]`` on reset and on every step, for any env and any prior.
+
+    ``prior`` is a callable returning a dict with at least ``mean`` (the env's action units), ``std``
+    (normalised action units, [-1, 1] spanning the action space; ``inf`` for no prior) and ``fresh``
+    (bool) for the env's current state; if it has ``reset(seed)``, that is called
+    after each ``env.reset``. The prior is evaluated after the env moved, so ``info["prior"]`` is the
+    prior for the *next* action.
+    """
+
+    def __init__(self, env: gym.Env, prior: ControlPrior | Callable[[], dict[str, Any]]) -> None:
+        super().__init__(env)
+        self.prior = prior
+
+    def _prior(self) -> dict[str, Any]:
+        out = dict(self.prior())
+        for key in ("mean", "std", "fresh"):
+            if key not in out:
+                raise ValueError(f"prior output: missing key {key!r}; a prior returns mean, std and fresh")
+        return out
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        if hasattr(self.prior, "reset"):
+            self.prior.reset(seed)
+        info["prior"] = self._prior()
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["prior"] = self._prior()
+        return obs, reward, terminated, truncated, info
+
+
+class ResidualActionWrapper(gym.Wrapper):
+    """Executes ``clip(prior_mean + residual)``; the action space is the residual's, in [-1, 1]^n.
+
+    Needs an env that puts the prior into ``info["prior"]`` (see :class:`PriorInfoWrapper`).
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        if not isinstance(env.action_space, gym.spaces.Box):
+            raise ValueError(f"ResidualActionWrapper needs a Box action space, got {env.action_space}")
+        self._low, self._high = env.action_space.low.astype(float), env.action_space.high.astype(float)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=env.action_space.shape, dtype=np.float32)
+        self._prior: np.ndarray | None = None
+
+    def _take_prior(self, info: dict) -> None:
+        if "prior" not in info:
+            raise ValueError("ResidualActionWrapper: info has no 'prior'; wrap the env in PriorInfoWrapper first")
+        self._prior = np.asarray(info["prior"]["mean"], dtype=float)
+
+    def executed(self, residual: np.ndarray) -> np.ndarray:
+        """The env action for a residual, in the env's units."""
+        from sirl.agents.residual import residual_action  # not at module level: sirl.agents imports this module
+
+        return residual_action(self._prior, residual, self._low, self._high)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._take_prior(info)
+        return obs, info
+
+    def step(self, residual):
+        obs, reward, terminated, truncated, info = self.env.step(self.executed(residual))
+        self._take_prior(info)
+        return obs, reward, terminated, truncated, info
+
+
+class FirstEpisodeRecorder(gym.Wrapper):
+    """Writes ``path`` (CSV) with the executed action and the prior of every step of the first episode.
+
+    Columns: ``step``, ``<name>`` (executed action), ``prior_<name>`` (prior mean, env units, NaN where
+    the prior gives none) and ``prior_fresh`` (1 at the expert's query points).
+    """
+
+    def __init__(self, env: gym.Env, path: str | Path) -> None:
+        super().__init__(env)
+        self.path, self.rows, self.done = Path(path), [], False
+        self._prior: dict | None = None
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        if self.rows and not self.done:  # an episode ended without terminated/truncated (a reset mid-episode)
+            self._write()
+        self._prior = info.get("prior")
+        return obs, info
+
+    def step(self, action):
+        if not self.done:
+            a = np.asarray(action, dtype=float).ravel()
+            prior = self._prior or {}
+            mean = np.asarray(prior.get("mean", np.full(a.shape, np.nan)), dtype=float).ravel()
+            std = np.asarray(prior.get("std", np.full(a.shape, np.inf)), dtype=float).ravel()
+            mean = np.where(np.isfinite(std), mean, np.nan)  # gap mode between queries: no prior
+            row = {"step": len(self.rows)}
+            names = ACTION_NAMES if a.size == len(ACTION_NAMES) else [f"a{i}" for i in range(a.size)]
+            row.update({n: float(v) for n, v in zip(names, a, strict=True)})
+            row.update({f"prior_{n}": float(v) for n, v in zip(names, mean, strict=True)})
+            row["prior_fresh"] = int(bool(prior.get("fresh", False)))
+            self.rows.append(row)
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._prior = info.get("prior")
+        if (terminated or truncated) and not self.done:
+            self._write()
+        return obs, reward, terminated, truncated, info
+
+    def _write(self) -> None:
+        from sirl.atomic import write_csv_atomic
+
+        write_csv_atomic(self.path, self.rows)
+        self.rows, self.done = [], True

@@ -1,0 +1,284 @@
+"""The experiments: configs/ loaded and validated, the studies' runs, the statistics, the tables, the claims and
+the README's generated blocks."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from sirl import experiments as X
+from sirl import registry
+from sirl.experiments.claims import claims
+from sirl.experiments.report import markdown_table
+from sirl.registry import CONFIGS, learners
+
+
+def _default_sigma(method: str) -> float:
+    d = registry.get(method).sigma_psi_default()
+    return np.nan if d is None else d
+
+
+# ------------------------------------------------------------------------------------------------------ configs
+
+
+def test_every_study_loads_under_every_profile():
+    for path in sorted((CONFIGS / "studies").glob("*.yaml")):
+        for profile in X.profiles():
+            s = X.load_study(path.stem, profile)
+            assert s.profile.name == profile and X.study_specs(s), path.stem
+
+
+def test_the_studies_share_runs():
+    def specs(name):
+        return X.study_specs(X.load_study(name, "quick"))
+
+    t1, t2 = specs("table1"), specs("table2")
+    assert len(t1) == 6 * 4 * 3 and len(set(t1)) == len(t1)
+    assert len(set(t2) - set(t1)) == 4 * 3, "sigma_psi = 0.01 is Table 1's SIRL"
+    assert set(specs("table3")) <= set(t1) and set(specs("table4")) <= set(t1) and set(specs("fig5")) == set(t1)
+    assert set(specs("fig6")) == set(specs("table3"))
+    assert all("test" in s.routes for s in specs("table4"))
+    assert len(X.profile("paper").seeds) >= 5 and len(X.profile("quick").seeds) >= 3
+    sparse = {s for s in specs("beyond_target_entropy") if s.method == "sparse-expert"}
+    assert sparse <= set(t1), "with the profile's evaluation episodes the expert runs are Table 1's"
+    assert specs("quickstart") == [s for s in t1 if s.method == "sirl" and s.route == "route00" and s.seed == 0]
+
+
+def test_variants_merge_hyper_and_evaluate_the_expert_on_the_same_episodes():
+    s = X.load_study("beyond_fusion_space", "quick")
+    p, specs = s.profile, X.study_specs(s)
+    sirl = [x for x in specs if x.method == "sirl"]
+    assert len(sirl) == 4 * 3 and {x.steps for x in sirl} == {p.long_steps} and {x.eval_episodes for x in specs} == {10}
+    wide = [x for x in sirl if dict(x.tags)["variant"] == "same, sigma_psi 0.05"]
+    assert {x.sigma_psi for x in wide} == {0.05} and dict(wide[0].hyper)["fusion_space"] == "action"
+    paper = [x for x in sirl if dict(x.tags)["variant"] == "sirl (paper: pre-tanh fusion)"]
+    assert {x.sigma_psi for x in paper} == {0.01} and "fusion_space" not in dict(paper[0].hyper)
+    experts = [x for x in specs if x.method == "sparse-expert"]
+    assert [x.eval_seed() for x in experts] == [x.eval_seed() for x in paper], "the same evaluation episodes"
+    smoke = X.load_study("beyond_fusion_space", "smoke")
+    assert smoke.param("eval_episodes") == 1 and smoke.profile.long_steps == 200, "the study's smoke overrides"
+    te = X.study_specs(X.load_study("beyond_target_entropy", "smoke"))
+    assert sorted({dict(x.hyper)["target_entropy"] for x in te if x.method == "sirl"}) == [-10.0, -6.0, -2.0]
+    assert {x.steps for x in te if x.method == "sirl"} == {2 * X.profile("smoke").steps}
+    assert {dict(x.tags)["target_entropy"] for x in te if x.method == "sirl"} == {-2.0, -6.0, -10.0}
+
+
+def _copy_configs(tmp_path: Path) -> Path:
+    shutil.copytree(CONFIGS, tmp_path / "configs")
+    return tmp_path / "configs"
+
+
+def test_a_studys_seeds_and_budget_are_one_yaml_edit(tmp_path):
+    configs = _copy_configs(tmp_path)
+    path = configs / "studies" / "table2.yaml"
+    raw = yaml.safe_load(path.read_text())
+    raw["profiles"]["quick"] = {"seeds": [0, 1, 2, 3, 4], "steps": 7200}
+    path.write_text(yaml.safe_dump(raw))
+    s = X.load_study("table2", "quick", configs)
+    specs = X.study_specs(s, configs)
+    assert {x.seed for x in specs} == {0, 1, 2, 3, 4} and {x.steps for x in specs} == {7200}
+    assert len(specs) == 5 * 5
+    assert {x.seed for x in X.study_specs(X.load_study("table2", "quick"))} == {0, 1, 2}, "the real file unchanged"
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda r: r["runs"][0].update(methods=["ppo"]), r"method: bad value 'ppo'; allowed: \['sirl'"),
+        (lambda r: r["runs"][0].update(routs="first"), r"runs\[0\]: bad value \['routs'\]"),
+        (lambda r: r["runs"][0].update(budget="3*stepz"), "budget: bad value '3\\*stepz'"),
+        (lambda r: r["runs"][0].update(sigma_psi={"param": "sigmaz"}), "parameter 'sigmaz' is not defined"),
+        (lambda r: r.update(profiles={"quick": {"seeds": [0]}}), "seeds: bad value \\[0\\]"),
+        (lambda r: r.update(profiles={"quick": {"stepz": 5}}), r"unknown keys \['stepz'\]"),
+        (lambda r: r.update(extra=1), r"table2.yaml: unknown keys \['extra'\]"),
+    ],
+)
+def test_bad_study_files_are_named(tmp_path, edit, message):
+    configs = _copy_configs(tmp_path)
+    path = configs / "studies" / "table2.yaml"
+    raw = yaml.safe_load(path.read_text())
+    edit(raw)
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ValueError, match=message):
+        X.study_specs(X.load_study("table2", "quick", configs), configs)
+
+
+def test_unknown_study_and_profile_are_named():
+    with pytest.raises(ValueError, match=r"study: bad value 'table9'; allowed: \[.*'table1'"):
+        X.load_study("table9", "quick")
+    with pytest.raises(ValueError, match=r"profile.*'smoke', 'quick', 'paper'"):
+        X.profile("huge")
+
+
+def test_the_paper_numbers_load():
+    p = X.paper()
+    assert p["table1"]["sirl"]["route00"] == [12.30, 100] and p["table2"][0.01] == [100, 15.19]
+    assert p["tr_gain_over_sparse_pct"] == 15.79
+
+
+# --------------------------------------------------------------------------------------------------- statistics
+
+
+def test_mean_ci_against_hand_values():
+    mean, half, n = X.mean_ci([1.0, 2.0, 3.0])
+    # s = 1, t_{0.975, 2} = 4.302653
+    assert (mean, n) == (2.0, 3) and half == pytest.approx(4.302653 / np.sqrt(3), rel=1e-6)
+    assert X.mean_ci([5.0, 5.0])[1] == 0.0
+    m1, h1, n1 = X.mean_ci([4.0, np.nan])
+    assert (m1, n1) == (4.0, 1) and np.isnan(h1)
+    assert X.mean_ci([])[2] == 0
+    with pytest.raises(ValueError, match="confidence"):
+        X.mean_ci([1, 2], confidence=1.5)
+
+
+def test_mean_ci_narrows_with_confidence_and_samples():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=20)
+    assert X.mean_ci(x, 0.9)[1] < X.mean_ci(x, 0.95)[1] < X.mean_ci(x, 0.99)[1]
+    assert X.mean_ci(np.tile(x, 4))[1] < X.mean_ci(x)[1]
+
+
+def test_verdict_needs_the_whole_interval_on_one_side():
+    assert X.verdict(5.0, 1.0, 0.0) == "agrees"
+    assert X.verdict(-5.0, 1.0, 0.0) == "disagrees"
+    assert X.verdict(0.5, 1.0, 0.0) == "inconclusive"
+    assert X.verdict(0.5, float("nan"), 0.0) == "inconclusive"
+    assert X.verdict(-5.0, 1.0, 0.0, higher=False) == "agrees"
+
+
+def _evals(tr: dict[tuple[str, int], float], route="route00", eval_route=None):
+    rows = []
+    for (m, seed), v in tr.items():
+        for ep, dv in enumerate((-0.5, 0.5)):  # two episodes per run, averaging to v
+            rows.append({"method": m, "train_route": route, "eval_route": eval_route or route, "train_seed": seed,
+                         "episode": ep, "total_reward": v + dv, "route_completion": 100.0,
+                         "sigma_psi": _default_sigma(m)})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def test_tr_gain_is_paired_by_seed_against_the_sparse_level():
+    ev = _evals({("sirl", 0): 12.0, ("sirl", 1): 11.0, ("sparse-expert", 0): 10.0, ("sparse-expert", 1): 10.0})
+    gain = X.tr_gain_over_sparse(ev)
+    row = gain[gain["train_route"] == "route00"].iloc[0]
+    assert row["mean"] == pytest.approx(15.0) and row["n"] == 2  # (20 % + 10 %) / 2
+    assert row["ci95"] == pytest.approx(12.706205 * np.sqrt(50) / np.sqrt(2), rel=1e-6)  # s = sqrt(50), t_{.975,1}
+
+
+def test_variant_table_pairs_each_variant_with_the_sparse_expert():
+    ev = _evals({("sirl", 0): 11.0, ("sirl", 1): 12.0, ("sparse-expert", 0): 10.0, ("sparse-expert", 1): 12.0})
+    ev["variant"] = np.where(ev["method"] == "sirl", "sirl, target entropy -6", None)
+    ev["collisions"], ev["red_lights"] = 0, 0
+    t = X.variant_table(ev)
+    assert set(t["policy"]) == {"sirl, target entropy -6", "sparse-expert"}
+    gain = t[t["metric"] == "tr_gain_over_sparse_pct"].iloc[0]
+    # seed 0: 100 (11 - 10) / 11, seed 1: 0; the sparse level is the mean over seeds, 11
+    assert gain["mean"] == pytest.approx(100 / 22) and gain["n"] == 2
+
+
+def test_table1_averages_episodes_then_seeds_and_carries_the_paper():
+    ev = _evals({("sirl", 0): 12.0, ("sirl", 1): 14.0, ("sac", 0): -1.0, ("sac", 1): -3.0})
+    t1 = X.table1(ev, ("route00",))
+    tr = t1[(t1["method"] == "sirl") & (t1["metric"] == "total_reward")].iloc[0]
+    assert (tr["mean"], tr["n"], tr["paper"]) == (13.0, 2, 12.30)
+    assert list(dict.fromkeys(t1["method"])) == ["sirl", "sac"], "the paper's row order"
+    wide = X.wide(t1)
+    assert wide.loc["SIRL (ours)", "route00 TR paper"] == "12.3" and wide.loc["SAC", "route00 TR paper"] == "-"
+
+
+def test_table3_names_a_run_that_finished_no_first_episode():
+    rows = [{"method": m, "train_route": "route00", "sigma_psi": _default_sigma(m), "train_seed": s, "episode": 0,
+             "route_completion": 100.0, "outside_route_lanes": 0.0, "collisions": 0, "red_lights": 0}
+            for m in learners() for s in (0, 1, 2) if (m, s) != ("sirl", 0)]  # fmt: skip
+    first = pd.DataFrame(rows)
+    with pytest.raises(ValueError, match=r"no first training episode on route00 for sirl seed 0: .*time limit"):
+        X.table3(first, seeds=(0, 1, 2))
+    t3 = X.table3(first, seeds=(1, 2))
+    assert set(t3["n"]) == {2, 3} and t3.loc[t3["method"] == "sirl", "n"].eq(2).all()
+    assert X.table3(first)["n"].min() == 2, "without seeds it averages what it has"
+    from sirl.envs import TownEnv
+
+    env = TownEnv(config={"route": "route00"})
+    env.reset(seed=0)
+    q = X.profile("quick")
+    assert q.steps >= env.time_limit * env.config["policy_frequency"], "quick covers route00's time limit"
+    assert q.long_steps == 30_000
+    with pytest.raises(ValueError, match="long_steps: bad value 0"):
+        q.replaced("test", long_steps=0)
+
+
+def test_a_study_puts_each_profile_in_its_own_folders(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    s = X.study("table1", "smoke")
+    assert (s.runs, s.data, s.figures) == (tmp_path / "runs/smoke", tmp_path / "data/smoke", tmp_path / "figures/smoke")
+    (tmp_path / "notebooks").mkdir()
+    monkeypatch.chdir(tmp_path / "notebooks")
+    assert X.study("table2", "smoke").data == tmp_path / "data/smoke"
+
+
+def _write_tables(d: Path, sirl_tr: float, sirl_rc: float, sigma_tr: dict[float, float]) -> None:
+    ev = _evals({("sirl", 0): sirl_tr, ("sirl", 1): sirl_tr + 0.2, ("sparse-expert", 0): 10.0,
+                 ("sparse-expert", 1): 10.2, ("sac", 0): -1.0, ("sac", 1): -1.0})  # fmt: skip
+    ev.loc[ev["method"] == "sirl", "route_completion"] = sirl_rc
+    ev.loc[ev["method"] == "sac", "route_completion"] = 3.0
+    X.write_table(X.table1(ev, ("route00",)), d / "table1_driving_performance.csv")
+    X.write_table(X.tr_gain_over_sparse(ev), d / "table1_tr_gain_over_sparse.csv")
+    test = ev.assign(eval_route="test")
+    X.write_table(X.table4(test), d / "table4_generalisation.csv")
+    X.write_table(X.tr_gain_over_sparse(test, eval_route="test"), d / "table4_tr_gain_over_sparse.csv")
+    first = pd.DataFrame([{"method": "sirl", "train_route": "route00", "sigma_psi": 0.01, "train_seed": s,
+                           "episode": 0, "route_completion": sirl_rc,
+                           "outside_route_lanes": 0.0, "collisions": 1, "red_lights": 0} for s in (0, 1)])  # fmt: skip
+    X.write_table(X.table3(first), d / "table3_first_episode.csv")
+    rows = [{"method": "sirl", "train_route": "route00", "eval_route": "route00", "train_seed": s,
+             "sigma_psi": x, "total_reward": v + 0.01 * s, "route_completion": 100.0}
+            for x, v in sigma_tr.items() for s in (0, 1)]  # fmt: skip
+    X.write_table(X.table2(pd.DataFrame(rows), tuple(sigma_tr)), d / "table2_sigma_study.csv")
+
+
+def test_claims_verdicts_follow_the_numbers(tmp_path):
+    _write_tables(tmp_path, 12.0, 100.0, {0.1: 10.0, 0.01: 12.0, 0.001: 11.0})
+    v = {c["claim"].split(" (")[0]: c["verdict"] for c in claims(tmp_path)}
+    assert v == {"SIRL's TR beats the sparse expert's": "agrees", "SIRL completes every route": "agrees",
+                 "SAC, Residual RL and KL-SAC fail at the same budget": "agrees",
+                 "A safe first training episode": "agrees", "An interior optimum of sigma_psi": "agrees",
+                 "Generalisation to the unseen test route": "agrees"}  # fmt: skip
+    _write_tables(tmp_path, 8.0, 50.0, {0.1: 12.0, 0.01: 10.0, 0.001: 10.0})
+    v = {c["claim"].split(" (")[0]: c["verdict"] for c in claims(tmp_path)}
+    assert v["SIRL's TR beats the sparse expert's"] == "disagrees"
+    assert v["SIRL completes every route"] == v["A safe first training episode"] == "disagrees"
+    assert v["An interior optimum of sigma_psi"] == "disagrees"
+    assert "|" in markdown_table(claims(tmp_path)).splitlines()[2]
+
+
+def test_the_mean_over_routes_is_the_papers_pooled_gain():
+    sirl = {"route00": 12.30, "route01": 15.52, "route02": 12.00, "route03": 13.21}  # the paper's Table 1
+    sparse = {"route00": 8.73, "route01": 14.41, "route02": 10.39, "route03": 12.27}
+    ev = pd.concat([_evals({("sirl", s): sirl[r], ("sparse-expert", s): sparse[r]}, route=r) for r in sirl
+                    for s in (0, 1)])  # fmt: skip
+    sigma_study = _evals({("sirl", 0): 99.0}).assign(sigma_psi=0.1)  # not Table 1's SIRL: left out
+    gain = X.tr_gain_over_sparse(pd.concat([ev, sigma_study])).set_index("train_route")
+    assert gain.loc["mean over routes", "mean"] == pytest.approx(15.79, abs=0.005)  # the paper's 15.79%
+    assert gain.loc["route00", "mean"] == pytest.approx(100 * (12.30 - 8.73) / 8.73)
+    assert gain.loc["mean over routes", "n"] == 2
+
+
+# ------------------------------------------------------------------------------------------------------ the README
+
+
+def test_the_readmes_generated_blocks_match_data(tmp_path):
+    """The README's results, claims and experts tables are the ones data/ makes (`make readme` rewrites them)."""
+    from sirl.experiments import report
+
+    root = Path(__file__).parents[1]
+    readme = (root / "README.md").read_text()
+    made = report.blocks(root / "data/quick", root / "data/experts")
+    assert {m.group(2) for m in report.BLOCK.finditer(readme)} == {"results", "claims", "experts"}
+    assert report.stale(readme, made) == [], "run `make readme`"
+    changed = report.render(readme.replace("| SIRL (ours) |", "| SIRL (old) |", 1), made)
+    assert changed == readme, "render puts the blocks back from data/"
+    assert report.stale(readme.replace("| SIRL (ours) |", "| SIRL (old) |", 1), made) == ["results"]
