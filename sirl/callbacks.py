@@ -67,7 +67,7 @@ class RunBar(BaseCallback):
         self.total, self.position, self.desc = total, position, desc
 
     def _on_training_start(self) -> None:
-        from tqdm.auto import tqdm
+        from tqdm import tqdm
 
         self.bar = tqdm(total=self.total, initial=self.num_timesteps, position=self.position, leave=False,
                         desc=self.desc, unit="step", mininterval=2.0)  # fmt: skip

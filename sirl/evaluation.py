@@ -141,7 +141,7 @@ def _cached(spec: EpisodeSpec, cache: Path) -> dict[str, Any]:
 
 def run_episodes(specs: list[EpisodeSpec], cache: Path, workers: int | None = None, progress: bool = True) -> list:
     """Run (or load from ``cache``) every episode, ``workers`` processes at a time (default: one per core)."""
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     workers = workers or os.cpu_count() or 1
     results: list[dict | None] = [None] * len(specs)

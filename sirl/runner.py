@@ -203,7 +203,7 @@ def run_grid(specs: Iterable[RunSpec], root: str | Path, backend: str = "local",
     The local backend spawns its worker processes, which import the calling script: in a script, call
     ``run_grid`` under ``if __name__ == "__main__":`` (notebooks need nothing).
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     if backend not in BACKENDS:
         raise ValueError(f"backend: bad value {backend!r}; allowed: {list(BACKENDS)}")

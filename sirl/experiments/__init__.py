@@ -66,10 +66,14 @@ class StudyRun:
         return self.study.profile
 
     def run(self, backend: str = "local", workers: int | None = None, address: str | None = None,
-            progress: bool = True) -> StudyRun:  # fmt: skip
-        """Compute every run that is not cached yet (:func:`sirl.runner.run_grid`)."""
+            progress: bool | None = None) -> StudyRun:  # fmt: skip
+        """Compute every run that is not cached yet (:func:`sirl.runner.run_grid`). ``progress``: progress bars
+        (default: only in a terminal, so that executed notebooks keep no bars)."""
+        import sys
+
         from sirl.runner import run_grid
 
+        progress = sys.stderr.isatty() if progress is None else progress
         run_grid(self.specs, self.runs, backend=backend, workers=workers, address=address, progress=progress,
                  checkpoint_every=self.profile.checkpoint_every)  # fmt: skip
         return self
