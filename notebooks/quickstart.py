@@ -73,27 +73,9 @@ experts[["driver", "seed", "total_reward", "route_completion", "collisions", "re
 
 # %%
 gif = figures / "quickstart_route00_dense_expert.gif"
-sirl_cli(
-    [
-        "render",
-        "--route",
-        "route00",
-        "--driver",
-        "dense-expert",
-        "--traffic",
-        "dense",
-        "--seed",
-        "0",
-        "--seconds",
-        str(gif_seconds),
-        "--every",
-        "3",
-        "--size",
-        "360",
-        "--out",
-        str(gif),
-    ]
-)
+args = ["render", "--route", "route00", "--driver", "dense-expert", "--traffic", "dense", "--seed", "0"]
+assert sirl_cli([*args, "--seconds", str(gif_seconds), "--every", "3", "--size", "360", "--out", str(gif)]) == 0
+shown(gif)
 
 # %% [markdown]
 # ## A short SIRL run (the profile's budget; the same run as Table 1's route00, seed 0, so it is cached)

@@ -12,7 +12,9 @@ from sirl.envs import METRIC_KEYS
 
 
 class EpisodeLog(BaseCallback):
-    """A row per finished training episode in ``episodes.csv`` (and the metrics in the SB3 logger)."""
+    """A row per finished training episode in ``episodes.csv``, and its metrics in the SB3 logger (``episode/*``),
+    written out at once so that TensorBoard shows every episode from the first on (stable-baselines3 itself
+    writes only every ``log_interval`` episodes)."""
 
     def __init__(self, path: Path, rows: list[dict] | None = None) -> None:
         super().__init__()
@@ -31,6 +33,7 @@ class EpisodeLog(BaseCallback):
             for k, v in row.items():
                 if k not in ("episode", "timesteps"):
                     self.logger.record(f"episode/{k}", v)
+            self.logger.dump(self.num_timesteps)
             write_csv_atomic(self.path, self.rows)
         return True
 

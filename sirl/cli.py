@@ -222,9 +222,13 @@ def train_cmd(args) -> int:
 
 
 def evaluate_cmd(args) -> int:
-    from sirl.evaluation import evaluate
+    from sirl.evaluation import differs_from_training, evaluation_rows
 
-    rows = evaluate(args.run_dir, args.route, args.episodes, args.seed, args.mode, args.traffic, args.env_config)
+    changed = differs_from_training(args.run_dir, args.route, args.traffic, args.env_config)
+    if changed:
+        print(f"sirl: note: evaluating {args.run_dir} unlike it was trained: {'; '.join(changed)}", file=sys.stderr)
+    rows = evaluation_rows(args.run_dir, args.route, args.episodes, args.seed, args.mode, args.traffic,
+                           args.env_config)  # fmt: skip
     _print_rows(rows, args.json)
     return 0
 

@@ -97,8 +97,20 @@ def evaluate(run_dir: str | Path, route=None, episodes: int = 1, seed: int = 0, 
     ``route``, ``traffic`` and ``env_config``: default the run's own (``run.json``); ``env_config`` replaces the
     run's. ``mode``: ``fused`` (as trained: SIRL's composite policy, Residual RL's prior + residual) or
     ``rl-only`` (the learned part alone); see :class:`sirl.episode.ModelDriver`. A row per episode: ``episode``,
-    ``seed``, ``mode`` and every metric.
+    ``seed``, ``mode`` and every metric (:func:`evaluation_rows` adds what the episodes were driven on).
     """
+    return [{k: v for k, v in r.items() if k not in CONDITIONS} for r in evaluation_rows(
+        run_dir, route, episodes, seed, mode, traffic, env_config, deterministic)]  # fmt: skip
+
+
+CONDITIONS = ("route", "traffic", "weather", "time_limit_s")  # what an evaluation episode was driven on
+
+
+def evaluation_rows(run_dir: str | Path, route=None, episodes: int = 1, seed: int = 0, mode: str = "fused",
+                    traffic: str | None = None, env_config: dict | None = None,
+                    deterministic: bool = True) -> list[dict]:  # fmt: skip
+    """:func:`evaluate`'s rows with :data:`CONDITIONS` after ``mode``: the route, traffic, weather and time
+    limit [s] each episode was driven on (``sirl evaluate`` prints them)."""
     from sirl.training import load, make_env
 
     model, spec = load(run_dir)
@@ -111,9 +123,27 @@ def evaluate(run_dir: str | Path, route=None, episodes: int = 1, seed: int = 0, 
     rows = []
     for ep in range(episodes):
         info = drive_episode(env, driver, seed + ep).info
-        rows.append({"episode": ep, "seed": seed + ep, "mode": mode, **info["metrics"]})
+        town = env.unwrapped
+        conditions = {"route": info["route"], "traffic": args["traffic"], "weather": info["weather"],
+                      "time_limit_s": round(float(town.time_limit), 3)}  # fmt: skip
+        rows.append({"episode": ep, "seed": seed + ep, "mode": mode, **conditions, **info["metrics"]})
     env.close()
     return rows
+
+
+def differs_from_training(run_dir: str | Path, route=None, traffic: str | None = None,
+                          env_config: dict | None = None) -> list[str]:  # fmt: skip
+    """What an evaluation with these arguments changes from the run's training config (``run.json``), one
+    ``key: training -> evaluation`` string each; empty when it evaluates as the run was trained."""
+    from sirl.training import read_spec
+
+    trained = read_spec(run_dir).env_args()
+    asked = {**trained, **({} if env_config is None else {"route": trained["route"], "traffic": trained["traffic"],
+                                                           **env_config})}  # fmt: skip
+    asked.update({k: v for k, v in (("route", route), ("traffic", traffic)) if v is not None})
+    keys = [*trained, *(k for k in asked if k not in trained)]
+    return [f"{k}: {trained.get(k, '(default)')!r} -> {asked.get(k, '(default)')!r}" for k in keys
+            if trained.get(k) != asked.get(k)]  # fmt: skip
 
 
 def explain_collision(c: dict) -> str:

@@ -7,14 +7,13 @@ ignores it. A run is one :class:`sirl.spec.TrainSpec`: :func:`train` writes it a
 each episode) and last ``DIR/model.zip``. With ``checkpoint_every`` a run killed at any moment resumes to the
 same numbers (:mod:`sirl.checkpoint`).
 
-Threads: small networks on a CPU train fastest with one torch thread, and runs side by side then do not fight
-over cores. :func:`train` sets ``torch.set_num_threads`` to :data:`TORCH_THREADS_ENV` (default 1) for the run.
+Threads: :func:`train` sets torch's threads for the run by :func:`sirl.threads.set_training_threads` (one
+thread unless ``$SIRL_TORCH_THREADS`` says otherwise), as every agent's ``learn`` does.
 """
 
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import gymnasium as gym
@@ -23,8 +22,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sirl import registry
 from sirl.atomic import write_csv_atomic, write_json_atomic
 from sirl.spec import TRAFFIC_DEFAULT, TrainSpec
-
-TORCH_THREADS_ENV = "SIRL_TORCH_THREADS"
+from sirl.threads import set_training_threads
 
 
 def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT, seed: int = 0, mode: str = "hold",
@@ -54,15 +52,6 @@ def make_model(spec: TrainSpec, env: gym.Env, tensorboard_log: str | None = None
     return registry.get(spec.method).build(env, spec.seed, spec.sigma_psi, thaw(spec.hyper), tensorboard_log)
 
 
-def set_torch_threads(n: int | None = None) -> int:
-    """Set torch's intra-op threads for training: ``n``, else ``$SIRL_TORCH_THREADS``, else 1. Returns it."""
-    import torch
-
-    n = int(os.environ.get(TORCH_THREADS_ENV, "1")) if n is None else n
-    torch.set_num_threads(n)
-    return n
-
-
 def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_first_episode: bool = False,
           callbacks: list[BaseCallback] | tuple = (), checkpoint_every: int | None = None,
           resume: bool = False):  # fmt: skip
@@ -85,7 +74,7 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     every = checkpoint_every
     if every is not None and not (isinstance(every, int) and not isinstance(every, bool) and every >= 1):
         raise ValueError(f"checkpoint_every: bad value {every!r}; allowed: None or an integer >= 1 (env steps)")
-    set_torch_threads()
+    set_training_threads()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start = checkpoint.resume_point(out, spec.to_json()) if resume else None

@@ -238,3 +238,37 @@ def test_sirl_refuses_an_env_without_a_prior():
     with pytest.raises(ValueError, match="PriorInfoWrapper"):
         model.learn(10)
     small_sirl(gym.make("Pendulum-v1"), use_prior=False).learn(10)  # the ensemble alone is fine
+
+
+def test_every_agents_learn_trains_on_one_torch_thread_unless_told(monkeypatch):
+    """The Python API runs at the command line's speed: learn() sets torch's threads as `sirl train` does."""
+    from sirl.agents import KLSAC
+
+    for make in (lambda: small_sirl(pendulum()), lambda: ResidualSAC("MlpPolicy", pendulum(), learning_starts=5),
+                 lambda: KLSAC("MlpPolicy", pendulum(), learning_starts=5)):  # fmt: skip
+        torch.set_num_threads(2)
+        make().learn(10)
+        assert torch.get_num_threads() == 1
+    monkeypatch.setenv("SIRL_TORCH_THREADS", "torch")
+    torch.set_num_threads(2)
+    small_sirl(pendulum()).learn(10)
+    assert torch.get_num_threads() == 2, "'torch' leaves torch's own setting"
+    monkeypatch.setenv("SIRL_TORCH_THREADS", "zero")
+    with pytest.raises(ValueError, match="SIRL_TORCH_THREADS: bad value 'zero'"):
+        small_sirl(pendulum()).learn(10)
+    torch.set_num_threads(1)
+
+
+def test_predict_without_a_prior_warns_once_and_acts_with_the_ensemble():
+    model = small_sirl(pendulum())
+    obs = model.env.reset()
+    with pytest.warns(UserWarning, match="ensemble alone"):
+        a, _ = model.predict(obs[0], deterministic=True)
+    np.testing.assert_array_equal(a, model.predict(obs[0], deterministic=True, mode="rl-only")[0])
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.predict(obs[0], deterministic=True)  # once per model
+    with pytest.raises(ValueError, match="needs the prior"):
+        model.predict(obs[0], mode="fused")

@@ -107,3 +107,29 @@ def test_sigma_psi_only_where_a_method_takes_one(tmp_path, capsys):
     assert main(["train", "--method", "sac", "--sigma-psi", "0.1", "--out", str(tmp_path / "r"), *SMALL]) == 2
     assert "--sigma-psi" in capsys.readouterr().err
     assert not (tmp_path / "r" / "run.json").exists()
+
+
+def test_evaluate_names_what_it_drove_on_and_what_differs_from_training(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--method", "sac", "--out", str(run), *SMALL]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--json"]) == 0
+    out = capsys.readouterr()
+    (row,) = [json.loads(line) for line in out.out.splitlines()]
+    assert (row["route"], row["traffic"], row["weather"], row["time_limit_s"]) == ("route03", "light", "clear", 4.0)
+    assert "note" not in out.err
+    assert main(["evaluate", str(run), "--json", "--route", "route00", "--env-config", '{"time_limit_s": 2}']) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["route"] == "route00" and json.loads(out.out)["steps"] == 20
+    assert "route: 'route03' -> 'route00'" in out.err and "time_limit_s: 4 -> 2" in out.err
+
+
+def test_tensorboard_has_every_episode_from_the_first(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run = tmp_path / "run"
+    assert main(["train", "--method", "sac", "--out", str(run), *SMALL[:-1], "90"]) == 0
+    (events,) = (run / "tb").glob("*")
+    acc = EventAccumulator(str(events))
+    acc.Reload()
+    assert [s.step for s in acc.Scalars("episode/total_reward")] == [40, 80]

@@ -49,6 +49,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.utils import polyak_update
 
 from sirl.fusion import prior_to_pretanh
+from sirl.threads import set_training_threads
 
 
 def gaussian_kl(mu1, sigma1, mu2, sigma2):
@@ -212,6 +213,7 @@ class KLSAC(SAC):
 
     # -- collecting experience ------------------------------------------------------------
     def _setup_learn(self, total_timesteps, callback=None, reset_num_timesteps: bool = True, *args, **kwargs):
+        set_training_threads()
         will_reset = reset_num_timesteps or self._last_obs is None
         out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, *args, **kwargs)
         if will_reset or self._last_prior is None:

@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3 import SAC
 
+from sirl.threads import set_training_threads
 from sirl.wrappers import ResidualActionWrapper
 
 
@@ -33,6 +34,10 @@ class ResidualSAC(SAC):
         if env is not None and not _has_wrapper(env, ResidualActionWrapper):
             env = ResidualActionWrapper(env)
         super().__init__(policy, env, **kwargs)
+
+    def _setup_learn(self, *args, **kwargs):
+        set_training_threads()
+        return super()._setup_learn(*args, **kwargs)
 
 
 def _has_wrapper(env: gym.Env, cls: type) -> bool:

@@ -43,6 +43,7 @@ from stable_baselines3.common.utils import polyak_update
 
 from sirl.agents.networks import EnsembleActor, EnsembleCritic, squashed_sample
 from sirl.fusion import fuse, fusion_weight, mixture, prior_to_pretanh, squash_moments
+from sirl.threads import set_training_threads
 
 SIGMA_PSI_DEFAULT = 0.01  # the prior's std sigma_psi in normalised action units: the paper's best (Table 2)
 MODES = ("fused", "rl-only")
@@ -205,9 +206,21 @@ class SIRL(OffPolicyAlgorithm):
                 prior: dict | list[dict] | None = None, mode: str | None = None):  # fmt: skip
         """Actions in the env's units. ``mode="fused"`` (the paper's composite policy; needs ``prior``,
         e.g. ``info["prior"]``), ``"rl-only"`` (the ensemble alone). By default: fused when a prior is
-        given, the ensemble alone otherwise (so stable-baselines3's tools work unchanged)."""
+        given; without one, the ensemble alone with a ``UserWarning`` (once per model) saying so, so that
+        stable-baselines3's tools (``evaluate_policy``) work unchanged but nobody mistakes the ensemble for phi.
+        ``mode="fused"`` without a prior is a ``ValueError``; ``mode="rl-only"`` asks for the ensemble silently."""
         if mode is None:
             mode = "fused" if prior is not None else "rl-only"
+            if prior is None and not getattr(self, "_warned_no_prior", False):
+                import warnings
+
+                self._warned_no_prior = True
+                warnings.warn(
+                    "SIRL.predict without a prior acts with the ensemble alone (rl-only), not the composite policy "
+                    "phi: pass prior=info['prior'] for phi, or mode='rl-only' to ask for the ensemble",
+                    UserWarning,
+                    stacklevel=2,
+                )
         if mode not in MODES:
             raise ValueError(f"mode: bad value {mode!r}; allowed: {list(MODES)}")
         if mode == "fused" and prior is None:
@@ -228,6 +241,7 @@ class SIRL(OffPolicyAlgorithm):
 
     def _setup_learn(self, total_timesteps: int, callback=None, reset_num_timesteps: bool = True,
                      tb_log_name: str = "run", progress_bar: bool = False):  # fmt: skip
+        set_training_threads()
         will_reset = reset_num_timesteps or self._last_obs is None  # as SB3 decides whether to reset the env
         out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         if self._last_prior is None or will_reset:  # the env was reset: its priors are in reset_infos
@@ -317,7 +331,7 @@ class SIRL(OffPolicyAlgorithm):
             self.logger.record(f"train/{k}", float(np.mean(v)))
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "_last_prior"]
+        return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "_last_prior", "_warned_no_prior"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer", "ent_coef_optimizer"], ["log_ent_coef"]
