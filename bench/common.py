@@ -124,8 +124,20 @@ def fmt_range(xs: Sequence[float], fmt: str = "{:.1f}") -> str:
     return f"{fmt.format(s['median'])} [{fmt.format(s['min'])}, {fmt.format(s['max'])}]"
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``; ``platform.processor()`` elsewhere): machines here differ."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
 def platform_line() -> str:
-    return f"{platform.platform()} | python {platform.python_version()} | os.cpu_count()={os.cpu_count()}"
+    return (f"{cpu_model()} | {platform.platform()} | python {platform.python_version()} | "
+            f"os.cpu_count()={os.cpu_count()}")  # fmt: skip
 
 
 def meta(**extra) -> dict:
@@ -136,6 +148,7 @@ def meta(**extra) -> dict:
     extra.setdefault("command", command_line())
     return {
         "date": _dt.datetime.now().isoformat(timespec="seconds"),
+        "cpu_model": cpu_model(),
         "platform": platform.platform(),
         "python": platform.python_version(),
         "cpu_count": os.cpu_count(),
