@@ -147,6 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--fps", type=_positive_int("--fps"), default=10, help="frames per second of the GIF")
     r.add_argument("--every", type=_positive_int("--every"), default=1, help="keep every n-th frame")
     r.add_argument("--size", type=_positive_int("--size"), default=600, help="frame width and height [px]")
+    r.add_argument("--zoom", type=_positive_float("--zoom"), default=1.0, help="ego view: x the default scale")
     t = sub.add_parser("train", help="train a method; writes DIR/run.json, DIR/episodes.csv and DIR/model.zip",
                        formatter_class=_Help)  # fmt: skip
     t.add_argument("--method", choices=list(registry.learners()), default=registry.role("ours"), help="the method")
@@ -298,15 +299,18 @@ def render(args) -> int:
 
     if not args.out.lower().endswith(".gif"):
         raise UsageError(f"argument --out: expected a .gif file, got {args.out!r}")
-    extra = {"render_view": args.view, "screen_width": args.size, "screen_height": args.size}
+    extra = {"render_view": args.view, "screen_width": args.size, "screen_height": args.size, "render_zoom": args.zoom}
     if args.run is not None:
         env, driver = _run_env_and_driver(args, extra)
     else:
         env, driver = _make_env(args, "rgb_array", extra), _driver_of(args)
     frames = []
+    weight = getattr(driver, "fusion_weight", None)  # SIRL's w on the readout
 
     def frame(k, obs, info, done):
         if k % args.every == 0 or done:
+            if weight is not None and "prior" in info:
+                env.unwrapped.render_overlay = {"w": f"{weight(obs, info):.2g}"}
             frames.append(env.render())
 
     steps = args.seconds * env.unwrapped.config["policy_frequency"]

@@ -84,6 +84,19 @@ class ModelDriver:
     def start(self, env, seed: int) -> None:
         self.low, self.high = env.action_space.low, env.action_space.high
 
+    @property
+    def fusion_weight(self):
+        """``(obs, info) -> w``, the RL policy's mean weight in SIRL's composite policy there (None for a method
+        without one)."""
+        if self.method.acts != "composite":
+            return None
+
+        def w(obs, info) -> float:
+            prior = [info["prior"]] if self.mode == "fused" else None
+            return float(self.model.composite(np.asarray(obs)[None], prior, deterministic=True)[1].mean())
+
+        return w
+
     def act(self, obs, info) -> np.ndarray:
         acts, det = self.method.acts, self.deterministic
         if acts == "composite":
