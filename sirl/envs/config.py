@@ -44,6 +44,7 @@ TRAFFIC: dict[str, int] = {"none": 0, "light": 10, "dense": 30}
 RED_LIGHT_RUNNER_SHARE = 0.2  # share of NPCs that run reds when red_light_runners=True
 PEDESTRIANS_PER_M = 1 / 150.0  # scenario pedestrians per metre of route when pedestrians=True
 OBSTACLES_PER_M = 1 / 300.0  # lane-blocking parked cars per metre of route when obstacles=True
+RENDER_ZOOM_RANGE = (0.25, 8.0)  # allowed render_zoom
 
 
 def default_config() -> dict[str, Any]:
@@ -77,6 +78,9 @@ def default_config() -> dict[str, Any]:
         "scaling": 4.0,  # [px/m]
         "render_view": "ego",  # "ego" follows the ego, "town" shows the whole map
         "show_route": True,
+        "render_zoom": 1.0,  # ego view at scaling * render_zoom px/m, in [0.25, 8]; the town view ignores it
+        "render_readout": True,  # panel with time, speed, total reward, route completion, collisions, red lights
+        "render_legend": True,  # key to the symbols
     }
 
 
@@ -119,7 +123,7 @@ def validate_config(config: dict[str, Any]) -> dict[str, Any]:
     for key in ("pedestrians", "obstacles", "red_light_runners"):
         if not (_is_bool(c[key]) or _is_count(c[key])):
             _fail(key, c[key], "True, False or a count >= 0")
-    for key in ("terminate_on_collision", "show_route"):
+    for key in ("terminate_on_collision", "show_route", "render_readout", "render_legend"):
         if not _is_bool(c[key]):
             _fail(key, c[key], "True or False")
     for key in ("simulation_frequency", "policy_frequency", "screen_width", "screen_height"):
@@ -142,6 +146,9 @@ def validate_config(config: dict[str, Any]) -> dict[str, Any]:
             _fail(key, c[key], "a finite number >= 0")
     if c["render_view"] not in ("ego", "town"):
         _fail("render_view", c["render_view"], "'ego' or 'town'")
+    lo, hi = RENDER_ZOOM_RANGE
+    if not (_real(c["render_zoom"]) and lo <= c["render_zoom"] <= hi):
+        _fail("render_zoom", c["render_zoom"], f"a number in [{lo}, {hi}] (multiplier of scaling)")
     return c
 
 
