@@ -187,3 +187,14 @@ def test_rendering_leaves_the_episode_unchanged():
         o2, r2, t2, u2, i2 = plain.step(a)
         assert o1.tobytes() == o2.tobytes() and (r1, t1, u1) == (r2, t2, u2) and i1["metrics"] == i2["metrics"]
     assert drawn.np_random.bit_generator.state == plain.np_random.bit_generator.state
+
+
+def test_legend_gives_way_to_the_readout_in_a_small_frame():
+    env = rgb_env(screen_width=120, screen_height=120, **QUIET)
+    corner = (slice(80, 120), slice(70, 120))  # the legend's corner; the readout covers most of a 120 px frame
+    both = env.render()[corner]
+    env.config["render_readout"] = False
+    legend_only = env.render()[corner]
+    env.config["render_legend"] = False
+    bare = env.render()[corner]
+    assert np.array_equal(both, bare) and not np.array_equal(legend_only, bare)

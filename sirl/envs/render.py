@@ -12,7 +12,8 @@ Config keys it reads at every frame (see :func:`sirl.envs.config.default_config`
   RC (route completion, %), collisions (total, and by kind: vehicle / pedestrian / static), red lights run,
   then one line per item of ``env.render_overlay`` (a dict str -> str or number set by the caller, e.g.
   ``{"w": "1.2e-4"}``; no such attribute or an empty dict: no extra lines).
-- ``render_legend``: the key to the symbols, at the bottom right.
+- ``render_legend``: the key to the symbols, at the bottom right; left out where the frame is too small to
+  hold it beside the readout (e.g. 120 px).
 - ``show_route``: the route as a blue line.
 
 Pedestrians, obstacles and cars have a minimum size in pixels whatever the zoom, so that they stay visible in
@@ -215,10 +216,9 @@ class TownRenderer:
         draw_box(s, env.ego[:2], env.ego[2], ep.length, ep.width, EGO_COLOR)
         if c["render_view"] == "town":
             self._mark_ego()
-        if c["render_readout"]:
-            self._draw_readout()
+        readout = self._draw_readout() if c["render_readout"] else None
         if c["render_legend"]:
-            self._draw_legend()
+            self._draw_legend(avoid=readout)
         if self.human:
             self.screen.blit(s, (0, 0))
             pygame.display.flip()
@@ -259,7 +259,7 @@ class TownRenderer:
         panel.fill(PANEL_COLOR)
         self.surface.blit(panel, rect.topleft)
 
-    def _draw_readout(self) -> None:
+    def _draw_readout(self) -> pygame.Rect:
         """The panel at the top left: labels on the left, values right-aligned."""
         font = self._font(self.font_px)
         lines = [
@@ -275,6 +275,7 @@ class TownRenderer:
             y = rect.top + pad + i * step
             self.surface.blit(k, (rect.left + pad, y))
             self.surface.blit(v, (rect.right - pad - v.get_width(), y))
+        return rect
 
     LEGEND = (
         ("ego", "box", EGO_COLOR),
@@ -287,8 +288,9 @@ class TownRenderer:
         ("lights G/A/R", "lights", None),
     )
 
-    def _draw_legend(self) -> None:
-        """The key to the symbols, in the bottom right corner (away from the readout)."""
+    def _draw_legend(self, avoid: pygame.Rect | None = None) -> None:
+        """The key to the symbols, in the bottom right corner; left out where it would cover ``avoid`` (the
+        readout) or not fit in the frame (small frames)."""
         s = self.surface
         font = self._font(max(9, round(self.font_px * 0.8)))
         texts = [font.render(label, True, TEXT_COLOR) for label, _, _ in self.LEGEND]
@@ -297,6 +299,8 @@ class TownRenderer:
         width = sym + pad + max(t.get_width() for t in texts) + 2 * pad
         height = step * len(texts) + 2 * pad - (step - h)
         rect = pygame.Rect(s.get_width() - width - pad, s.get_height() - height - pad, width, height)
+        if rect.left < 0 or rect.top < 0 or (avoid is not None and rect.colliderect(avoid)):
+            return
         self._panel(rect)
         x0, town = rect.left + pad, self.env.config["render_view"] == "town"
         for k, ((label, kind, color), text) in enumerate(zip(self.LEGEND, texts, strict=True)):
