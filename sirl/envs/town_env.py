@@ -74,6 +74,7 @@ class TownEnv(AbstractEnv):
         self.town = town or default_town()
         self.ego_params = EgoParams()
         self._renderer = None
+        self.render_overlay: dict = {}  # extra readout lines of render() (e.g. SIRL's fusion weight w)
         super().__init__(config, render_mode)
 
     # -- configuration and spaces -------------------------------------------------------
