@@ -132,7 +132,7 @@ def learning_curves(train_episodes, evals, routes: tuple[str, ...], path, bins: 
     edges = np.linspace(0, budget, bins + 1)
     experts = [registry.role("prior"), registry.role("reference")]
     with style():
-        fig, axes = plt.subplots(1, len(routes), figsize=(1.75 * len(routes) + 0.7, 3.0), sharey=True,
+        fig, axes = plt.subplots(1, len(routes), figsize=(max(1.75 * len(routes) + 0.7, 6.4), 3.0), sharey=True,
                                  squeeze=False, layout="constrained")  # fmt: skip
         drawn_experts = set()
         for ax, route in zip(axes[0], routes, strict=True):
