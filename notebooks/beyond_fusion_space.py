@@ -76,8 +76,8 @@ table = study.save(X.variant_table(evals, train), "beyond_fusion_space")
 X.show(table)
 
 # %% [markdown]
-# The learning curve: each variant's training-episode TR (the stochastic composite policy; mean over seeds,
-# shaded: the range) against env steps, beside the sparse expert's evaluation TR (dashed; dotted: the range
+# The learning curve: each variant's training-episode TR (the stochastic composite policy; one line per seed)
+# against env steps, one panel per variant, beside the sparse expert's evaluation TR (dashed; grey: the range
 # of its per-seed means). The training episodes and the evaluation episodes have different traffic seeds.
 
 # %%

@@ -58,13 +58,13 @@ gain = study.save(X.tr_gain_over_sparse(evals), "table1_tr_gain_over_sparse")
 gain
 
 # %% [markdown]
-# Figure 5: TR of each training episode against env steps (mean over seeds; shaded: their range), with
-# the experts' evaluation level on each route.
+# Figure 5: TR of each training episode against env steps, one thin line per seed (never joining seeds), the
+# mean over seeds only where at least two seeds ended an episode, with the experts' evaluation level per route.
 
 # %%
 curves = train[["method", "train_route", "train_seed", "episode", "timesteps", "total_reward", "route_completion"]]
 study.save(curves, "fig5_training_curves")
-X.learning_curves(train, evals, p.routes, study.figures / "fig5_training_curves.png")
+X.learning_curves(train, evals, p.routes, study.figures / "fig5_training_curves.png", profile=p.name)
 shown(study.figures / "fig5_training_curves.png")
 
 # %%
