@@ -181,6 +181,46 @@ def test_every_learner_trains_on_its_own_batch():
     assert model.log_ent_coef.shape == (2,) and not torch.allclose(*model.log_ent_coef.detach().exp().unbind())
 
 
+def _one_update(data, batch_size):
+    """A 2-learner SIRL after the same 60 steps, trained one step on ``data`` whatever it asks for."""
+    model = small_sirl(pendulum(), n_agents=2, learning_starts=20)
+    model.learn(60)
+    asked = []
+
+    def sample(n, env=None):
+        asked.append(n)
+        return data
+
+    model.replay_buffer.sample = sample
+    torch.manual_seed(0)
+    model.train(1, batch_size=batch_size)
+    return model, asked
+
+
+def test_the_learners_batches_differ_and_each_learner_sees_only_its_own():
+    """One draw of n * B transitions, split in n batches: learner k's update depends on batch k alone."""
+    b = 32
+    model = small_sirl(pendulum(), n_agents=2, learning_starts=20)
+    model.learn(60)
+    data = model.replay_buffer.sample(2 * b)
+    obs = data.observations.view(2, b, -1)
+    assert not torch.equal(obs[0], obs[1]), "the two learners' batches differ"
+    other = model.replay_buffer.sample(2 * b)  # a second draw: only learner 1's half of it is used
+    fields = ("observations", "actions", "next_observations", "dones", "rewards")
+    mixed = data._replace(**{f: torch.cat([getattr(data, f)[:b], getattr(other, f)[b:]]) for f in fields})
+    (m_a, asked), (m_b, _) = _one_update(data, b), _one_update(mixed, b)
+    assert asked == [2 * b], "one draw of n_agents * batch_size transitions per gradient step"
+    for net in ("actor", "critic"):
+        w_a = getattr(m_a, net).state_dict()
+        w_b = getattr(m_b, net).state_dict()
+        # every parameter of the batched networks has the learners on axis 0 (the critic: n_critics rows each)
+        p_a, p_b = ({k: w[k].reshape(2, -1) for k in w_a} for w in (w_a, w_b))
+        for k in p_a:
+            torch.testing.assert_close(p_a[k][0], p_b[k][0], rtol=0, atol=0, msg=f"learner 0's {net} {k}")
+        assert any(not torch.equal(p_a[k][1], p_b[k][1]) for k in p_a), f"learner 1's {net} saw its own batch"
+    assert m_a.log_ent_coef[0] == m_b.log_ent_coef[0] and m_a.log_ent_coef[1] != m_b.log_ent_coef[1]
+
+
 def test_residual_executes_clipped_prior_plus_residual():
     np.testing.assert_allclose(residual_action([0.8], [0.3], [-2.0], [2.0]), [1.4])  # 0.4 + 0.3 -> 0.7 -> 1.4
     np.testing.assert_allclose(residual_action([1.8], [0.5], [-2.0], [2.0]), [2.0])  # clipped
@@ -238,3 +278,29 @@ def test_sirl_refuses_an_env_without_a_prior():
     with pytest.raises(ValueError, match="PriorInfoWrapper"):
         model.learn(10)
     small_sirl(gym.make("Pendulum-v1"), use_prior=False).learn(10)  # the ensemble alone is fine
+
+
+class RecordExecuted(gym.Wrapper):
+    """Records the action the env below it executes."""
+
+    def __init__(self, env) -> None:
+        super().__init__(env)
+        self.executed: list[np.ndarray] = []
+
+    def step(self, action):
+        self.executed.append(np.asarray(action, dtype=float).copy())
+        return self.env.step(action)
+
+
+def test_residual_buffer_stores_the_residual_not_the_executed_action():
+    inner = RecordExecuted(gym.make("Pendulum-v1"))
+    model = ResidualSAC("MlpPolicy", PriorInfoWrapper(inner, constant_prior()), seed=0, learning_starts=20,
+                        batch_size=16, policy_kwargs={"net_arch": [16, 16]})  # fmt: skip
+    model.learn(60)  # 20 random warm-up steps, then the policy's own residuals
+    stored = model.replay_buffer.actions[:60, 0]  # the residual's space is [-1, 1]: stored as chosen
+    executed = np.array(inner.executed)
+    assert executed.shape == (60, 1)
+    # executed = clip(prior + residual) with the prior 0.8 (normalised 0.4): the buffer holds the residual
+    np.testing.assert_allclose(executed, residual_action(PRIOR_MEAN, stored, [-2.0], [2.0]), atol=1e-5)
+    assert not np.allclose(stored, executed / 2.0, atol=1e-2), "not the executed action, normalised"
+    assert not np.allclose(stored, executed, atol=1e-2), "nor the executed action in the env's units"
