@@ -106,8 +106,6 @@ def test_fusion_spaces_hand_values():
     # action space: tanh(2) = 0.96403, std 0.5 (1 - 0.96403^2) = 0.035325; w = 1e-4 / (1e-4 + 0.0012479) = 0.074190
     # mean = 0.074190 * 0.96403 + 0.925810 * 0.4 = 0.44184
     assert fused_action(mus, sigmas, fusion_space="action") == pytest.approx(0.44184, abs=1e-4)
-    # raw prior (BCF's code): 0.4 taken as a pre-tanh mean, w as pre-tanh: tanh(w*2 + (1-w)*0.4) = tanh(0.40064)
-    assert fused_action(mus, sigmas, fusion_space="raw-prior") == pytest.approx(0.38050, abs=1e-5)
     # epistemic: agreeing learners have no spread, w = 1, phi is the RL mean
     assert fused_action(mus, sigmas, rl_uncertainty="epistemic") == pytest.approx(np.tanh(2.0), abs=1e-6)
     # epistemic in action space, means -1 and 1 (pre-tanh): spread tanh(1) = 0.76159 -> w = 1.7e-4, phi near the prior
@@ -304,3 +302,26 @@ def test_residual_buffer_stores_the_residual_not_the_executed_action():
     np.testing.assert_allclose(executed, residual_action(PRIOR_MEAN, stored, [-2.0], [2.0]), atol=1e-5)
     assert not np.allclose(stored, executed / 2.0, atol=1e-2), "not the executed action, normalised"
     assert not np.allclose(stored, executed, atol=1e-2), "nor the executed action in the env's units"
+
+
+# -- the unit of sigma_psi (issue 17, item 1) and raw-prior (item 3) -------------------------------------------
+
+
+def test_raw_prior_is_refused_it_could_never_brake():
+    """BCF's raw prior as a pre-tanh mean: a brake (normalised -1) comes out as tanh(-1) = -0.76, throttle 0.119,
+    above the env's brake threshold 0.005; the option is dropped with a ValueError that says why."""
+    from sirl.envs.dynamics import BRAKE_THRESHOLD
+
+    throttle = (1.0 + np.tanh(-1.0)) / 2.0  # the claim, by hand: normalised tanh(-1) in the throttle's [0, 1]
+    assert throttle == pytest.approx(0.1192, abs=1e-4) and throttle > BRAKE_THRESHOLD
+    with pytest.raises(ValueError, match=r"fusion_space: 'raw-prior' .*never brake.*'pretanh'"):
+        small_sirl(pendulum(), fusion_space="raw-prior")
+    assert "raw-prior" not in __import__("sirl.agents.sirl", fromlist=["FUSION_SPACES"]).FUSION_SPACES
+
+
+def test_a_saved_raw_prior_model_is_refused_on_load(tmp_path):
+    model = small_sirl(pendulum())
+    model.fusion_space = "raw-prior"  # as a model saved before the option was dropped
+    model.save(tmp_path / "old.zip")
+    with pytest.raises(ValueError, match="raw-prior"):
+        SIRL.load(tmp_path / "old.zip", env=pendulum())

@@ -14,11 +14,17 @@
 
 Options beyond the default (each documented in the README):
 
-- ``fusion_space``: ``"pretanh"`` (default, above); ``"raw-prior"`` (BCF's code: the prior's normalised
-  action is used as a pre-tanh mean as it is, without ``atanh``); ``"action"`` (each learner's Gaussian is
-  carried into action space by the delta method, :func:`sirl.fusion.squash_moments`, then mixed and fused
-  with the prior there; the sample is clipped to [-1, 1] instead of squashed). In pre-tanh space a mean deep
-  in tanh's saturation keeps its full std; in action space it reads as the confident action it is.
+- ``fusion_space``: ``"pretanh"`` (default, above); ``"action"`` (each learner's Gaussian is carried into
+  action space by the delta method, :func:`sirl.fusion.squash_moments`, then mixed and fused with the prior
+  there; the sample is clipped to [-1, 1] instead of squashed). In pre-tanh space a mean deep in tanh's
+  saturation keeps its full std; in action space it reads as the confident action it is.
+  ``"raw-prior"`` (BCF's code: the prior's normalised action used as a pre-tanh mean without ``atanh``) was
+  dropped and is refused with a ValueError: its prior is ``tanh(a)``, so a brake (normalised -1) comes out
+  as ``tanh(-1) = -0.76``, throttle 0.119, above the env's brake threshold 0.005: a prior that can never
+  brake (nor steer or accelerate fully). Scaling the raw action (``c a``, with ``c = atanh(0.999)`` to
+  reach the ends) would make it reach them, but distort the middle (0.4 -> tanh(1.52) = 0.91): it would be
+  no longer BCF's code nor the expert's action. ``atanh`` (``"pretanh"``) is the map that is exact on the
+  whole range; in BCF's own task (velocities, no brake threshold) the shrink toward 0 was harmless.
 - ``rl_uncertainty``: ``"total"`` (default, the mixture's variance) or ``"epistemic"`` (only the spread of
   the learners' means, so that agreeing learners steer).
 - ``bc_weight``: adds TD3+BC's behaviour-cloning term (Fujimoto and Gu, 2021) to each learner's actor loss,
@@ -46,7 +52,12 @@ from sirl.fusion import fuse, fusion_weight, mixture, prior_to_pretanh, squash_m
 
 SIGMA_PSI_DEFAULT = 0.01  # the prior's std sigma_psi in normalised action units: the paper's best (Table 2)
 MODES = ("fused", "rl-only")
-FUSION_SPACES = ("pretanh", "action", "raw-prior")
+FUSION_SPACES = ("pretanh", "action")
+RAW_PRIOR_DROPPED = (
+    "fusion_space: 'raw-prior' was dropped: BCF's raw prior as a pre-tanh mean can never brake (a brake, "
+    "normalised -1, comes out as tanh(-1) = -0.76, throttle 0.119 > the brake threshold 0.005); use 'pretanh' "
+    "(atanh of the prior's action, exact on the whole range) or 'action'"
+)
 UNCERTAINTIES = ("total", "epistemic")
 
 
@@ -125,8 +136,7 @@ class SIRL(OffPolicyAlgorithm):
             raise ValueError(f"sigma_psi: bad value {sigma_psi!r}; allowed: a number > 0 or None")
         if isinstance(n_agents, bool) or not (isinstance(n_agents, int) and n_agents >= 1):
             raise ValueError(f"n_agents: bad value {n_agents!r}; allowed: an integer >= 1")
-        if fusion_space not in FUSION_SPACES:
-            raise ValueError(f"fusion_space: bad value {fusion_space!r}; allowed: {list(FUSION_SPACES)}")
+        _check_fusion_space(fusion_space)
         if rl_uncertainty not in UNCERTAINTIES:
             raise ValueError(f"rl_uncertainty: bad value {rl_uncertainty!r}; allowed: {list(UNCERTAINTIES)}")
         if rl_uncertainty == "epistemic" and n_agents < 2:
@@ -153,6 +163,7 @@ class SIRL(OffPolicyAlgorithm):
             self._setup_model()
 
     def _setup_model(self) -> None:
+        _check_fusion_space(self.fusion_space)  # also on load: a model saved with 'raw-prior' is refused
         super()._setup_model()
         self.actor, self.critic, self.critic_target = self.policy.actor, self.policy.critic, self.policy.critic_target
         act_dim = int(np.prod(self.action_space.shape))
@@ -321,3 +332,10 @@ class SIRL(OffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer", "ent_coef_optimizer"], ["log_ent_coef"]
+
+
+def _check_fusion_space(fusion_space: str) -> None:
+    if fusion_space == "raw-prior":
+        raise ValueError(RAW_PRIOR_DROPPED)
+    if fusion_space not in FUSION_SPACES:
+        raise ValueError(f"fusion_space: bad value {fusion_space!r}; allowed: {list(FUSION_SPACES)}")
