@@ -18,6 +18,11 @@ Every function takes numpy arrays or torch tensors (not mixed) and broadcasts; a
 - :func:`squash_moments`: the delta-method mean and std of ``tanh(X)``, ``X ~ N(mu, sigma^2)``:
   ``(tanh mu, sigma (1 - tanh^2 mu))``, for fusing in action space instead. A mean deep in tanh's
   saturation then reads as a confident action, where in pre-tanh space it keeps its full std.
+- :func:`action_std_to_pretanh`: the inverse of that std map for the prior: an action-space std
+  ``sigma_a`` at the prior's action ``a`` carried into pre-tanh space,
+  ``sigma_a / max(1 - tanh(u)^2, floor)`` with ``u = prior_to_pretanh(a)`` (so ``tanh(u)`` is the
+  clipped action). It lets the prior's ``sigma_psi`` mean an action-space std (its documented unit)
+  when fusing in pre-tanh space (``sigma_psi_space="action"`` of SIRL and KL-SAC).
 """
 
 from __future__ import annotations
@@ -25,6 +30,14 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
+PRIOR_CLIP_EPS = 1e-3  # prior_to_pretanh clips the prior's action to [-1 + eps, 1 - eps]
+# tanh' at the clip: 1 - (1 - 1e-3)^2 = 1.999e-3. The default floor of action_std_to_pretanh: it never binds on a
+# clipped action (whose tanh' is at least this), so the map is the exact inverse of squash_moments' std on the
+# whole clipped range, and a brake or full-throttle prior (|a| -> 1 - 1e-3) gets a finite pre-tanh std of
+# sigma_a / 1.999e-3 = 500 sigma_a instead of an infinite one.
+PRETANH_DERIVATIVE_FLOOR = 1.0 - (1.0 - PRIOR_CLIP_EPS) ** 2
+SIGMA_PSI_SPACES = ("pretanh", "action")  # the unit of sigma_psi: a pre-tanh std (today's default), an action std
 
 try:  # torch is a dependency of the package, but the maths does not need it
     import torch
@@ -93,8 +106,32 @@ def squash_moments(mu, sigma):
     return m, np.asarray(sigma, dtype=float) * (1.0 - m**2)
 
 
-def prior_to_pretanh(action, eps: float = 1e-3):
+def prior_to_pretanh(action, eps: float = PRIOR_CLIP_EPS):
     """``atanh`` of the prior's normalised action, clipped to ``[-1 + eps, 1 - eps]`` (finite)."""
     if _is_torch(action):
         return torch.atanh(action.clamp(-1.0 + eps, 1.0 - eps))
     return np.arctanh(np.clip(action, -1.0 + eps, 1.0 - eps))
+
+
+def action_std_to_pretanh(action_mean, sigma_action, floor: float = PRETANH_DERIVATIVE_FLOOR):
+    """An action-space std at the prior's action, carried into pre-tanh space by the derivative of tanh there.
+
+    ``sigma_pre = sigma_action / max(1 - tanh(u)^2, floor)`` with ``u = prior_to_pretanh(action_mean)`` the
+    prior's pre-tanh mean (``tanh(u)`` is the action clipped to ``|a| <= 1 - 1e-3``): first order, so that
+    :func:`squash_moments` carries ``(u, sigma_pre)`` back to ``(a, sigma_action)``. ``floor`` in ``(0, 1]``
+    caps ``sigma_pre`` at ``sigma_action / floor``; the default is tanh' at the clip (1.999e-3), which never
+    binds on a clipped action: a brake or full-throttle prior gets ``500 sigma_action``. An infinite
+    ``sigma_action`` (no prior) stays infinite.
+
+    Beware the first order at saturation: a pre-tanh Gaussian of std ``500 sigma_action`` around
+    ``atanh(0.999) = 3.8`` is wide (for ``sigma_action = 0.01``, std 5), so fused in pre-tanh space with an
+    RL policy of std ~1 the brake prior's weight is small (the product follows the narrower factor). The
+    one-sided interval the prior means ("throttle within 0.01 of 0") is not a symmetric pre-tanh Gaussian.
+    """
+    if isinstance(floor, bool) or not (isinstance(floor, int | float) and 0.0 < floor <= 1.0):
+        raise ValueError(f"floor: bad value {floor!r}; allowed: a number in (0, 1]")
+    if _is_torch(action_mean, sigma_action):
+        m = torch.tanh(prior_to_pretanh(torch.as_tensor(action_mean)))
+        return torch.as_tensor(sigma_action) / (1.0 - m**2).clamp_min(floor)
+    m = np.tanh(prior_to_pretanh(np.asarray(action_mean, dtype=float)))
+    return np.asarray(sigma_action, dtype=float) / np.maximum(1.0 - m**2, floor)

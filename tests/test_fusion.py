@@ -9,7 +9,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from sirl.fusion import fuse, fusion_weight, mixture, prior_to_pretanh, squash_moments
+from sirl.fusion import (
+    PRETANH_DERIVATIVE_FLOOR,
+    action_std_to_pretanh,
+    fuse,
+    fusion_weight,
+    mixture,
+    prior_to_pretanh,
+    squash_moments,
+)
 
 means = st.floats(-5, 5, allow_nan=False)
 stds = st.floats(1e-3, 10, allow_nan=False)
@@ -147,3 +155,34 @@ def test_squash_moments_match_sampled_tanh_for_narrow_gaussians(mu, sigma):
     assert m == pytest.approx(y.mean(), abs=1e-4)
     assert s == pytest.approx(y.std(), rel=0.05, abs=1e-9)
     assert 0 <= s <= sigma  # tanh is 1-Lipschitz: it never widens the Gaussian
+
+
+def test_action_std_to_pretanh_hand_values():
+    """sigma_pre = sigma_action / max(1 - tanh(u)^2, floor), u = atanh of the clipped action (tanh' at u)."""
+    assert action_std_to_pretanh(0.0, 0.1) == pytest.approx(0.1)  # tanh'(0) = 1: unchanged
+    assert action_std_to_pretanh(0.5, 0.1) == pytest.approx(0.1 / 0.75)  # 1 - 0.5^2
+    # a brake (or full-throttle) prior sits at the clip |a| = 1 - 1e-3: tanh' = 1 - 0.999^2 = 1.999e-3, finite
+    assert action_std_to_pretanh(-1.0, 0.01) == pytest.approx(0.01 / 1.999e-3) == pytest.approx(5.0025, rel=1e-4)
+    assert action_std_to_pretanh(1.0, 0.1) == pytest.approx(50.025, rel=1e-4)
+    assert PRETANH_DERIVATIVE_FLOOR == pytest.approx(1.999e-3)
+    assert action_std_to_pretanh(0.9, 0.1, floor=0.5) == pytest.approx(0.2)  # 1 - 0.81 = 0.19 < floor 0.5
+    assert action_std_to_pretanh(0.9, 0.1, floor=0.1) == pytest.approx(0.1 / 0.19)  # the floor does not bind
+    assert np.isinf(action_std_to_pretanh(0.3, np.inf))  # no prior (gap mode) stays no prior
+    a, s = np.array([-1.0, -0.5, 0.0, 0.7, 1.0]), np.array([0.01, 0.1, 0.05, 0.2, np.inf])
+    np.testing.assert_allclose(
+        action_std_to_pretanh(torch.tensor(a), torch.tensor(s)).numpy(), action_std_to_pretanh(a, s)
+    )
+
+
+@given(st.floats(-1.0, 1.0), st.floats(1e-4, 1.0))
+def test_action_std_to_pretanh_inverts_the_delta_method(a, s):
+    """Carried into pre-tanh space and back by :func:`squash_moments`: the action-space mean and std come back."""
+    m, s_back = squash_moments(prior_to_pretanh(a), action_std_to_pretanh(a, s))
+    assert m == pytest.approx(np.clip(a, -1 + 1e-3, 1 - 1e-3), abs=1e-9)
+    assert s_back == pytest.approx(s, rel=1e-6)
+
+
+def test_action_std_to_pretanh_rejects_a_bad_floor():
+    for floor in (0.0, -1.0, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="floor"):
+            action_std_to_pretanh(0.0, 0.1, floor=floor)
