@@ -138,7 +138,8 @@ def test_behaviour_cloning_keeps_the_learners_at_the_buffers_actions():
     ("kwargs", "name"),
     [({"sigma_psi": 0.0}, "sigma_psi"), ({"n_agents": 0}, "n_agents"), ({"fusion_space": "tanh"}, "fusion_space"),
      ({"rl_uncertainty": "aleatoric"}, "rl_uncertainty"), ({"bc_weight": -1.0}, "bc_weight"),
-     ({"bc_weight": float("nan")}, "bc_weight"), ({"rl_uncertainty": "epistemic", "n_agents": 1}, "epistemic")],
+     ({"bc_weight": float("nan")}, "bc_weight"), ({"rl_uncertainty": "epistemic", "n_agents": 1}, "epistemic"),
+     ({"sigma_psi_space": "variance"}, r"sigma_psi_space: bad value 'variance'; allowed: \['pretanh', 'action'\]")],
 )  # fmt: skip
 def test_sirl_rejects_bad_parameters(kwargs, name):
     with pytest.raises(ValueError, match=name):
@@ -325,3 +326,61 @@ def test_a_saved_raw_prior_model_is_refused_on_load(tmp_path):
     model.save(tmp_path / "old.zip")
     with pytest.raises(ValueError, match="raw-prior"):
         SIRL.load(tmp_path / "old.zip", env=pendulum())
+
+
+BRAKE = {"mean": np.array([-2.0]), "std": np.array([1.0]), "fresh": True}  # Pendulum's -2: normalised -1
+
+
+def test_sigma_psi_space_reads_sigma_psi_in_action_units():
+    """Learners at pre-tanh 0 (std 0.9) against a brake prior (atanh(-0.999) = -3.8002), sigma_psi 0.01."""
+    actor = FixedActor([[0.0]] * 3, [[0.9]] * 3)
+    obs = np.zeros(3, dtype=np.float32)
+    out = {}
+    for space in ("pretanh", "action"):
+        model = small_sirl(pendulum(), sigma_psi_space=space)
+        model.policy.actor = actor
+        out[space] = model.predict(obs, prior=BRAKE, deterministic=True)[0][0] / 2.0
+        _, w, _ = model.composite(obs[None], [BRAKE], deterministic=True)
+        out[space + " w"] = float(w[0, 0])
+    # pre-tanh reading (default): w = 0.01^2 / (0.81 + 0.01^2) = 1.2344e-4; tanh((1 - w) * -3.8002) = -0.99900
+    assert out["pretanh w"] == pytest.approx(1.2344e-4, rel=1e-4)
+    assert out["pretanh"] == pytest.approx(-0.99900, abs=1e-5)
+    # action reading: sigma_pre = 0.01 / (1 - 0.999^2) = 5.0025, w = 25.025 / (25.025 + 0.81) = 0.96865,
+    # tanh((1 - w) * -3.8002) = -0.11859: the prior's action-space std is 0.01 here, and a brake is a weak pull
+    assert out["action w"] == pytest.approx(0.96865, abs=1e-5)
+    assert out["action"] == pytest.approx(-0.11859, abs=1e-5)
+    # mid-range (normalised 0.4): tanh' = 0.84, sigma_pre = 0.011905: w = 1.7494e-4 / (0.81 + 1.7494e-4)
+    model = small_sirl(pendulum(), sigma_psi_space="action")
+    model.policy.actor = actor
+    prior = {"mean": PRIOR_MEAN, "std": np.array([1.0]), "fresh": True}
+    _, w, _ = model.composite(obs[None], [prior], deterministic=True)
+    assert float(w[0, 0]) == pytest.approx((0.01 / 0.84) ** 2 / (0.81 + (0.01 / 0.84) ** 2), rel=1e-6)
+
+
+def test_sigma_psi_space_applies_to_the_priors_own_std_and_keeps_gaps():
+    actor = FixedActor([[0.0]] * 3, [[0.9]] * 3)
+    obs = np.zeros(3, dtype=np.float32)
+    model = small_sirl(pendulum(), sigma_psi=None, sigma_psi_space="action")
+    model.policy.actor = actor
+    own = {"mean": np.array([-2.0]), "std": np.array([0.01]), "fresh": True}  # the prior's own std, action units
+    _, w, _ = model.composite(obs[None], [own], deterministic=True)
+    assert float(w[0, 0]) == pytest.approx(0.96865, abs=1e-5)  # as sigma_psi 0.01 above
+    gap = {"mean": np.array([-2.0]), "std": np.array([np.inf]), "fresh": False}
+    _, w, _ = model.composite(obs[None], [gap], deterministic=True)
+    assert float(w[0, 0]) == 1.0  # no prior: the RL policy alone, under either reading
+
+
+def test_sigma_psi_space_means_nothing_under_action_space_fusion():
+    """With fusion_space="action" the prior's std is an action-space std already: both readings are the same."""
+    mus, sigmas = [[2.0]] * 3, [[0.5]] * 3
+    a = fused_action(mus, sigmas, fusion_space="action", sigma_psi_space="action")
+    assert a == fused_action(mus, sigmas, fusion_space="action", sigma_psi_space="pretanh")
+    assert a == pytest.approx(0.44184, abs=1e-4)  # the hand value of test_fusion_spaces_hand_values
+
+
+def test_sigma_psi_space_default_is_pretanh_and_survives_save_load(tmp_path):
+    model = small_sirl(pendulum())
+    assert model.sigma_psi_space == "pretanh"
+    model = small_sirl(pendulum(), sigma_psi_space="action")
+    model.save(tmp_path / "m.zip")
+    assert SIRL.load(tmp_path / "m.zip", env=pendulum()).sigma_psi_space == "action"

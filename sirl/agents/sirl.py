@@ -7,10 +7,23 @@
   sampled and squashed with tanh. The very first actions come from phi too, never from uniform noise.
 - The prior is read from ``info["prior"]`` (``{"mean", "std", "fresh"}``, the env's action units), as
   :class:`sirl.wrappers.PriorInfoWrapper` puts it there. Its mean is mapped into pre-tanh space by
-  ``atanh`` of the clipped normalised action; its std is ``sigma_psi`` (the paper's sigma_psi, in
-  normalised action units) wherever the prior gives one, and infinite where it gives none (``gap``
-  mode between queries), so that phi is then the RL policy alone. With ``sigma_psi=None`` the prior's
-  own ``std`` is used, read as normalised action units (as :class:`sirl.experts.SparseExpert` reports it).
+  ``atanh`` of the clipped normalised action; its std is ``sigma_psi`` (the paper's sigma_psi) wherever
+  the prior gives one, and infinite where it gives none (``gap`` mode between queries), so that phi is
+  then the RL policy alone. With ``sigma_psi=None`` the prior's own ``std`` is used instead (as
+  :class:`sirl.experts.SparseExpert` reports it). The unit of that std is ``sigma_psi_space``:
+
+  - ``"pretanh"`` (default, the behaviour behind every number so far): the std is used as it is, as the
+    prior's pre-tanh std. For a brake or full-throttle prior (pre-tanh mean ``atanh(0.999) = 3.8``) the
+    action-space std it stands for is ``(1 - 0.999^2) sigma_psi = 0.002 sigma_psi``: a far narrower prior
+    at the ends of the action range than in the middle.
+  - ``"action"`` (the documented meaning, normalised action units): the std is carried into pre-tanh
+    space by the derivative of tanh at the prior's pre-tanh mean, :func:`sirl.fusion.action_std_to_pretanh`
+    (``sigma_psi / (1 - a^2)``, a brake prior's ``500 sigma_psi``): the prior's action-space std is then
+    ``sigma_psi`` to first order everywhere. At the ends of the range that makes the prior weak next to
+    learners of pre-tanh std ~1 (the product follows the narrower factor).
+
+  With ``fusion_space="action"`` the prior's std is an action-space std under both readings (the product
+  is taken in action space, where the std is used as it is), so ``sigma_psi_space`` changes nothing there.
 
 Options beyond the default (each documented in the README):
 
@@ -48,7 +61,15 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import polyak_update
 
 from sirl.agents.networks import EnsembleActor, EnsembleCritic, squashed_sample
-from sirl.fusion import fuse, fusion_weight, mixture, prior_to_pretanh, squash_moments
+from sirl.fusion import (
+    SIGMA_PSI_SPACES,
+    action_std_to_pretanh,
+    fuse,
+    fusion_weight,
+    mixture,
+    prior_to_pretanh,
+    squash_moments,
+)
 
 SIGMA_PSI_DEFAULT = 0.01  # the prior's std sigma_psi in normalised action units: the paper's best (Table 2)
 MODES = ("fused", "rl-only")
@@ -105,8 +126,10 @@ class SIRLPolicy(BasePolicy):
 class SIRL(OffPolicyAlgorithm):
     """Sparse Imitation RL: SAC ensemble x control prior, with stable-baselines3's interface.
 
-    :param sigma_psi: the prior's std sigma_psi in normalised action units (the paper's best: 0.01);
-        ``None`` uses the std the prior itself reports.
+    :param sigma_psi: the prior's std sigma_psi (the paper's best: 0.01); ``None`` uses the std the prior
+        itself reports.
+    :param sigma_psi_space: the unit of that std, one of :data:`sirl.fusion.SIGMA_PSI_SPACES`: ``"pretanh"``
+        (default: a pre-tanh std) or ``"action"`` (normalised action units); see the module.
     :param n_agents: SAC learners in the ensemble (the paper: 3).
     :param use_prior: ``False`` trains the ensemble alone (the behaviour policy is then the mixture).
     :param fusion_space: where the Gaussians are fused, one of :data:`FUSION_SPACES` (see the module).
@@ -122,6 +145,7 @@ class SIRL(OffPolicyAlgorithm):
 
     def __init__(self, policy: str | type[SIRLPolicy], env, sigma_psi: float | None = SIGMA_PSI_DEFAULT,
                  n_agents: int = 3, use_prior: bool = True, fusion_space: str = "pretanh",
+                 sigma_psi_space: str = "pretanh",
                  rl_uncertainty: str = "total", bc_weight: float = 0.0, learning_rate: float = 1e-3,
                  buffer_size: int = 1_000_000, learning_starts: int = 100, batch_size: int = 100,
                  tau: float = 0.005, gamma: float = 0.99, train_freq: int = 1, gradient_steps: int = 1,
@@ -137,6 +161,8 @@ class SIRL(OffPolicyAlgorithm):
         if isinstance(n_agents, bool) or not (isinstance(n_agents, int) and n_agents >= 1):
             raise ValueError(f"n_agents: bad value {n_agents!r}; allowed: an integer >= 1")
         _check_fusion_space(fusion_space)
+        if sigma_psi_space not in SIGMA_PSI_SPACES:
+            raise ValueError(f"sigma_psi_space: bad value {sigma_psi_space!r}; allowed: {list(SIGMA_PSI_SPACES)}")
         if rl_uncertainty not in UNCERTAINTIES:
             raise ValueError(f"rl_uncertainty: bad value {rl_uncertainty!r}; allowed: {list(UNCERTAINTIES)}")
         if rl_uncertainty == "epistemic" and n_agents < 2:
@@ -156,6 +182,7 @@ class SIRL(OffPolicyAlgorithm):
         )  # fmt: skip
         self.sigma_psi, self.n_agents, self.use_prior = sigma_psi, n_agents, use_prior
         self.fusion_space, self.rl_uncertainty, self.bc_weight = fusion_space, rl_uncertainty, float(bc_weight)
+        self.sigma_psi_space = sigma_psi_space
         self.target_entropy = target_entropy
         self._last_prior: list[dict | None] | None = None
         self._episode_stats = {"w": [], "sigma_pi": []}
@@ -187,10 +214,10 @@ class SIRL(OffPolicyAlgorithm):
             mu[i] = prior_to_pretanh(scaled) if self.fusion_space == "pretanh" else scaled
             if np.any(np.isnan(given)) or np.any(given < 0):
                 raise ValueError(f"info['prior']['std']: bad value {given.tolist()}; allowed: numbers >= 0 or inf")
-            if self.sigma_psi is None:  # the prior's own std (normalised action units, as sigma_psi)
-                std[i] = given
-            else:
-                std[i] = np.where(np.isinf(given), np.inf, self.sigma_psi)
+            # the prior's own std, or sigma_psi where the prior gives one
+            std[i] = given if self.sigma_psi is None else np.where(np.isinf(given), np.inf, self.sigma_psi)
+            if self.fusion_space == "pretanh" and self.sigma_psi_space == "action":
+                std[i] = action_std_to_pretanh(scaled, std[i])  # an action-space std, carried into pre-tanh
         return torch.as_tensor(mu, device=self.device), torch.as_tensor(std, device=self.device)
 
     @torch.no_grad()
