@@ -189,6 +189,7 @@ def test_save_load_gives_the_same_actions(tmp_path):
         ({"sigma_psi": 0.0}, "sigma_psi"),
         ({"sigma_psi": float("inf")}, "sigma_psi"),
         ({"ent_coef": -0.1}, "ent_coef"),
+        ({"sigma_psi_space": "variance"}, "sigma_psi_space"),
     ],
 )
 def test_rejects_bad_parameters(kwargs, name):
@@ -201,3 +202,45 @@ def test_needs_the_prior_in_info():
     model = small_kl(gym.make("Pendulum-v1"))
     with pytest.raises(ValueError, match="PriorInfoWrapper"):
         model.learn(10)
+
+
+def _policy_at_zero(model):
+    """The actor's pre-tanh Gaussian set to N(0, 1) for every observation."""
+    with torch.no_grad():
+        for layer in (model.actor.mu, model.actor.log_std):
+            layer.weight.zero_()
+            layer.bias.zero_()
+
+
+def test_kl_to_a_brake_prior_under_both_readings_of_sigma_psi():
+    """Issue 17: a pre-tanh policy N(0, 1) against a brake prior (normalised -1, atanh(-0.999) = -3.8002), sigma 0.1.
+
+    pretanh reading: log(0.1) + (1 + 3.8002^2) / (2 * 0.01) - 1/2 = 769.27 nats, which swamps any reward;
+    action reading: sigma_pre = 0.1 / (1 - 0.999^2) = 50.025, log(50.025) + (1 + 3.8002^2) / (2 * 50.025^2) - 1/2
+    = 3.4156 nats."""
+    obs = torch.zeros(2, 3)
+    brake, present = torch.full((2, 1), -1.0), torch.ones(2, 1)
+    kls = {}
+    for space in ("pretanh", "action"):
+        model = small_kl(pendulum(), sigma_psi=0.1, sigma_psi_space=space)
+        _policy_at_zero(model)
+        _, kls[space] = model.divergence(obs, brake, present)
+    u = math.atanh(-0.999)
+    assert kls["pretanh"][0, 0].item() == pytest.approx(math.log(0.1) + (1 + u**2) / 0.02 - 0.5, rel=1e-5)
+    assert kls["pretanh"][0, 0].item() == pytest.approx(769.27, abs=0.01)
+    s = 0.1 / (1 - 0.999**2)
+    assert kls["action"][0, 0].item() == pytest.approx(math.log(s) + (1 + u**2) / (2 * s**2) - 0.5, rel=1e-4)
+    assert kls["action"][0, 0].item() == pytest.approx(3.4156, abs=1e-3)
+    # mid-range (normalised 0): tanh' = 1, both readings are the same KL
+    zero = torch.zeros(2, 1)
+    same = [small_kl(pendulum(), sigma_psi=0.1, sigma_psi_space=sp) for sp in ("pretanh", "action")]
+    for m in same:
+        _policy_at_zero(m)
+    torch.testing.assert_close(same[0].divergence(obs, zero, present)[1], same[1].divergence(obs, zero, present)[1])
+
+
+def test_sigma_psi_space_default_is_pretanh_and_survives_save_load(tmp_path):
+    assert small_kl(pendulum()).sigma_psi_space == "pretanh"
+    model = small_kl(pendulum(), sigma_psi_space="action")
+    model.save(tmp_path / "m.zip")
+    assert KLSAC.load(tmp_path / "m.zip", env=pendulum()).sigma_psi_space == "action"

@@ -13,7 +13,15 @@ in both losses (same MlpPolicy, networks and hyper-parameters as SAC):
 
 KL divergences are invariant under the bijection ``tanh``, so the pre-tanh KL is also the KL between the two
 squashed distributions over actions. The prior's mean is ``prior_to_pretanh(scale_action(info["prior"]["mean"]))``;
-its std is ``sigma_psi`` (normalised action units, as SIRL's sigma_psi), a constructor parameter.
+its std is ``sigma_psi``, a constructor parameter, whose unit is ``sigma_psi_space`` (as SIRL's):
+
+- ``"pretanh"`` (default, the behaviour behind every number so far): ``sigma_psi`` is the prior's pre-tanh std. Against
+  a brake prior (pre-tanh mean ``atanh(-0.999) = -3.8``) a policy at pre-tanh 0 with std 1 then pays
+  ``log 0.1 + (1 + 3.8^2) / (2 * 0.1^2) - 1/2 = 769`` nats at ``sigma_psi = 0.1``: the KL swamps the reward wherever
+  the expert brakes or goes full throttle.
+- ``"action"``: ``sigma_psi`` is an action-space std (normalised units, the documented meaning), carried into pre-tanh
+  space per sample by :func:`sirl.fusion.action_std_to_pretanh` (``sigma_psi / (1 - a^2)``; 50 at a brake prior for
+  0.1): the same policy pays 3.4 nats there. In mid-range the two readings agree (``tanh'(0) = 1``).
 
 Choices (documented defaults):
 
@@ -48,7 +56,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.utils import polyak_update
 
-from sirl.fusion import prior_to_pretanh
+from sirl.fusion import SIGMA_PSI_SPACES, action_std_to_pretanh, prior_to_pretanh
 
 
 def gaussian_kl(mu1, sigma1, mu2, sigma2):
@@ -147,7 +155,9 @@ KL_SIGMA_PSI_DEFAULT = 0.1  # the prior's std for the KL term: the widest of the
 class KLSAC(SAC):
     """SAC regularised toward the control prior by ``KL(pi || psi)`` in pre-tanh space (see the module docstring).
 
-    :param sigma_psi: the prior's std sigma_psi in normalised action units (default 0.1), a number > 0.
+    :param sigma_psi: the prior's std sigma_psi (default 0.1), a number > 0.
+    :param sigma_psi_space: its unit, one of :data:`sirl.fusion.SIGMA_PSI_SPACES`: ``"pretanh"`` (default, a pre-tanh
+        std) or ``"action"`` (normalised action units, carried into pre-tanh space at the prior's mean).
     :param target_kl: alpha is tuned so that the KL (summed over action dims) tends to ``target_kl * action_dim``
         nats (default 1.0 per dimension), a number > 0. Unused when ``ent_coef`` is a fixed number.
     :param ent_coef: alpha: ``"auto"`` (tuned from 1.0), ``"auto_<init>"`` or a fixed number > 0.
@@ -158,13 +168,15 @@ class KLSAC(SAC):
     replay_buffer: PriorReplayBuffer
 
     def __init__(self, policy, env, sigma_psi: float = KL_SIGMA_PSI_DEFAULT, target_kl: float = 1.0,
-                 ent_coef: str | float = "auto", **kwargs) -> None:  # fmt: skip
+                 ent_coef: str | float = "auto", sigma_psi_space: str = "pretanh", **kwargs) -> None:  # fmt: skip
         if (
             isinstance(sigma_psi, bool)
             or not isinstance(sigma_psi, Real)
             or not (math.isfinite(sigma_psi) and sigma_psi > 0)
         ):
             raise ValueError(f"sigma_psi: bad value {sigma_psi!r}; allowed: a finite number > 0")
+        if sigma_psi_space not in SIGMA_PSI_SPACES:
+            raise ValueError(f"sigma_psi_space: bad value {sigma_psi_space!r}; allowed: {list(SIGMA_PSI_SPACES)}")
         if (
             isinstance(target_kl, bool)
             or not isinstance(target_kl, (int, float))
@@ -179,7 +191,7 @@ class KLSAC(SAC):
         if kwargs.get("replay_buffer_class", PriorReplayBuffer) is not PriorReplayBuffer:
             raise ValueError("replay_buffer_class: KLSAC needs its PriorReplayBuffer")
         kwargs["replay_buffer_class"] = PriorReplayBuffer
-        self.sigma_psi, self.target_kl = float(sigma_psi), float(target_kl)
+        self.sigma_psi, self.target_kl, self.sigma_psi_space = float(sigma_psi), float(target_kl), sigma_psi_space
         self._last_prior: list[dict | None] | None = None
         super().__init__(policy, env, ent_coef=ent_coef, **kwargs)
 
@@ -200,13 +212,18 @@ class KLSAC(SAC):
     def divergence(self, obs: torch.Tensor, prior_means: torch.Tensor, present: torch.Tensor):
         """Sample ``a ~ pi(.|obs)`` (reparameterised) and its per-sample divergence ``(B, 1)`` from the prior.
 
-        ``KL(pi || N(prior_to_pretanh(prior_means), sigma_psi))`` where ``present`` (``(B, 1)``) is 1;
+        ``KL(pi || N(prior_to_pretanh(prior_means), sigma))`` where ``present`` (``(B, 1)``) is 1, with ``sigma``
+        ``sigma_psi`` itself (``sigma_psi_space="pretanh"``) or carried from action space at the prior's mean;
         ``log pi(a) + A log 2`` (one-sample KL to the uniform on the action box) where it is 0.
         """
         mean, log_std, kwargs = self.actor.get_action_dist_params(obs)
         actions, log_prob = self.actor.action_dist.log_prob_from_params(mean, log_std, **kwargs)
-        mu_psi = prior_to_pretanh(prior_means.to(mean.dtype))
-        kl = gaussian_kl(mean, log_std.exp(), mu_psi, torch.full_like(mu_psi, self.sigma_psi)).reshape(-1, 1)
+        prior_means = prior_means.to(mean.dtype)
+        mu_psi = prior_to_pretanh(prior_means)
+        sigma_psi = torch.full_like(mu_psi, self.sigma_psi)
+        if self.sigma_psi_space == "action":
+            sigma_psi = action_std_to_pretanh(prior_means, sigma_psi)
+        kl = gaussian_kl(mean, log_std.exp(), mu_psi, sigma_psi).reshape(-1, 1)
         uniform_kl = log_prob.reshape(-1, 1) + mean.shape[-1] * math.log(2.0)
         return actions, torch.where(present > 0.5, kl, uniform_kl)
 
