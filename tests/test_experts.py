@@ -11,6 +11,7 @@ import pytest
 
 from sirl.envs.traffic import Obstacles, Pedestrians
 from sirl.experts import DenseExpert, SparseExpert
+from sirl.experts.sparse import monte_carlo_action
 from sirl.wrappers import PriorInfoWrapper
 from tests.helpers import LONG_GREEN, QUIET, drive, force_light, make_env
 
@@ -343,3 +344,37 @@ def test_dense_expert_keeps_passing_an_obstacle_when_an_oncoming_car_appears_lat
     assert appeared, "the oncoming car was never placed"
     assert env.route_s > s_obs + 20.0
     assert info["metrics"]["collisions_static"] == 0 and info["metrics"]["collisions_vehicle"] == 0
+
+
+def _samples(throttles, steer=0.1):
+    """Hand-made Monte Carlo samples ``[steer, throttle]`` (the dense expert brakes with throttle 0)."""
+    return np.array([[steer + 0.01 * i, th] for i, th in enumerate(throttles)], dtype=np.float32)
+
+
+def test_monte_carlo_brake_is_decided_by_the_samples_majority():
+    # 5 of 8 samples brake: the plain mean 3 * 0.3 / 8 = 0.1125 would not brake (threshold 0.005); the majority does
+    acts = _samples([0.0] * 5 + [0.3] * 3)
+    mean, std = monte_carlo_action(acts)
+    assert mean[1] == 0.0 and mean[1] < 0.005
+    assert mean[0] == pytest.approx(acts[:, 0].mean())  # steering: the mean of every sample
+    np.testing.assert_allclose(std, acts.std(0, ddof=1), rtol=1e-6)  # the spread is the samples' spread
+    # 3 of 8 brake: most drive and the mean (0.1875) drives too: the plain mean
+    assert monte_carlo_action(_samples([0.0] * 3 + [0.3] * 5))[0][1] == pytest.approx(0.1875)
+    # most drive but barely (5 at 0.006): the plain mean 0.00375 would brake; the driving samples' mean 0.006 drives
+    assert monte_carlo_action(_samples([0.0] * 3 + [0.006] * 5))[0][1] == pytest.approx(0.006)
+    # a sample at float32(0.005) = 0.00499999989 brakes in the env (its throttle < 0.005): counted as a brake here too
+    assert float(monte_carlo_action(_samples([0.3] * 3 + [0.005] * 5))[0][1]) < 0.005  # as the env compares
+    # a tie is no majority: the plain mean (here 0.15, a drive)
+    assert monte_carlo_action(_samples([0.0] * 4 + [0.3] * 4))[0][1] == pytest.approx(0.15)
+    # unanimous: the mean
+    assert monte_carlo_action(_samples([0.0] * 8))[0][1] == 0.0
+    assert monte_carlo_action(_samples([0.2, 0.4, 0.6]))[0][1] == pytest.approx(0.4)
+
+
+def test_sparse_expert_query_brakes_when_most_samples_brake():
+    env = make_env(0, **QUIET)
+    mc = SparseExpert(env, n_samples=8, seed=0)
+    acts = _samples([0.0] * 5 + [0.3] * 3)
+    mc.dense.plan_batch = lambda zs: acts.copy()
+    mean, _ = mc.query()
+    assert mean[1] < 0.005, "the prior's mean throttle brakes as most samples do"

@@ -3,8 +3,9 @@
 :class:`SparseExpert` queries the dense expert only every ``interval_m`` metres of driving and holds its
 command in between (``mode="hold"``) or gives no prior in between (``mode="gap"``). Each query is a Monte
 Carlo estimate: the dense expert is run on ``n_samples`` noisy copies of its measurements (noise scale from
-the weather); the mean action is the prior's mean mu_psi, the sample std is reported. :class:`ControlPrior`
-is the interface any prior offers to :class:`sirl.wrappers.PriorInfoWrapper`.
+the weather); their mean action is the prior's mean mu_psi (the brake decided by the samples' majority,
+:func:`monte_carlo_action`), the sample std is reported. :class:`ControlPrior` is the interface any prior
+offers to :class:`sirl.wrappers.PriorInfoWrapper`.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
+from sirl.envs.dynamics import BRAKE_THRESHOLD
 from sirl.experts.dense import DenseExpert
 from sirl.experts.perception import ExpertParams, Perception
 
@@ -90,7 +92,7 @@ class SparseExpert:
             return a.astype(np.float32), np.zeros(2, dtype=np.float32)
         std = self.env.unwrapped.weather.position_noise
         acts = self.dense.plan_batch(z.noisy(self.rng, std, self.noise_scale, k=self.n_samples))
-        return acts.mean(0).astype(np.float32), acts.std(0, ddof=1).astype(np.float32)
+        return monte_carlo_action(acts)
 
     def update(self) -> bool:
         """Advance the odometer to the env's current state and query if due; returns ``fresh``."""
@@ -130,6 +132,30 @@ class SparseExpert:
         """Mean distance [m] between consecutive distance-triggered queries of this episode."""
         q = np.asarray(self.query_odometer)
         return float(np.diff(q).mean()) if len(q) > 1 else float("nan")
+
+
+def monte_carlo_action(acts: np.ndarray, brake_threshold: float = BRAKE_THRESHOLD) -> tuple[np.ndarray, np.ndarray]:
+    """The Monte Carlo samples ``acts`` (``(k, 2)``: steer, throttle) as one action: ``(mean, sample std)``.
+
+    The mean of the samples, except that the brake is decided by their majority. The env brakes when the
+    throttle is below ``brake_threshold`` (0.005), and the dense expert's samples either brake (throttle 0)
+    or drive (at least 0.005): the plain mean of a few braking samples among driving ones (or of a few
+    barely-driving ones among braking ones) can fall on the other side of the threshold than most samples,
+    e.g. 5 of 8 braking and 3 at 0.3 give 0.1125, no brake. Where the mean's side contradicts a strict
+    majority (more than half of the samples), the throttle is the mean of the majority's samples (0 for a
+    braking majority). Ties and agreeing means keep the plain mean, so the hedge of a mixed query (e.g. 3 of
+    8 braking among samples at 0.3 give 0.1875, a slow-down) stays. Steering and the std are of all samples.
+    """
+    acts = np.asarray(acts, dtype=float)
+    mean = acts.mean(0)
+    std = acts.std(0, ddof=1) if len(acts) > 1 else np.zeros(acts.shape[1])
+    brakes = acts[:, 1] < brake_threshold
+    n_brake, k = int(brakes.sum()), len(acts)
+    if 2 * n_brake != k:  # a strict majority
+        majority_brakes = 2 * n_brake > k
+        if (mean[1] < brake_threshold) != majority_brakes:  # the mean says otherwise: the majority's mean
+            mean[1] = acts[brakes == majority_brakes, 1].mean()
+    return mean.astype(np.float32), std.astype(np.float32)
 
 
 def _expert_rng(seed: int | None) -> np.random.Generator:
