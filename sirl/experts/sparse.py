@@ -146,15 +146,17 @@ def monte_carlo_action(acts: np.ndarray, brake_threshold: float = BRAKE_THRESHOL
     braking majority). Ties and agreeing means keep the plain mean, so the hedge of a mixed query (e.g. 3 of
     8 braking among samples at 0.3 give 0.1875, a slow-down) stays. Steering and the std are of all samples.
     """
-    acts = np.asarray(acts, dtype=float)
-    mean = acts.mean(0)
+    acts = np.asarray(acts)
+    # the mean and std in the samples' own dtype (float32 from the dense expert): bit-identical to the plain
+    # mean where the majority agrees; the brake test in float64, as the env makes it (float(throttle) < 0.005)
+    mean = acts.mean(0).astype(np.float64)
     std = acts.std(0, ddof=1) if len(acts) > 1 else np.zeros(acts.shape[1])
-    brakes = acts[:, 1] < brake_threshold
+    brakes = acts[:, 1].astype(np.float64) < brake_threshold
     n_brake, k = int(brakes.sum()), len(acts)
     if 2 * n_brake != k:  # a strict majority
         majority_brakes = 2 * n_brake > k
         if (mean[1] < brake_threshold) != majority_brakes:  # the mean says otherwise: the majority's mean
-            mean[1] = acts[brakes == majority_brakes, 1].mean()
+            mean[1] = acts[brakes == majority_brakes, 1].astype(np.float64).mean()
     return mean.astype(np.float32), std.astype(np.float32)
 
 
