@@ -158,9 +158,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--sigma-psi", "--sigma-prior", dest="sigma_psi", type=_positive_float("--sigma-psi"),
                    default=None, help="the prior's std sigma_psi in normalised action units (methods that take one); "
                    "None: the method's default (SIRL 0.01, kl 0.1)")  # fmt: skip
+    t.add_argument("--sigma-psi-space", choices=["pretanh", "action"], default=None,
+                   help="the unit of sigma_psi (sirl, kl): pretanh (the prior's pre-tanh std) or action (its "
+                   "action-space std, carried into pre-tanh space by tanh's derivative); None: pretanh")  # fmt: skip
     t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=None,
                    help="SIRL: learners in the ensemble (None: configs/methods.yaml, 3)")  # fmt: skip
-    t.add_argument("--fusion-space", choices=["pretanh", "action", "raw-prior"], default=None,
+    t.add_argument("--fusion-space", choices=["pretanh", "action"], default=None,
                    help="SIRL: where the policy and the prior are fused (None: pretanh)")  # fmt: skip
     t.add_argument("--rl-uncertainty", choices=["total", "epistemic"], default=None,
                    help="SIRL: the RL policy's std in the fusion (None: total)")  # fmt: skip
@@ -210,6 +213,10 @@ def train_cmd(args) -> int:
         hyper["net_arch"] = args.net_arch
     if args.sigma_psi is not None and not registry.get(args.method).takes_sigma_psi:
         raise UsageError(f"argument --sigma-psi: {args.method!r} takes no prior std; allowed: with sirl or kl")
+    if args.sigma_psi_space is not None:
+        if not registry.get(args.method).takes_sigma_psi:
+            raise UsageError(f"argument --sigma-psi-space: {args.method!r} takes no prior std; allowed: sirl or kl")
+        hyper["sigma_psi_space"] = args.sigma_psi_space
     spec = train_spec(args.method, args.route, args.seed, args.steps, args.sigma_psi, args.traffic, args.env_config,
                       hyper)  # fmt: skip
     finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches

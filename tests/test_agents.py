@@ -106,8 +106,6 @@ def test_fusion_spaces_hand_values():
     # action space: tanh(2) = 0.96403, std 0.5 (1 - 0.96403^2) = 0.035325; w = 1e-4 / (1e-4 + 0.0012479) = 0.074190
     # mean = 0.074190 * 0.96403 + 0.925810 * 0.4 = 0.44184
     assert fused_action(mus, sigmas, fusion_space="action") == pytest.approx(0.44184, abs=1e-4)
-    # raw prior (BCF's code): 0.4 taken as a pre-tanh mean, w as pre-tanh: tanh(w*2 + (1-w)*0.4) = tanh(0.40064)
-    assert fused_action(mus, sigmas, fusion_space="raw-prior") == pytest.approx(0.38050, abs=1e-5)
     # epistemic: agreeing learners have no spread, w = 1, phi is the RL mean
     assert fused_action(mus, sigmas, rl_uncertainty="epistemic") == pytest.approx(np.tanh(2.0), abs=1e-6)
     # epistemic in action space, means -1 and 1 (pre-tanh): spread tanh(1) = 0.76159 -> w = 1.7e-4, phi near the prior
@@ -140,7 +138,8 @@ def test_behaviour_cloning_keeps_the_learners_at_the_buffers_actions():
     ("kwargs", "name"),
     [({"sigma_psi": 0.0}, "sigma_psi"), ({"n_agents": 0}, "n_agents"), ({"fusion_space": "tanh"}, "fusion_space"),
      ({"rl_uncertainty": "aleatoric"}, "rl_uncertainty"), ({"bc_weight": -1.0}, "bc_weight"),
-     ({"bc_weight": float("nan")}, "bc_weight"), ({"rl_uncertainty": "epistemic", "n_agents": 1}, "epistemic")],
+     ({"bc_weight": float("nan")}, "bc_weight"), ({"rl_uncertainty": "epistemic", "n_agents": 1}, "epistemic"),
+     ({"sigma_psi_space": "variance"}, r"sigma_psi_space: bad value 'variance'; allowed: \['pretanh', 'action'\]")],
 )  # fmt: skip
 def test_sirl_rejects_bad_parameters(kwargs, name):
     with pytest.raises(ValueError, match=name):
@@ -179,6 +178,46 @@ def test_every_learner_trains_on_its_own_batch():
     delta = (model.actor.body.net[0].weight.detach() - w_init).abs().sum(dim=(1, 2))
     assert torch.all(delta > 0), "both learners were updated"
     assert model.log_ent_coef.shape == (2,) and not torch.allclose(*model.log_ent_coef.detach().exp().unbind())
+
+
+def _one_update(data, batch_size):
+    """A 2-learner SIRL after the same 60 steps, trained one step on ``data`` whatever it asks for."""
+    model = small_sirl(pendulum(), n_agents=2, learning_starts=20)
+    model.learn(60)
+    asked = []
+
+    def sample(n, env=None):
+        asked.append(n)
+        return data
+
+    model.replay_buffer.sample = sample
+    torch.manual_seed(0)
+    model.train(1, batch_size=batch_size)
+    return model, asked
+
+
+def test_the_learners_batches_differ_and_each_learner_sees_only_its_own():
+    """One draw of n * B transitions, split in n batches: learner k's update depends on batch k alone."""
+    b = 32
+    model = small_sirl(pendulum(), n_agents=2, learning_starts=20)
+    model.learn(60)
+    data = model.replay_buffer.sample(2 * b)
+    obs = data.observations.view(2, b, -1)
+    assert not torch.equal(obs[0], obs[1]), "the two learners' batches differ"
+    other = model.replay_buffer.sample(2 * b)  # a second draw: only learner 1's half of it is used
+    fields = ("observations", "actions", "next_observations", "dones", "rewards")
+    mixed = data._replace(**{f: torch.cat([getattr(data, f)[:b], getattr(other, f)[b:]]) for f in fields})
+    (m_a, asked), (m_b, _) = _one_update(data, b), _one_update(mixed, b)
+    assert asked == [2 * b], "one draw of n_agents * batch_size transitions per gradient step"
+    for net in ("actor", "critic"):
+        w_a = getattr(m_a, net).state_dict()
+        w_b = getattr(m_b, net).state_dict()
+        # every parameter of the batched networks has the learners on axis 0 (the critic: n_critics rows each)
+        p_a, p_b = ({k: w[k].reshape(2, -1) for k in w_a} for w in (w_a, w_b))
+        for k in p_a:
+            torch.testing.assert_close(p_a[k][0], p_b[k][0], rtol=0, atol=0, msg=f"learner 0's {net} {k}")
+        assert any(not torch.equal(p_a[k][1], p_b[k][1]) for k in p_a), f"learner 1's {net} saw its own batch"
+    assert m_a.log_ent_coef[0] == m_b.log_ent_coef[0] and m_a.log_ent_coef[1] != m_b.log_ent_coef[1]
 
 
 def test_residual_executes_clipped_prior_plus_residual():
@@ -272,3 +311,110 @@ def test_predict_without_a_prior_warns_once_and_acts_with_the_ensemble():
         model.predict(obs[0], deterministic=True)  # once per model
     with pytest.raises(ValueError, match="needs the prior"):
         model.predict(obs[0], mode="fused")
+
+
+class RecordExecuted(gym.Wrapper):
+    """Records the action the env below it executes."""
+
+    def __init__(self, env) -> None:
+        super().__init__(env)
+        self.executed: list[np.ndarray] = []
+
+    def step(self, action):
+        self.executed.append(np.asarray(action, dtype=float).copy())
+        return self.env.step(action)
+
+
+def test_residual_buffer_stores_the_residual_not_the_executed_action():
+    inner = RecordExecuted(gym.make("Pendulum-v1"))
+    model = ResidualSAC("MlpPolicy", PriorInfoWrapper(inner, constant_prior()), seed=0, learning_starts=20,
+                        batch_size=16, policy_kwargs={"net_arch": [16, 16]})  # fmt: skip
+    model.learn(60)  # 20 random warm-up steps, then the policy's own residuals
+    stored = model.replay_buffer.actions[:60, 0]  # the residual's space is [-1, 1]: stored as chosen
+    executed = np.array(inner.executed)
+    assert executed.shape == (60, 1)
+    # executed = clip(prior + residual) with the prior 0.8 (normalised 0.4): the buffer holds the residual
+    np.testing.assert_allclose(executed, residual_action(PRIOR_MEAN, stored, [-2.0], [2.0]), atol=1e-5)
+    assert not np.allclose(stored, executed / 2.0, atol=1e-2), "not the executed action, normalised"
+    assert not np.allclose(stored, executed, atol=1e-2), "nor the executed action in the env's units"
+
+
+# -- the unit of sigma_psi (issue 17, item 1) and raw-prior (item 3) -------------------------------------------
+
+
+def test_raw_prior_is_refused_it_could_never_brake():
+    """BCF's raw prior as a pre-tanh mean: a brake (normalised -1) comes out as tanh(-1) = -0.76, throttle 0.119,
+    above the env's brake threshold 0.005; the option is dropped with a ValueError that says why."""
+    from sirl.envs.dynamics import BRAKE_THRESHOLD
+
+    throttle = (1.0 + np.tanh(-1.0)) / 2.0  # the claim, by hand: normalised tanh(-1) in the throttle's [0, 1]
+    assert throttle == pytest.approx(0.1192, abs=1e-4) and throttle > BRAKE_THRESHOLD
+    with pytest.raises(ValueError, match=r"fusion_space: 'raw-prior' .*never brake.*'pretanh'"):
+        small_sirl(pendulum(), fusion_space="raw-prior")
+    assert "raw-prior" not in __import__("sirl.agents.sirl", fromlist=["FUSION_SPACES"]).FUSION_SPACES
+
+
+def test_a_saved_raw_prior_model_is_refused_on_load(tmp_path):
+    model = small_sirl(pendulum())
+    model.fusion_space = "raw-prior"  # as a model saved before the option was dropped
+    model.save(tmp_path / "old.zip")
+    with pytest.raises(ValueError, match="raw-prior"):
+        SIRL.load(tmp_path / "old.zip", env=pendulum())
+
+
+BRAKE = {"mean": np.array([-2.0]), "std": np.array([1.0]), "fresh": True}  # Pendulum's -2: normalised -1
+
+
+def test_sigma_psi_space_reads_sigma_psi_in_action_units():
+    """Learners at pre-tanh 0 (std 0.9) against a brake prior (atanh(-0.999) = -3.8002), sigma_psi 0.01."""
+    actor = FixedActor([[0.0]] * 3, [[0.9]] * 3)
+    obs = np.zeros(3, dtype=np.float32)
+    out = {}
+    for space in ("pretanh", "action"):
+        model = small_sirl(pendulum(), sigma_psi_space=space)
+        model.policy.actor = actor
+        out[space] = model.predict(obs, prior=BRAKE, deterministic=True)[0][0] / 2.0
+        _, w, _ = model.composite(obs[None], [BRAKE], deterministic=True)
+        out[space + " w"] = float(w[0, 0])
+    # pre-tanh reading (default): w = 0.01^2 / (0.81 + 0.01^2) = 1.2344e-4; tanh((1 - w) * -3.8002) = -0.99900
+    assert out["pretanh w"] == pytest.approx(1.2344e-4, rel=1e-4)
+    assert out["pretanh"] == pytest.approx(-0.99900, abs=1e-5)
+    # action reading: sigma_pre = 0.01 / (1 - 0.999^2) = 5.0025, w = 25.025 / (25.025 + 0.81) = 0.96865,
+    # tanh((1 - w) * -3.8002) = -0.11859: the prior's action-space std is 0.01 here, and a brake is a weak pull
+    assert out["action w"] == pytest.approx(0.96865, abs=1e-5)
+    assert out["action"] == pytest.approx(-0.11859, abs=1e-5)
+    # mid-range (normalised 0.4): tanh' = 0.84, sigma_pre = 0.011905: w = 1.7494e-4 / (0.81 + 1.7494e-4)
+    model = small_sirl(pendulum(), sigma_psi_space="action")
+    model.policy.actor = actor
+    prior = {"mean": PRIOR_MEAN, "std": np.array([1.0]), "fresh": True}
+    _, w, _ = model.composite(obs[None], [prior], deterministic=True)
+    assert float(w[0, 0]) == pytest.approx((0.01 / 0.84) ** 2 / (0.81 + (0.01 / 0.84) ** 2), rel=1e-6)
+
+
+def test_sigma_psi_space_applies_to_the_priors_own_std_and_keeps_gaps():
+    actor = FixedActor([[0.0]] * 3, [[0.9]] * 3)
+    obs = np.zeros(3, dtype=np.float32)
+    model = small_sirl(pendulum(), sigma_psi=None, sigma_psi_space="action")
+    model.policy.actor = actor
+    own = {"mean": np.array([-2.0]), "std": np.array([0.01]), "fresh": True}  # the prior's own std, action units
+    _, w, _ = model.composite(obs[None], [own], deterministic=True)
+    assert float(w[0, 0]) == pytest.approx(0.96865, abs=1e-5)  # as sigma_psi 0.01 above
+    gap = {"mean": np.array([-2.0]), "std": np.array([np.inf]), "fresh": False}
+    _, w, _ = model.composite(obs[None], [gap], deterministic=True)
+    assert float(w[0, 0]) == 1.0  # no prior: the RL policy alone, under either reading
+
+
+def test_sigma_psi_space_means_nothing_under_action_space_fusion():
+    """With fusion_space="action" the prior's std is an action-space std already: both readings are the same."""
+    mus, sigmas = [[2.0]] * 3, [[0.5]] * 3
+    a = fused_action(mus, sigmas, fusion_space="action", sigma_psi_space="action")
+    assert a == fused_action(mus, sigmas, fusion_space="action", sigma_psi_space="pretanh")
+    assert a == pytest.approx(0.44184, abs=1e-4)  # the hand value of test_fusion_spaces_hand_values
+
+
+def test_sigma_psi_space_default_is_pretanh_and_survives_save_load(tmp_path):
+    model = small_sirl(pendulum())
+    assert model.sigma_psi_space == "pretanh"
+    model = small_sirl(pendulum(), sigma_psi_space="action")
+    model.save(tmp_path / "m.zip")
+    assert SIRL.load(tmp_path / "m.zip", env=pendulum()).sigma_psi_space == "action"
