@@ -309,6 +309,7 @@ def _run_ray(args: Sequence[tuple], workers: int, address: str | None, bar, fail
     import ray
 
     started = not ray.is_initialized()
+    address = address or os.environ.get("RAY_ADDRESS")  # a cluster named the Ray way: no num_cpus then
     if started:
         kw = {"address": address} if address else {"num_cpus": workers}
         ray.init(include_dashboard=False, log_to_driver=False, **kw)
