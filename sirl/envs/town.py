@@ -24,6 +24,7 @@ from highway_env.road.lane import CircularLane, LineType, StraightLane
 from highway_env.road.road import RoadNetwork
 
 from sirl.envs.geometry import Polyline, wrap_to_pi
+from sirl.errors import InputError
 
 ROAD, CONNECTOR = 0, 1
 STRAIGHT, LEFT, RIGHT = 0, 1, 2
@@ -264,18 +265,18 @@ class TownMap:
         """Build the route through ``nodes`` (consecutive nodes must share a road, no U-turns)."""
         nodes = tuple(nodes)
         if len(nodes) < 2:
-            raise ValueError(f"route {name!r}: needs at least two nodes, got {list(nodes)}")
+            raise InputError(f"route {name!r}: needs at least two nodes, got {list(nodes)}")
         for n in nodes:
             if n not in self.layout.nodes:
-                raise ValueError(f"route {name!r}: unknown node {n!r}; allowed: {sorted(self.layout.nodes)}")
+                raise InputError(f"route {name!r}: unknown node {n!r}; allowed: {sorted(self.layout.nodes)}")
         lane_ids, turns, junctions = [], [], []
         for k, (a, b) in enumerate(itertools.pairwise(nodes)):
             if (a, b) not in self._road_lane:
-                raise ValueError(f"route {name!r}: no road between {a!r} and {b!r}")
+                raise InputError(f"route {name!r}: no road between {a!r} and {b!r}")
             if k > 0:
                 prev = nodes[k - 1]
                 if prev == b:
-                    raise ValueError(f"route {name!r}: U-turn at {a!r} is not allowed")
+                    raise InputError(f"route {name!r}: U-turn at {a!r} is not allowed")
                 cid = self._connector[(prev, a, b)]
                 lane_ids.append(cid)
                 turns.append(self.lanes[cid].turn)
@@ -338,7 +339,7 @@ class TownMap:
                 return self.random_route(rng)
             if route not in NAMED_ROUTES:
                 allowed = [*NAMED_ROUTES, "random", "a list of node names"]
-                raise ValueError(f"config 'route': unknown route {route!r}; allowed: {allowed}")
+                raise InputError(f"config 'route': unknown route {route!r}; allowed: {allowed}")
             return self.route(NAMED_ROUTES[route], route)
         return self.route(route, "custom")
 
