@@ -13,6 +13,8 @@ from numbers import Integral, Real
 from typing import Any
 
 from sirl.envs.town import NAMED_ROUTES
+from sirl.errors import InputError
+from sirl.limits import check_env_config
 
 
 @dataclass(frozen=True)
@@ -93,18 +95,19 @@ def _real(v: Any) -> bool:
 
 
 def _fail(key: str, value: Any, allowed: str) -> None:
-    raise ValueError(f"config {key!r}: bad value {value!r}; allowed: {allowed}")
+    raise InputError(f"config {key!r}: bad value {value!r}; allowed: {allowed}")
 
 
 def validate_config(config: dict[str, Any]) -> dict[str, Any]:
     """Return a full config (defaults updated by ``config``), or raise ``ValueError``."""
     defaults = default_config()
     if not isinstance(config, dict):
-        raise ValueError(f"config must be a dict, got {type(config).__name__}")
+        raise InputError(f"config must be a dict, got {type(config).__name__}")
     unknown = sorted(set(config) - set(defaults))
     if unknown:
-        raise ValueError(f"config: unknown key {unknown[0]!r}; allowed keys: {sorted(defaults)}")
+        raise InputError(f"config: unknown key {unknown[0]!r}; allowed keys: {sorted(defaults)}")
     c = {**defaults, **config}
+    check_env_config(c)  # names that are not strings, numbers above their bounds
 
     r = c["route"]
     if isinstance(r, str):
