@@ -84,7 +84,8 @@ class TownEnv(AbstractEnv):
         return default_config()
 
     def configure(self, config: dict | None) -> None:
-        self.config = validate_config({**self.config, **(config or {})})
+        config = {} if config is None else config  # anything but a dict: validate_config names `config`
+        self.config = validate_config({**self.config, **config} if isinstance(config, dict) else config)
 
     def define_spaces(self) -> None:
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(ob.OBS_SIZE,), dtype=np.float32)
@@ -93,11 +94,17 @@ class TownEnv(AbstractEnv):
     # -- episode ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         gym.Env.reset(self, seed=seed)
+        previous = self.config
         if options and "config" in options:
             self.configure(options["config"])
         self.time = 0.0
         self.done = False
-        self._reset()
+        try:
+            self._reset()
+        except Exception:  # a config that validates but cannot be built (e.g. a route through unknown nodes)
+            self.config = previous  # the next reset() works again
+            raise
+        self._terminated = False
         obs = self._observe()
         info = self._info()
         if self.render_mode == "human":
@@ -327,6 +334,11 @@ class TownEnv(AbstractEnv):
                 self._outside_m += moved
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """One policy step. After ``terminated`` the episode is over: ``step`` raises ``RuntimeError`` until
+        ``reset()`` (it would otherwise pay the completion bonus again on every step); after ``truncated`` only
+        the time limit has passed and stepping on is allowed, as before."""
+        if getattr(self, "_terminated", False):
+            raise RuntimeError("step() after the episode terminated; call reset() first")
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != (2,):
             raise ValueError(f"action: expected shape (2,) (steer, throttle), got {np.shape(action)}")
@@ -354,6 +366,7 @@ class TownEnv(AbstractEnv):
             or (c["terminate_on_collision"] and self.m["collisions"] > 0)
         )  # fmt: skip
         truncated = bool(not terminated and self.time >= self.time_limit - 1e-9)
+        self._terminated = terminated
         self.m["total_reward"] += reward
         self.m["steps"] += 1
         self._sync_vehicle()
