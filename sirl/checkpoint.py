@@ -36,6 +36,11 @@ import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sirl import checksums
+from sirl.errors import InputError
+from sirl.interrupts import deferring
+from sirl.runcheck import resolved
+
 KEEP = 2  # complete checkpoints kept per run
 EXTRA_ATTRS = ("_last_prior",)  # agent attributes that model.save leaves out but a resumed run needs
 _PREFIX, _TMP = "step_", ".tmp-"
@@ -89,6 +94,7 @@ def _unpack_buffer(packed: dict[str, Any]):
     return buffer
 
 
+@deferring  # Ctrl-C waits for the save to finish
 def save(out: str | Path, model, rows: list[dict]) -> Path:
     """Checkpoint ``model`` (at ``model.num_timesteps``) and the episode log ``rows`` of the run in ``out``."""
     step = int(model.num_timesteps)
@@ -116,6 +122,7 @@ def save(out: str | Path, model, rows: list[dict]) -> Path:
         cloudpickle.dump(state, f)
         f.flush()
         os.fsync(f.fileno())
+    checksums.write(tmp, ["model.zip", "state.pkl"])  # checked by restore()
     (tmp / "COMPLETE").write_text(f"{step}\n")
     if final.exists():  # saved before: moved aside, not deleted, so that a crash here loses nothing
         os.replace(final, root / f"{_TMP}old-{step}")
@@ -133,11 +140,12 @@ def restore(path: str | Path, cls) -> tuple[Any, list[dict]]:
     """
     path = Path(path)
     try:
+        checksums.verify(path)
         with (path / "state.pkl").open("rb") as f:
             state = cloudpickle.load(f)
         model = cls.load(path / "model.zip", env=None, device="cpu", force_reset=False)
     except Exception as e:  # any unreadable part: a truncated zip, a bad pickle, a missing file
-        raise ValueError(
+        raise InputError(
             f"checkpoint {str(path)!r}: unreadable ({type(e).__name__}: {e}); remove it to resume from an earlier one"
         ) from e
     model.set_env(state["env"], force_reset=False)
@@ -201,23 +209,23 @@ def resume_point(out: str | Path, spec: dict) -> Path | str | None:
             if not isinstance(saved, dict):
                 raise ValueError("not a JSON object")
         except ValueError as e:
-            raise ValueError(f"resume: {str(run_json)!r} is unreadable ({e})") from e
-        new = _normalised(spec)
+            raise InputError(f"resume: {str(run_json)!r} is unreadable ({e})") from e
+        new, saved = resolved(_normalised(spec)), resolved(saved)  # defaults filled in on both sides
         for key in [*new, *(k for k in saved if k not in new)]:
             if new.get(key) != saved.get(key):
-                raise ValueError(
+                raise InputError(
                     f"resume: {key}: bad value {new.get(key)!r}; allowed: {saved.get(key)!r}, "
                     f"as the run in {str(out)!r} was started (run.json)"
                 )
     elif (out / "model.zip").exists() or latest(out) is not None:
-        raise ValueError(f"resume: {str(out)!r} has a model or checkpoints but no run.json to check the spec against")
+        raise InputError(f"resume: {str(out)!r} has a model or checkpoints but no run.json to check the spec against")
     if (out / "model.zip").exists():
         return "complete"
     found = latest(out)
     if found is not None:
         return found
     if (out / "episodes.csv").exists():
-        raise ValueError(
+        raise InputError(
             f"resume: {str(out)!r} has episodes.csv but no complete checkpoint (train with --checkpoint-every N); "
             "run without --resume to start over"
         )

@@ -19,6 +19,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sirl.atomic import write_csv_atomic, write_json_atomic
 from sirl.envs import METRIC_KEYS
+from sirl.errors import InputError
+from sirl.interrupts import deferred
+from sirl.runcheck import check_model
+from sirl.runlock import locked
 
 METHODS = ("sirl", "sac", "residual", "kl")
 HYPER = {"learning_rate": 1e-3, "gamma": 0.99, "batch_size": 100, "learning_starts": 100}  # paper + BCF
@@ -60,7 +64,7 @@ def make_model(method: str, env: gym.Env, seed: int, sigma_prior: float | None =
     from sirl.agents.residual import ResidualSAC
 
     if method not in METHODS:
-        raise ValueError(f"method: bad value {method!r}; allowed: {list(METHODS)}")
+        raise InputError(f"method: bad value {method!r}; allowed: {list(METHODS)}")
     common = {**HYPER, "seed": seed, "tensorboard_log": tensorboard_log, **kwargs}
     prior_kw = {} if sigma_prior is None else {"sigma_prior": sigma_prior}
     if method == "sirl":
@@ -108,6 +112,7 @@ class EpisodeLog(BaseCallback):
         return True
 
 
+@locked("out")  # one writer per run directory (sirl.runlock)
 def train(method: str, route, steps: int, seed: int, out: str | Path, sigma_prior: float | None = None,
           traffic: str = "dense", progress_bar: bool = False, env_config: dict | None = None,
           record_first_episode: bool = False, callbacks: list[BaseCallback] | tuple = (),
@@ -126,10 +131,10 @@ def train(method: str, route, steps: int, seed: int, out: str | Path, sigma_prio
     from sirl import checkpoint
 
     if not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 1):
-        raise ValueError(f"steps: bad value {steps!r}; allowed: an integer >= 1")
+        raise InputError(f"steps: bad value {steps!r}; allowed: an integer >= 1")
     every = checkpoint_every
     if every is not None and not (isinstance(every, int) and not isinstance(every, bool) and every >= 1):
-        raise ValueError(f"checkpoint_every: bad value {every!r}; allowed: None or an integer >= 1 (env steps)")
+        raise InputError(f"checkpoint_every: bad value {every!r}; allowed: None or an integer >= 1 (env steps)")
     _one_thread_unless_set()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -163,8 +168,9 @@ def train(method: str, route, steps: int, seed: int, out: str | Path, sigma_prio
         model.learn(steps - model.num_timesteps, callback=[log, *saver, *callbacks], progress_bar=progress_bar,
                     tb_log_name=method, reset_num_timesteps=start is None)  # fmt: skip
     tmp = out / ".model.tmp.zip"
-    model.save(tmp)
-    tmp.replace(out / "model.zip")
+    with deferred():  # Ctrl-C waits for the save to finish
+        model.save(tmp)
+        tmp.replace(out / "model.zip")
     checkpoint.clear(out)
     env.close()
     return model, log.rows
@@ -183,9 +189,10 @@ def load(run_dir: str | Path, env: gym.Env | None = None):
         from sirl.agents.kl import KLSAC
 
         cls = {"sirl": SIRL, "sac": SAC, "residual": ResidualSAC, "kl": KLSAC}[spec["method"]]
+        check_model(run_dir / "model.zip", spec["method"])  # a zip of another class loads silently otherwise
         return cls.load(run_dir / "model.zip", env=env, device="cpu"), spec
     except Exception as e:  # missing files, bad JSON, a truncated or foreign zip: all "not a readable run"
-        raise ValueError(
+        raise InputError(
             f"run directory {str(run_dir)!r}: no readable model.zip and run.json ({type(e).__name__}: {e})"
         ) from e
 
@@ -200,7 +207,7 @@ def evaluate(run_dir: str | Path, route, episodes: int, seed: int, mode: str = "
     from sirl.agents.residual import residual_action
 
     if mode not in ("fused", "rl-only"):
-        raise ValueError(f"mode: bad value {mode!r}; allowed: ['fused', 'rl-only']")
+        raise InputError(f"mode: bad value {mode!r}; allowed: ['fused', 'rl-only']")
     model, spec = load(run_dir)
     env = make_env(route, traffic or spec.get("traffic", "dense"), seed, **spec.get("env_config", {}))
     low, high = env.action_space.low, env.action_space.high

@@ -1,0 +1,90 @@
+"""One writer per run directory: an ``flock`` on ``DIR/.writer.lock``, with the holder's pid written inside.
+
+Two ``sirl train`` (or :func:`sirl.training.train`) calls into the same directory would mix their files (the
+run.json of one beside the model of the other); the second gets :class:`RunDirBusy`, naming the directory and
+the holder's pid, before it writes anything. The kernel drops an ``flock`` when its holder dies, however it
+dies, so a lock left by a killed process is stale by construction: the next writer takes it (and says so).
+The experiment runner's own per-run lock (``DIR/.lock``, waited for) is another file, taken around this one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import functools
+import inspect
+import os
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from sirl.errors import InputError
+
+LOCK_NAME = ".writer.lock"
+
+
+class RunDirBusy(InputError):
+    """Another live process is writing into the run directory."""
+
+
+@contextlib.contextmanager
+def hold(out: str | Path) -> Iterator[Path]:
+    """Hold the writer lock of the run directory ``out`` (created, parents too, if missing).
+
+    Raises :class:`RunDirBusy` at once if another process holds it. If this call created ``out`` and the body
+    fails leaving nothing in it but the lock, ``out`` (and the parents it created) is removed again: a run
+    refused for a bad argument leaves no empty directory behind.
+    """
+    out = Path(out)
+    created = [p for p in [out, *out.parents] if not p.exists()]
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_NAME
+    f = path.open("a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder = f.read().strip() or "unknown"
+        f.close()
+        raise RunDirBusy(
+            f"run directory {str(out)!r} is in use by another process (pid {holder}, lock {str(path)!r}); "
+            "wait for it to finish or choose another --out"
+        ) from None
+    f.seek(0)
+    stale = f.read().strip()
+    if stale and stale != str(os.getpid()):
+        print(f"sirl: {str(out)!r}: stale lock of pid {stale} (no longer running) taken over", file=sys.stderr)
+    f.seek(0)
+    f.truncate()
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    ok = False
+    try:
+        yield path
+        ok = True
+    finally:
+        if not ok and created and {p.name for p in out.iterdir()} <= {LOCK_NAME}:
+            path.unlink(missing_ok=True)
+            for p in created:  # out first, then the parents it needed
+                with contextlib.suppress(OSError):
+                    p.rmdir()
+        f.seek(0)
+        f.truncate()  # an unlocked, empty lock file: nothing stale to report
+        f.close()
+
+
+def locked(arg: str = "out") -> Callable:
+    """Decorator: run the function holding the writer lock of its argument ``arg`` (see :func:`hold`)."""
+
+    def wrap(fn: Callable) -> Callable:
+        sig = inspect.signature(fn)
+
+        @functools.wraps(fn)
+        def run(*args, **kwargs):
+            out = sig.bind(*args, **kwargs).arguments[arg]
+            with hold(out):
+                return fn(*args, **kwargs)
+
+        return run
+
+    return wrap
