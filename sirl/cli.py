@@ -1,21 +1,26 @@
 """The ``sirl`` command line (also ``python -m sirl``).
 
 Bad arguments exit with code 2 and a one-line message naming the argument and
-what is allowed; a run that fails exits with 1.
+what is allowed (:class:`sirl.errors.InputError`, checked before anything runs
+where possible); a run that fails exits with 1 (``SIRL_DEBUG=1``: the traceback);
+Ctrl-C exits with 130 and one line, never in the middle of a save.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Callable
 
 import numpy as np
 
+from sirl import interrupts, limits
 from sirl.envs.config import TRAFFIC, WEATHERS
 from sirl.envs.town import NAMED_ROUTES
+from sirl.errors import InputError
 
 DRIVERS = ("dense-expert", "sparse-expert", "random")
 ROUTES = [*NAMED_ROUTES, "random"]
@@ -39,8 +44,10 @@ def _number(name: str, cast: type, minimum: float, strict: bool) -> Callable[[st
             value = cast(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be {allowed}, got {text!r}") from None
-        if not (np.isfinite(value) and (value > minimum if strict else value >= minimum)):
+        if not (math.isfinite(value) and (value > minimum if strict else value >= minimum)):  # ints of any size
             raise argparse.ArgumentTypeError(f"{name} must be {allowed}, got {text!r}")
+        if too_big := limits.flag_error(name, value):  # upper bounds: sirl.limits.FLAG_MAX
+            raise argparse.ArgumentTypeError(too_big)
         return value
 
     return parse
@@ -54,7 +61,7 @@ def _positive_float(name: str) -> Callable[[str], float]:
     return _number(name, float, 0, strict=True)
 
 
-_seed = _number("seed", int, 0, strict=False)
+_seed = _number("--seed", int, 0, strict=False)
 
 
 def _route(text: str) -> str | list[str]:
@@ -87,6 +94,8 @@ def _net_arch(text: str) -> list[int]:
         widths = []
     if not widths or min(widths) < 1:
         raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: comma-separated integers >= 1, e.g. 64,64")
+    if too_big := limits.net_arch_error(widths, text):
+        raise argparse.ArgumentTypeError(too_big)
     return widths
 
 
@@ -270,8 +279,11 @@ def render(args) -> int:
 
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(args.out).with_suffix(".tmp.gif")
-    imageio.mimsave(tmp, frames, duration=1000 * args.every / args.fps, loop=0)
-    tmp.replace(args.out)  # atomic: a half-written GIF is never left under the final name
+    try:
+        imageio.mimsave(tmp, frames, duration=1000 * args.every / args.fps, loop=0)
+        tmp.replace(args.out)  # atomic: a half-written GIF is never left under the final name
+    finally:
+        tmp.unlink(missing_ok=True)  # whatever failed, no X.tmp.gif left behind
     print(f"wrote {args.out}: {len(frames)} frames, metrics {json.dumps(info['metrics'])}")
     return 0
 
@@ -280,15 +292,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        limits.check_args(args)  # --out, seed ranges, the env config: before anything runs or is written
         commands = {"drive": drive, "render": render, "train": train_cmd, "evaluate": evaluate_cmd}
         return commands[args.command](args)
-    except UsageError as e:
-        print(f"sirl: error: {e}", file=sys.stderr)
-        return 2
-    except ValueError as e:  # bad values the env rejects (e.g. unknown nodes in a route)
+    except (UsageError, InputError) as e:  # bad input only: any other ValueError is a failed run (exit 1)
         print(f"sirl: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        interrupts.quiet_exit()  # a second Ctrl-C while the interpreter shuts down prints nothing
         print("sirl: interrupted", file=sys.stderr)
         return 130
     except Exception as e:  # a run that failed: one line; SIRL_DEBUG=1 shows the traceback
