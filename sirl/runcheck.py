@@ -44,19 +44,31 @@ def check_model(path: str | Path, method: str) -> None:
 
 
 def _defaults(method: str) -> dict[str, Any]:
-    from sirl.training import HYPER, NET
+    """What a run of ``method`` uses for a key its spec leaves out: the shared hyper-parameters and networks,
+    then every keyword default of the method's class (found by signature, so a renamed parameter needs no
+    change here)."""
+    try:
+        from sirl.training import HYPER, NET
+    except ImportError:  # moved elsewhere: the class defaults alone
+        HYPER, NET = {}, None
+    classes = {"sirl": ("sirl.agents", "SIRL"), "kl": ("sirl.agents.kl", "KLSAC"),
+               "residual": ("sirl.agents.residual", "ResidualSAC"), "sac": ("stable_baselines3", "SAC")}  # fmt: skip
+    out: dict[str, Any] = {}
+    if method in classes:
+        import importlib
 
-    out: dict[str, Any] = {**HYPER, "net_arch": list(NET)}
-    cls = None
-    if method == "sirl":
-        from sirl.agents import SIRL as cls
-    elif method == "kl":
-        from sirl.agents.kl import KLSAC as cls
-    if cls is not None:
-        for name in ("sigma_prior", "n_agents", "fusion_space", "rl_uncertainty", "bc_weight"):
-            p = inspect.signature(cls.__init__).parameters.get(name)
-            if p is not None and p.default is not inspect.Parameter.empty:
-                out[name] = p.default
+        module, name = classes[method]
+        try:
+            cls = getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError):
+            cls = None
+        if cls is not None:
+            for p in inspect.signature(cls.__init__).parameters.values():
+                if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and isinstance(p.default, str | int | float):
+                    out[p.name] = p.default  # JSON scalars only, as run.json holds them
+    out.update(HYPER)
+    if NET is not None:
+        out["net_arch"] = list(NET)
     return out
 
 
