@@ -17,6 +17,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from sirl import registry
+from sirl.errors import InputError
 
 MODES = ("fused", "rl-only")  # how a trained model is deployed: as trained (with its prior), or its learned part
 
@@ -36,7 +37,7 @@ class ExpertDriver:
     def __init__(self, name: str, **options) -> None:
         self.method = registry.get(name)
         if self.method.learns:
-            raise ValueError(f"driver: bad value {name!r}; allowed: an expert {list(registry.experts())}")
+            raise InputError(f"driver: bad value {name!r}; allowed: an expert {list(registry.experts())}")
         self.options, self.expert = options, None
 
     def start(self, env, seed: int) -> None:
@@ -76,10 +77,10 @@ class ModelDriver:
 
     def __init__(self, model, method: str, mode: str = "fused", deterministic: bool = True) -> None:
         if mode not in MODES:
-            raise ValueError(f"mode: bad value {mode!r}; allowed: {list(MODES)}")
+            raise InputError(f"mode: bad value {mode!r}; allowed: {list(MODES)}")
         self.model, self.method, self.mode, self.deterministic = model, registry.get(method), mode, deterministic
         if not self.method.learns:
-            raise ValueError(f"method: bad value {method!r}; allowed: a learning method {list(registry.learners())}")
+            raise InputError(f"method: bad value {method!r}; allowed: a learning method {list(registry.learners())}")
 
     def start(self, env, seed: int) -> None:
         self.low, self.high = env.action_space.low, env.action_space.high

@@ -15,6 +15,8 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+from sirl.errors import InputError
+
 ACTS = ("composite", "policy", "prior+residual", "expert")
 ROLES = ("ours", "prior", "reference")
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -63,20 +65,20 @@ class Method:
             if sigma_psi is not None or hyper:
                 bad = "sigma_psi" if sigma_psi is not None else "hyper"
                 value = sigma_psi if sigma_psi is not None else hyper
-                raise ValueError(f"{bad}: bad value {value!r}; allowed: none for {self.name} (it does not learn)")
+                raise InputError(f"{bad}: bad value {value!r}; allowed: none for {self.name} (it does not learn)")
             return None, {}
         if sigma_psi is not None and not self.takes_sigma_psi:
-            raise ValueError(
+            raise InputError(
                 f"sigma_psi: bad value {sigma_psi!r}; allowed: None for {self.name} (it takes no prior std)"
             )
         if "sigma_psi" in hyper:
-            raise ValueError("hyper: key 'sigma_psi'; allowed: other keys (sigma_psi is a field of its own)")
+            raise InputError("hyper: key 'sigma_psi'; allowed: other keys (sigma_psi is a field of its own)")
         return (self.sigma_psi_default() if sigma_psi is None else sigma_psi), {**self.hyper, **hyper}
 
     def expert(self, env, seed: int | None = None, **options):
         """A fresh expert driving ``env`` (the sparse expert seeded with ``seed`` and given ``options``)."""
         if self.learns:
-            raise ValueError(f"method {self.name!r} learns: build a model of it with Method.build")
+            raise InputError(f"method {self.name!r} learns: build a model of it with Method.build")
         cls = self.cls()
         takes = inspect.signature(cls).parameters
         return cls(env, **({"seed": seed} if "seed" in takes else {}), **options)
@@ -99,7 +101,7 @@ def _load() -> dict[str, Method]:
     path = CONFIGS / "methods.yaml"
     raw = yaml.safe_load(path.read_text())
     if not isinstance(raw, dict) or not isinstance(raw.get("methods"), dict):
-        raise ValueError(f"{path}: bad value; allowed: a mapping with 'learner_hyper' and 'methods'")
+        raise InputError(f"{path}: bad value; allowed: a mapping with 'learner_hyper' and 'methods'")
     common = raw.get("learner_hyper") or {}
     out = {}
     for name, entry in raw["methods"].items():
@@ -107,21 +109,21 @@ def _load() -> dict[str, Method]:
         keys = ("class", "label", "acts", "sigma_psi", "role", "colour", "hyper")
         unknown = sorted(set(entry) - set(keys))
         if unknown:
-            raise ValueError(f"{where}: unknown keys {unknown}; allowed: {list(keys)}")
+            raise InputError(f"{where}: unknown keys {unknown}; allowed: {list(keys)}")
         if entry.get("role") not in (None, *ROLES):
-            raise ValueError(f"{where}.role: bad value {entry['role']!r}; allowed: {list(ROLES)}")
+            raise InputError(f"{where}.role: bad value {entry['role']!r}; allowed: {list(ROLES)}")
         acts = entry.get("acts")
         if acts not in ACTS:
-            raise ValueError(f"{where}.acts: bad value {acts!r}; allowed: {list(ACTS)}")
+            raise InputError(f"{where}.acts: bad value {acts!r}; allowed: {list(ACTS)}")
         if not isinstance(entry.get("class"), str) or entry["class"].count(":") != 1:
-            raise ValueError(f"{where}.class: bad value {entry.get('class')!r}; allowed: 'module:Class'")
+            raise InputError(f"{where}.class: bad value {entry.get('class')!r}; allowed: 'module:Class'")
         learns = acts != "expert"
         hyper = {**common, **(entry.get("hyper") or {})} if learns else {}
         out[name] = Method(name, entry.get("label", name), acts, entry["class"], bool(entry.get("sigma_psi")),
                            entry.get("role"), entry.get("colour"), hyper)  # fmt: skip
     roles = [m.role for m in out.values() if m.role]
     if sorted(roles) != sorted(set(roles)):
-        raise ValueError(f"{path.name}: a role is given to more than one method: {roles}")
+        raise InputError(f"{path.name}: a role is given to more than one method: {roles}")
     return out
 
 
@@ -129,7 +131,7 @@ def get(name: str) -> Method:
     """The method called ``name``; a ``ValueError`` naming the allowed ones otherwise."""
     methods = _load()
     if name not in methods:
-        raise ValueError(f"method: bad value {name!r}; allowed: {list(methods)}")
+        raise InputError(f"method: bad value {name!r}; allowed: {list(methods)}")
     return methods[name]
 
 
@@ -159,4 +161,4 @@ def role(name: str) -> str:
     for m in _load().values():
         if m.role == name:
             return m.name
-    raise ValueError(f"role: bad value {name!r}; allowed: {[m.role for m in _load().values() if m.role]}")
+    raise InputError(f"role: bad value {name!r}; allowed: {[m.role for m in _load().values() if m.role]}")

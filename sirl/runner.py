@@ -31,6 +31,7 @@ from typing import Any
 from sirl import registry
 from sirl import spec as run_spec
 from sirl.atomic import write_json_atomic
+from sirl.errors import InputError
 from sirl.spec import TRAFFIC_DEFAULT, TrainSpec, freeze, thaw
 
 BACKENDS = ("local", "ray")
@@ -97,15 +98,15 @@ def spec(method: str, route: str, seed: int, steps: int = 0, *, sigma_psi: float
         sigma_psi, env_items, hyper_items = t.sigma_psi, t.env_config, t.hyper
     else:
         if steps != 0:
-            raise ValueError(f"steps: bad value {steps!r}; allowed: 0 for {method} (it does not learn)")
+            raise InputError(f"steps: bad value {steps!r}; allowed: 0 for {method} (it does not learn)")
         run_spec.check_seed(seed)
         m.resolve(sigma_psi, hyper)  # raises for a sigma_psi or hyper-parameters
         clash = sorted({"route", "traffic"} & set(env_config or {}))
         if clash:
-            raise ValueError(f"env_config: bad value {clash!r}; allowed: keys other than 'route' and 'traffic'")
+            raise InputError(f"env_config: bad value {clash!r}; allowed: keys other than 'route' and 'traffic'")
         env_items, hyper_items = freeze(env_config or {}), ()
     if isinstance(eval_episodes, bool) or not (isinstance(eval_episodes, int) and eval_episodes >= 0):
-        raise ValueError(f"eval_episodes: bad value {eval_episodes!r}; allowed: an integer >= 0")
+        raise InputError(f"eval_episodes: bad value {eval_episodes!r}; allowed: an integer >= 0")
     return RunSpec(method, route, seed, steps, sigma_psi, traffic, tuple(eval_routes), eval_episodes, env_items,
                    hyper_items, freeze(tags or {}))  # fmt: skip
 
@@ -206,9 +207,9 @@ def run_grid(specs: Iterable[RunSpec], root: str | Path, backend: str = "local",
     from tqdm import tqdm
 
     if backend not in BACKENDS:
-        raise ValueError(f"backend: bad value {backend!r}; allowed: {list(BACKENDS)}")
+        raise InputError(f"backend: bad value {backend!r}; allowed: {list(BACKENDS)}")
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
-        raise ValueError(f"workers: bad value {workers!r}; allowed: None or an integer >= 1")
+        raise InputError(f"workers: bad value {workers!r}; allowed: None or an integer >= 1")
     specs = list(dict.fromkeys(specs))  # the same run asked twice runs once
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
@@ -267,6 +268,7 @@ def _run_ray(args: Sequence[tuple], workers: int, address: str | None, bar, fail
     import ray
 
     started = not ray.is_initialized()
+    address = address or os.environ.get("RAY_ADDRESS")  # a cluster named the Ray way: no num_cpus then
     if started:
         kw = {"address": address} if address else {"num_cpus": workers}
         ray.init(include_dashboard=False, log_to_driver=False, **kw)

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from sirl import registry
+from sirl.errors import InputError
 
 TRAFFIC_DEFAULT = "dense"  # the paper's tables: dense traffic
 ROOT = Path(__file__).parent
@@ -98,7 +99,7 @@ class TrainSpec:
         fields = {"method", "route", "seed", "steps", "sigma_psi", "traffic", "env_config", "hyper"}
         if not isinstance(d, dict) or set(d) != fields:
             got = sorted(d) if isinstance(d, dict) else type(d).__name__
-            raise ValueError(f"run.json: bad value {got!r}; allowed: an object with the keys {sorted(fields)}")
+            raise InputError(f"run.json: bad value {got!r}; allowed: an object with the keys {sorted(fields)}")
         return cls(**{**d, "route": freeze(d["route"]), "env_config": freeze(d["env_config"]),
                       "hyper": freeze(d["hyper"])})  # fmt: skip
 
@@ -109,25 +110,25 @@ def train_spec(method: str, route, seed: int, steps: int, sigma_psi: float | Non
     """A checked :class:`TrainSpec` with the method's defaults filled in; ``ValueError`` naming a bad field."""
     m = registry.get(method)
     if not m.learns:
-        raise ValueError(f"method: bad value {method!r}; allowed: a learning method {list(registry.learners())}")
+        raise InputError(f"method: bad value {method!r}; allowed: a learning method {list(registry.learners())}")
     check_seed(seed)
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"steps: bad value {steps!r}; allowed: an integer >= 1 (env steps)")
+        raise InputError(f"steps: bad value {steps!r}; allowed: an integer >= 1 (env steps)")
     check_sigma_psi(sigma_psi)
     sigma_psi, hyper = m.resolve(sigma_psi, hyper)
     allowed = _hyper_keys(m.cls())
     unknown = sorted(set(hyper) - {"net_arch"} - (allowed or set(hyper)))
     if unknown:
-        raise ValueError(f"hyper: unknown keys {unknown} for {method}; allowed: {sorted(allowed | {'net_arch'})}")
+        raise InputError(f"hyper: unknown keys {unknown} for {method}; allowed: {sorted(allowed | {'net_arch'})}")
     clash = sorted({"route", "traffic"} & set(env_config or {}))
     if clash:
-        raise ValueError(f"env_config: bad value {clash!r}; allowed: env config keys other than 'route' and 'traffic'")
+        raise InputError(f"env_config: bad value {clash!r}; allowed: env config keys other than 'route' and 'traffic'")
     return TrainSpec(method, freeze(route), seed, steps, sigma_psi, traffic, freeze(env_config or {}), freeze(hyper))
 
 
 def check_seed(seed) -> None:
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
-        raise ValueError(f"seed: bad value {seed!r}; allowed: an integer in [0, 2**32 - 1]")
+        raise InputError(f"seed: bad value {seed!r}; allowed: an integer in [0, 2**32 - 1]")
 
 
 def check_sigma_psi(sigma_psi) -> None:
@@ -136,7 +137,7 @@ def check_sigma_psi(sigma_psi) -> None:
         and sigma_psi > 0
     )  # fmt: skip
     if not ok:
-        raise ValueError(f"sigma_psi: bad value {sigma_psi!r}; allowed: None (the method's default) or a number > 0")
+        raise InputError(f"sigma_psi: bad value {sigma_psi!r}; allowed: None (the method's default) or a number > 0")
 
 
 # The source that makes a run's numbers: the env, the experts, the agents and the fusion, the wrappers, training

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import os
 
+from sirl.errors import InputError
+
 ENV = "SIRL_TORCH_THREADS"
 DEFAULT = 1
 
@@ -26,7 +28,7 @@ def training_threads() -> int | None:
     except ValueError:
         n = 0
     if n < 1:
-        raise ValueError(f"{ENV}: bad value {value!r}; allowed: an integer >= 1, or 'torch' (torch's own setting)")
+        raise InputError(f"{ENV}: bad value {value!r}; allowed: an integer >= 1, or 'torch' (torch's own setting)")
     return n
 
 

@@ -21,6 +21,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sirl import registry
 from sirl.atomic import write_csv_atomic, write_json_atomic
+from sirl.errors import InputError
+from sirl.interrupts import deferred
+from sirl.runcheck import check_model
+from sirl.runlock import locked
 from sirl.spec import TRAFFIC_DEFAULT, TrainSpec
 from sirl.threads import set_training_threads
 
@@ -52,6 +56,7 @@ def make_model(spec: TrainSpec, env: gym.Env, tensorboard_log: str | None = None
     return registry.get(spec.method).build(env, spec.seed, spec.sigma_psi, thaw(spec.hyper), tensorboard_log)
 
 
+@locked("out")  # one writer per run directory (sirl.runlock)
 def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_first_episode: bool = False,
           callbacks: list[BaseCallback] | tuple = (), checkpoint_every: int | None = None,
           resume: bool = False):  # fmt: skip
@@ -70,10 +75,10 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     from sirl.callbacks import Checkpointer, EpisodeLog
 
     if not isinstance(spec, TrainSpec):
-        raise ValueError(f"spec: bad value {spec!r}; allowed: a sirl.spec.TrainSpec (see sirl.spec.train_spec)")
+        raise InputError(f"spec: bad value {spec!r}; allowed: a sirl.spec.TrainSpec (see sirl.spec.train_spec)")
     every = checkpoint_every
     if every is not None and not (isinstance(every, int) and not isinstance(every, bool) and every >= 1):
-        raise ValueError(f"checkpoint_every: bad value {every!r}; allowed: None or an integer >= 1 (env steps)")
+        raise InputError(f"checkpoint_every: bad value {every!r}; allowed: None or an integer >= 1 (env steps)")
     set_training_threads()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -105,8 +110,9 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
         model.learn(spec.steps - model.num_timesteps, callback=[log, *saver, *callbacks], progress_bar=progress_bar,
                     tb_log_name=spec.method, reset_num_timesteps=start is None)  # fmt: skip
     tmp = out / ".model.tmp.zip"
-    model.save(tmp)
-    tmp.replace(out / "model.zip")
+    with deferred():  # Ctrl-C waits for the save to finish
+        model.save(tmp)
+        tmp.replace(out / "model.zip")
     checkpoint.clear(out)
     env.close()
     return model, log.rows
@@ -118,7 +124,7 @@ def read_spec(run_dir: str | Path) -> TrainSpec:
     try:
         return TrainSpec.from_json(json.loads(path.read_text()))
     except (OSError, ValueError, TypeError) as e:
-        raise ValueError(f"run directory {str(run_dir)!r}: no readable run.json (a run of sirl train has run.json and "
+        raise InputError(f"run directory {str(run_dir)!r}: no readable run.json (a run of sirl train has run.json and "
                          f"model.zip; {type(e).__name__}: {e})") from e  # fmt: skip
 
 
@@ -126,7 +132,8 @@ def load(run_dir: str | Path, env: gym.Env | None = None):
     """``(model, spec)``: the model in ``run_dir/model.zip``, of the method its ``run.json`` names."""
     spec = read_spec(run_dir)
     cls = registry.get(spec.method).cls()
+    check_model(Path(run_dir) / "model.zip", spec.method)  # a zip of another class loads silently otherwise
     try:
         return cls.load(Path(run_dir) / "model.zip", env=env, device="cpu"), spec
     except Exception as e:  # missing, truncated or foreign zip: "not a readable run"
-        raise ValueError(f"run directory {str(run_dir)!r}: no readable model.zip ({type(e).__name__}: {e})") from e
+        raise InputError(f"run directory {str(run_dir)!r}: no readable model.zip ({type(e).__name__}: {e})") from e

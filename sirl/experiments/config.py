@@ -16,6 +16,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+from sirl.errors import InputError
 from sirl.registry import CONFIGS
 
 PROFILE_KEYS = ("seeds", "steps", "long_steps", "routes", "eval_episodes", "generalise_from", "env_config", "hyper",
@@ -29,13 +30,13 @@ def _read(path: Path) -> Any:
     try:
         return yaml.safe_load(path.read_text())
     except OSError as e:
-        raise ValueError(f"{path}: cannot be read ({e})") from e
+        raise InputError(f"{path}: cannot be read ({e})") from e
     except yaml.YAMLError as e:
-        raise ValueError(f"{path}: not valid YAML ({e})") from e
+        raise InputError(f"{path}: not valid YAML ({e})") from e
 
 
 def _fail(where: str, value: Any, allowed: str) -> None:
-    raise ValueError(f"{where}: bad value {value!r}; allowed: {allowed}")
+    raise InputError(f"{where}: bad value {value!r}; allowed: {allowed}")
 
 
 def _int(v: Any, minimum: int) -> bool:
@@ -79,7 +80,7 @@ class Profile:
         """This profile with ``overrides`` (keys of :data:`PROFILE_KEYS`; lists become tuples)."""
         unknown = sorted(set(overrides) - set(PROFILE_KEYS))
         if unknown:
-            raise ValueError(f"{where}: unknown keys {unknown}; allowed: {list(PROFILE_KEYS)}")
+            raise InputError(f"{where}: unknown keys {unknown}; allowed: {list(PROFILE_KEYS)}")
         tuples = {f.name for f in fields(self) if f.type.startswith("tuple")}
         values = {k: tuple(v) if k in tuples and isinstance(v, list) else v for k, v in overrides.items()}
         return replace(self, **values)
@@ -97,7 +98,7 @@ def _profiles_file(configs: Path) -> dict[str, Profile]:
             _fail(where, keys, f"a mapping with the keys {list(PROFILE_KEYS)}")
         missing, unknown = sorted(set(PROFILE_KEYS) - set(keys)), sorted(set(keys) - set(PROFILE_KEYS))
         if missing or unknown:
-            raise ValueError(f"{where}: missing keys {missing}, unknown keys {unknown}; allowed: {list(PROFILE_KEYS)}")
+            raise InputError(f"{where}: missing keys {missing}, unknown keys {unknown}; allowed: {list(PROFILE_KEYS)}")
         base = Profile(name, (0, 1), 1, 1, ("route00",), 1, ())
         out[name] = base.replaced(where, **{**keys, "env_config": keys["env_config"] or {},
                                             "hyper": keys["hyper"] or {}})  # fmt: skip
@@ -114,7 +115,7 @@ def profile(name: str, configs: Path = CONFIGS) -> Profile:
     """The profile called ``name``."""
     found = profiles(Path(configs))
     if name not in found:
-        raise ValueError(f"profile: bad value {name!r}; allowed: {list(found)}")
+        raise InputError(f"profile: bad value {name!r}; allowed: {list(found)}")
     return found[name]
 
 
@@ -143,7 +144,7 @@ class Study:
 
     def param(self, key: str) -> Any:
         if key not in self.parameters:
-            raise ValueError(f"{self.path.name}: parameter {key!r} is not defined; allowed: {list(self.parameters)}")
+            raise InputError(f"{self.path.name}: parameter {key!r} is not defined; allowed: {list(self.parameters)}")
         return self.parameters[key]
 
 
@@ -157,13 +158,13 @@ def load_study(name: str, profile_name: str, configs: Path = CONFIGS) -> Study:
     path = configs / "studies" / f"{name}.yaml"
     if not path.exists():
         known = sorted(p.stem for p in (configs / "studies").glob("*.yaml"))
-        raise ValueError(f"study: bad value {name!r}; allowed: {known}")
+        raise InputError(f"study: bad value {name!r}; allowed: {known}")
     raw = _read(path)
     if not isinstance(raw, dict):
         _fail(str(path), raw, f"a mapping with the keys {list(STUDY_KEYS)}")
     unknown = sorted(set(raw) - set(STUDY_KEYS))
     if unknown:
-        raise ValueError(f"{path.name}: unknown keys {unknown}; allowed: {list(STUDY_KEYS)}")
+        raise InputError(f"{path.name}: unknown keys {unknown}; allowed: {list(STUDY_KEYS)}")
     for key in ("description", "notebook"):
         if not isinstance(raw.get(key), str):
             _fail(f"{path.name}: {key}", raw.get(key), "a string")

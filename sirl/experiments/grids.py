@@ -18,6 +18,7 @@ import re
 from pathlib import Path
 
 from sirl import registry
+from sirl.errors import InputError
 from sirl.experiments.config import Study, load_study
 from sirl.registry import CONFIGS
 from sirl.runner import RunSpec, spec
@@ -34,7 +35,7 @@ def _routes(study: Study, v, where: str) -> tuple[str, ...]:
         return tuple(named[v])
     if isinstance(v, list) and v and all(isinstance(r, str) for r in v):
         return tuple(v)
-    raise ValueError(f"{study.path.name}: {where}: bad value {v!r}; allowed: {list(named)} or a list of routes")
+    raise InputError(f"{study.path.name}: {where}: bad value {v!r}; allowed: {list(named)} or a list of routes")
 
 
 def _budget(study: Study, v, where: str) -> int:
@@ -43,7 +44,7 @@ def _budget(study: Study, v, where: str) -> int:
         return v
     m = re.fullmatch(r"(?:(\d+)\*)?(steps|long_steps)", str(v))
     if m is None:
-        raise ValueError(f"{study.path.name}: {where}: bad value {v!r}; allowed: steps, long_steps, N*steps, "
+        raise InputError(f"{study.path.name}: {where}: bad value {v!r}; allowed: steps, long_steps, N*steps, "
                          "N*long_steps or an integer >= 1")  # fmt: skip
     return int(m.group(1) or 1) * getattr(p, m.group(2))
 
@@ -60,7 +61,7 @@ def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
     variants = _value(study, g.get("variants")) or {None: {}}
     tag_keys = _value(study, g.get("tag_hyper", []))
     if not isinstance(sigmas, list) or not isinstance(variants, dict) or not isinstance(tag_keys, list):
-        raise ValueError(f"{study.path.name}: {where}: sigma_psi must be a list, variants a mapping, tag_hyper a list")
+        raise InputError(f"{study.path.name}: {where}: sigma_psi must be a list, variants a mapping, tag_hyper a list")
     out = []
     for method in methods:
         learns = registry.get(method).learns
