@@ -43,5 +43,5 @@ def check_model(path: str | Path, method: str) -> None:
     """Raise :class:`InputError` when the model zip at ``path`` is not one of ``method``."""
     found = model_methods(path)
     if found and method not in found:
-        names = " or ".join(registry.labels()[m] for m in sorted(found))
-        raise InputError(f"{str(path)!r} is a {names} model, but run.json says method {method!r}")
+        names = " or ".join(repr(m) for m in sorted(found))
+        raise InputError(f"{str(path)!r} is a model of method {names}, but run.json says method {method!r}")

@@ -68,3 +68,15 @@ def drive(env: TownEnv, until, max_steps: int = 2000, **kw):
         if term or trunc or until(env, info):
             break
     return out
+
+
+RUN_ARGS = ("progress_bar", "record_first_episode", "callbacks", "checkpoint_every", "resume")
+
+
+def train(method, route, steps, seed, out, sigma_psi=None, traffic="dense", env_config=None, **kw):
+    """:func:`sirl.training.train` of the spec these arguments name (the rest of ``kw``: hyper-parameters)."""
+    from sirl.spec import train_spec
+    from sirl.training import train as train_run
+
+    run = {k: kw.pop(k) for k in RUN_ARGS if k in kw}
+    return train_run(train_spec(method, route, seed, steps, sigma_psi, traffic, env_config, kw), out, **run)

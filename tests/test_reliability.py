@@ -35,9 +35,8 @@ from sirl import checkpoint
 from sirl.cli import main
 from sirl.envs import METRIC_KEYS, NAMED_ROUTES
 from sirl.envs.config import TRAFFIC, WEATHERS
-from sirl.spec import train_spec
 from sirl.training import load
-from sirl.training import train as train_spec_run
+from tests.helpers import train
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {"time_limit_s": 8.0}  # 80 steps per episode at most: several episodes per run
@@ -49,15 +48,6 @@ def train_args(out, method: str, seed: int = 0, steps: int = STEPS, *extra: str)
     return ["train", "--method", method, "--route", "route03", "--steps", str(steps), "--seed", str(seed),
             "--out", str(out), "--traffic", "light", "--env-config", json.dumps(ENV), "--net-arch", "32,32",
             "--no-progress", *(["--n-agents", "2"] if method == "sirl" else []), *extra]  # fmt: skip
-
-
-RUN_ARGS = ("progress_bar", "record_first_episode", "callbacks", "checkpoint_every", "resume")
-
-
-def train(method, route, steps, seed, out, sigma_psi=None, traffic="dense", env_config=None, **kw):
-    """:func:`sirl.training.train` of the spec these arguments name (the rest of ``kw``: hyper-parameters)."""
-    run = {k: kw.pop(k) for k in RUN_ARGS if k in kw}
-    return train_spec_run(train_spec(method, route, seed, steps, sigma_psi, traffic, env_config, kw), out, **run)
 
 
 def train_kwargs(method: str) -> dict:

@@ -23,7 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sirl import checkpoint
 from sirl.cli import main
-from sirl.training import train
+from tests.helpers import train
 
 QUICK = ["--route", "route03", "--steps", "30", "--seed", "1", "--traffic", "none", "--env-config",
          '{"time_limit_s": 2}', "--net-arch", "16,16", "--no-progress"]  # fmt: skip
@@ -203,14 +203,14 @@ def test_4_5_a_model_of_another_class_than_run_json_says_is_refused(method, runs
     (sirl_zip / "run.json").write_text(json.dumps({**spec, "method": method}))
     assert main(["evaluate", str(sirl_zip), "--route", "route03"]) == 2
     err = one_line(capsys)
-    assert "SIRL model" in err and repr(method) in err and "run.json" in err, err
+    assert "'sirl'" in err and repr(method) in err and "run.json" in err, err
     if method == "sac":  # and the reverse: run.json says sirl beside a SAC model.zip
         sac_zip = _copy(runs, "sac", tmp_path / "b")
         spec = json.loads((sac_zip / "run.json").read_text())
         (sac_zip / "run.json").write_text(json.dumps({**spec, "method": "sirl"}))
         assert main(["evaluate", str(sac_zip), "--route", "route03"]) == 2
         err = one_line(capsys)
-        assert "SAC" in err and "'sirl'" in err and "run.json" in err, err
+        assert "'sac'" in err and "'sirl'" in err and "run.json" in err, err
 
 
 # -- 5. bounds, checked before anything runs --------------------------------------------------------
@@ -283,7 +283,7 @@ def test_5_resume_with_the_default_sigma_prior_given_is_the_same_run(runs, tmp_p
     assert "already complete" in capsys.readouterr().out
     assert main(quick(run, "sirl", "--n-agents", "2", "--sigma-prior", "0.02", "--resume")) == 2
     err = one_line(capsys)
-    assert "sigma_prior" in err and "0.02" in err and "0.01" in err, err
+    assert "sigma_psi" in err and "0.02" in err and "0.01" in err, err
 
 
 # -- 6. the Python API -------------------------------------------------------------------------------
