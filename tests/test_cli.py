@@ -133,3 +133,16 @@ def test_tensorboard_has_every_episode_from_the_first(tmp_path):
     acc = EventAccumulator(str(events))
     acc.Reload()
     assert [s.step for s in acc.Scalars("episode/total_reward")] == [40, 80]
+
+
+def test_sigma_psi_space_reaches_the_agent(tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--method", "kl", "--sigma-psi-space", "action", "--out", str(run), *SMALL]
+    assert main(args) == 0
+    assert json.loads((run / "run.json").read_text())["hyper"]["sigma_psi_space"] == "action"
+    from sirl.training import load
+
+    assert load(run)[0].sigma_psi_space == "action"
+    capsys.readouterr()
+    assert main(["train", "--method", "sac", "--sigma-psi-space", "action", "--out", str(tmp_path / "s"), *SMALL]) == 2
+    assert "--sigma-psi-space" in capsys.readouterr().err
