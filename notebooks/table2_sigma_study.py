@@ -50,3 +50,13 @@ best = tr.idxmax()
 interior = best not in (max(sigmas), min(sigmas))
 where = "interior" if interior else "at an end of the range"
 print(f"best sigma_psi by mean TR: {best:g} ({where}); paper: 0.01 (interior)")
+
+# %% [markdown]
+# The paper calls sigma_psi^2 the hyper-parameter, so its values may be variances. The same table with each
+# value read as sigma_psi^2: SIRL at sigma_psi = sqrt(value) (0.316 ... 0.032), the paper's number of that value
+# beside it (`paper_sigma_psi_sq`). sqrt(0.01) = 0.1 is the run of the table above.
+
+# %%
+t2v = X.table2_variance(study.evals(), sigmas, study.training())
+t2v = study.save(t2v, "table2_sigma_study_variance_reading")
+X.show(t2v)

@@ -39,7 +39,7 @@ def test_the_studies_share_runs():
 
     t1, t2 = specs("table1"), specs("table2")
     assert len(t1) == 6 * 4 * 3 and len(set(t1)) == len(t1)
-    assert len(set(t2) - set(t1)) == 4 * 3, "sigma_psi = 0.01 is Table 1's SIRL"
+    assert len(set(t2) - set(t1)) == 8 * 3, "sigma_psi = 0.01 is Table 1's SIRL, and 0.1 is in both readings"
     assert set(specs("table3")) <= set(t1) and set(specs("table4")) <= set(t1) and set(specs("fig5")) == set(t1)
     assert set(specs("fig6")) == set(specs("table3"))
     assert all("test" in s.routes for s in specs("table4"))
@@ -82,7 +82,7 @@ def test_a_studys_seeds_and_budget_are_one_yaml_edit(tmp_path):
     s = X.load_study("table2", "quick", configs)
     specs = X.study_specs(s, configs)
     assert {x.seed for x in specs} == {0, 1, 2, 3, 4} and {x.steps for x in specs} == {7200}
-    assert len(specs) == 5 * 5
+    assert len(specs) == 9 * 5  # 5 values read as std and as variance, sqrt(0.01) = 0.1 once
     assert {x.seed for x in X.study_specs(X.load_study("table2", "quick"))} == {0, 1, 2}, "the real file unchanged"
 
 
@@ -282,3 +282,18 @@ def test_the_readmes_generated_blocks_match_data(tmp_path):
     changed = report.render(readme.replace("| SIRL (ours) |", "| SIRL (old) |", 1), made)
     assert changed == readme, "render puts the blocks back from data/"
     assert report.stale(readme.replace("| SIRL (ours) |", "| SIRL (old) |", 1), made) == ["results"]
+
+
+def test_table2_reads_the_papers_values_as_variances_too():
+    s = X.load_study("table2", "quick")
+    sigmas = sorted({x.sigma_psi for x in X.study_specs(s)})
+    assert [round(x, 4) for x in sigmas] == [0.001, 0.005, 0.01, 0.0316, 0.05, 0.0707, 0.1, 0.2236, 0.3162]
+    rows = [{"method": "sirl", "train_route": "route00", "eval_route": "route00", "train_seed": seed,
+             "sigma_psi": x, "total_reward": 10 + x, "route_completion": 100.0}
+            for x in (0.1, 0.1**0.5, 0.01) for seed in (0, 1)]  # fmt: skip
+    t = X.table2_variance(pd.DataFrame(rows), (0.1, 0.01))
+    tr = t[t["metric"] == "total_reward"].set_index("paper_sigma_psi_sq")
+    assert tr.loc[0.1, "sigma_psi"] == pytest.approx(0.1**0.5) and tr.loc[0.1, "paper"] == 13.63
+    assert tr.loc[0.01, "sigma_psi"] == pytest.approx(0.1) and tr.loc[0.01, "mean"] == pytest.approx(10.1)
+    with pytest.raises(ValueError, match="read_as: bad value 'cube'"):
+        X.grids._value(s, {"param": "sigmas", "read_as": "cube"})

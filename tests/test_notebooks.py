@@ -78,6 +78,10 @@ def test_table2_sigma_study(shared):
     _in_range(t2[t2["metric"] == "route_completion"], "mean", 0, 100)
     assert t2.loc[(t2["sigma_psi"] == 0.1) & (t2["metric"] == "total_reward"), "paper"].item() == 13.63
     assert (t2.loc[t2["metric"].isin(["route_completion", "total_reward"]), "n"] == 2).all()
+    t2v = pd.read_csv(data / "table2_sigma_study_variance_reading.csv")
+    assert sorted(set(t2v["paper_sigma_psi_sq"])) == [0.01, 0.1], "the paper's values, read as variances"
+    assert sorted(set(t2v["sigma_psi"].round(4))) == [0.1, 0.3162], "run at their square roots"
+    assert t2v.loc[(t2v["paper_sigma_psi_sq"] == 0.1) & (t2v["metric"] == "total_reward"), "paper"].item() == 13.63
 
 
 def test_table3_first_episode_and_figure6(shared):

@@ -33,6 +33,7 @@ from sirl.experiments.tables import (
     show,
     table1,
     table2,
+    table2_variance,
     table3,
     table4,
     target_entropy_table,
@@ -46,8 +47,8 @@ from sirl.registry import CONFIGS
 __all__ = [
     "TABLE3_METRICS", "Profile", "Study", "StudyRun", "action_distributions", "ensemble_spread", "fmt",
     "learning_curves", "load_study", "mean_ci", "paper", "per_seed", "profile", "profiles", "rl_only_evals", "show",
-    "study", "study_specs", "summarise", "table1", "table2", "table3", "table4", "target_entropy_table",
-    "tr_gain_over_sparse", "variant_curves", "variant_table", "verdict", "wide", "write_table",
+    "study", "study_specs", "summarise", "table1", "table2", "table2_variance", "table3", "table4",
+    "target_entropy_table", "tr_gain_over_sparse", "variant_curves", "variant_table", "verdict", "wide", "write_table",
 ]  # fmt: skip
 
 

@@ -7,13 +7,15 @@ route is one of the profile's ``generalise_from``; or a list), ``eval_episodes``
 ``sigma_psi`` (a list: one run per value), ``variants`` (``{label: hyper-parameter overrides}``, where a
 ``sigma_psi`` key sets the run's sigma_psi; labels go to the ``variant`` column) and ``tag_hyper`` (hyper keys
 copied into columns of their own). Each expands over the profile's seeds. A value ``{param: NAME}`` is the
-study's parameter NAME. A group ``{from: STUDY}`` takes another study's runs, filtered by ``methods`` (a list or
-``learners``), ``routes`` (``first``, ``generalise_from`` or a list) and ``seeds`` (``first`` or a list), so
-that the studies share runs.
+study's parameter NAME (``{param: NAME, read_as: variance}``: its square roots, for values that are a
+variance, as the paper's sigma_psi^2 may be). A group ``{from: STUDY}`` takes another study's runs, filtered
+by ``methods`` (a list or ``learners``), ``routes`` (``first``, ``generalise_from`` or a list) and ``seeds``
+(``first`` or a list), so that the studies share runs.
 """
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -23,9 +25,17 @@ from sirl.experiments.config import Study, load_study
 from sirl.registry import CONFIGS
 from sirl.runner import RunSpec, spec
 
+READINGS = ("std", "variance")  # a parameter's values read as sigma_psi itself, or as sigma_psi^2
+
 
 def _value(study: Study, v):
-    return study.param(v["param"]) if isinstance(v, dict) and set(v) == {"param"} else v
+    """``v``, or the study's parameter it names (``{param: NAME}``; ``read_as: variance``: the square roots)."""
+    if not (isinstance(v, dict) and "param" in v and set(v) <= {"param", "read_as"}):
+        return v
+    values, reading = study.param(v["param"]), v.get("read_as", "std")
+    if reading not in READINGS:
+        raise InputError(f"{study.path.name}: read_as: bad value {reading!r}; allowed: {list(READINGS)}")
+    return [math.sqrt(x) for x in values] if reading == "variance" else values
 
 
 def _routes(study: Study, v, where: str) -> tuple[str, ...]:

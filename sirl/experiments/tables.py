@@ -15,6 +15,23 @@ from sirl import registry
 from sirl.experiments.config import paper
 from sirl.experiments.stats import fmt, mean_ci, per_seed, summarise
 
+
+def table2_variance(evals, values: tuple[float, ...], train_episodes=None, route: str = "route00"):
+    """Table 2 with the paper's values read as variances: SIRL at sigma_psi = sqrt(value) for each of ``values``
+    (the paper's sigma_psi^2), as :func:`table2`, with the paper's number of that value and the value itself in
+    ``paper_sigma_psi_sq``."""
+    import math
+
+    sigmas = {math.sqrt(v): v for v in values}
+    out = table2(evals, tuple(sigmas), train_episodes, route)
+    value = out["sigma_psi"].map(lambda s: sigmas[min(sigmas, key=lambda x: abs(x - s))])
+    p = paper()["table2"]
+    out["paper"] = [p.get(v, (None, None))[0 if m == "route_completion" else 1] if m in ("route_completion",
+                    "total_reward") else None for v, m in zip(value, out["metric"], strict=True)]  # fmt: skip
+    out.insert(1, "paper_sigma_psi_sq", value)
+    return out
+
+
 TABLE3_METRICS = ("route_completion", "outside_route_lanes", "collisions", "red_lights")
 
 
