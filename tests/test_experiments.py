@@ -297,3 +297,17 @@ def test_table2_reads_the_papers_values_as_variances_too():
     assert tr.loc[0.01, "sigma_psi"] == pytest.approx(0.1) and tr.loc[0.01, "mean"] == pytest.approx(10.1)
     with pytest.raises(ValueError, match="read_as: bad value 'cube'"):
         X.grids._value(s, {"param": "sigmas", "read_as": "cube"})
+
+
+def test_a_placebo_phi_is_never_agrees(tmp_path):
+    """With w below 1% at the winning sigma_psi, phi is the prior: a TR difference is not the RL policy's."""
+    _write_tables(tmp_path, 12.0, 100.0, {0.1: 10.0, 0.01: 12.0, 0.001: 11.0})
+    t2 = pd.read_csv(tmp_path / "table2_sigma_study.csv")
+    w = pd.DataFrame([{"sigma_psi": s, "metric": "w", "mean": 1e-4 * s / 0.01, "ci95": 0.0, "n": 2, "paper": None}
+                      for s in (0.1, 0.01, 0.001)])  # fmt: skip
+    X.write_table(pd.concat([t2, w], ignore_index=True), tmp_path / "table2_sigma_study.csv")
+    rows = {c["claim"].split(" (")[0]: c for c in claims(tmp_path)}
+    for claim in ("SIRL's TR beats the sparse expert's", "An interior optimum of sigma_psi",
+                  "Generalisation to the unseen test route"):  # fmt: skip
+        assert rows[claim]["verdict"] == "inconclusive" and "placebo" in rows[claim]["ours"], claim
+    assert rows["SIRL completes every route"]["verdict"] == "agrees"

@@ -8,6 +8,15 @@ from __future__ import annotations
 from sirl import registry
 from sirl.experiments.stats import fmt, verdict
 
+PLACEBO_W = 0.01  # the RL policy's weight in phi below which phi is the prior: a TR difference is not learning
+
+
+def _placebo(v: str, w: float | None, where: str) -> tuple[str, str]:
+    """``(verdict, note)``: an 'agrees' becomes 'inconclusive' when ``w`` (at ``where``) is below PLACEBO_W."""
+    if w is None or not w < PLACEBO_W:
+        return v, ""
+    return ("inconclusive" if v == "agrees" else v), f"; w = {w:.1e} at {where}: phi is the prior (placebo)"
+
 
 def claims(data_dir) -> list[dict[str, str]]:
     """The paper's claims, each beside what the tables in ``data_dir`` (one profile's) show, with a verdict.
@@ -23,6 +32,10 @@ def claims(data_dir) -> list[dict[str, str]]:
        its CI's lower end is above the mean TR at both ends of the range; 'disagrees' if the best is at an end
        and its CI's lower end is above every interior mean; 'inconclusive' otherwise.
     6. Generalisation to the test route with a TR gain (paper +5.1%, RC 100%): the gain's CI vs 0.
+
+    Where Table 2 has the fusion weight ``w`` and it is below :data:`PLACEBO_W` (phi is the prior to within 1%),
+    a claim about SIRL's TR (1, 5 and 6) is never 'agrees': the mechanism rules it out, whatever the TR, and
+    the row says so.
     """
     from pathlib import Path
 
@@ -31,6 +44,10 @@ def claims(data_dir) -> list[dict[str, str]]:
     d = Path(data_dir)
     ours, labels = registry.role("ours"), registry.labels()
     out = []
+    t2 = pd.read_csv(d / "table2_sigma_study.csv")
+    w = t2[t2["metric"] == "w"].set_index("sigma_psi")["mean"]
+    default = registry.get(ours).sigma_psi_default()
+    w_default = float(w.loc[default]) if default in w.index else None
 
     def add(claim, paper, ours, v):
         out.append({"claim": claim, "paper": paper, "ours": ours, "verdict": v})
@@ -39,8 +56,9 @@ def claims(data_dir) -> list[dict[str, str]]:
     gain = pd.read_csv(d / "table1_tr_gain_over_sparse.csv").set_index("train_route")
     g = gain.loc["mean over routes"]
     per_route = ", ".join(f"{r} {fmt(gain.loc[r, 'mean'], gain.loc[r, 'ci95'], 1)}" for r in gain.index[:-1])
+    v, note = _placebo(verdict(g["mean"], g["ci95"], 0.0), w_default, f"sigma_psi {default:g}")
     add("SIRL's TR beats the sparse expert's (Table 1)", "+15.79% on average", f"{fmt(g['mean'], g['ci95'], 1)}% "
-        f"({per_route})", verdict(g["mean"], g["ci95"], 0.0))  # fmt: skip
+        f"({per_route}){note}", v)  # fmt: skip
     rc = t1[t1["metric"] == "route_completion"].set_index(["method", "route"])["mean"]
     sirl_rc = rc.loc[ours]
     add("SIRL completes every route (Table 1)", "RC 100% on all 4", ", ".join(f"{r} {v:.1f}%" for r, v in
@@ -56,7 +74,6 @@ def claims(data_dir) -> list[dict[str, str]]:
         f"SIRL RC {rc3:.1f}%, {out3:.1f}% outside lanes, {red3:.2f} red lights, "
         f"{s3.loc['collisions', 'mean']:.2f} collisions",
         "agrees" if rc3 >= 90 and out3 < 5 and red3 == 0 else "disagrees")  # fmt: skip
-    t2 = pd.read_csv(d / "table2_sigma_study.csv")
     tr = t2[t2["metric"] == "total_reward"].set_index("sigma_psi").sort_index()
     best = tr["mean"].idxmax()
     ends, inner = [tr.index[0], tr.index[-1]], list(tr.index[1:-1])
@@ -65,17 +82,19 @@ def claims(data_dir) -> list[dict[str, str]]:
         v = "agrees" if all(lo > tr.loc[e, "mean"] for e in ends) else "inconclusive"
     else:
         v = "disagrees" if inner and all(lo > tr.loc[i, "mean"] for i in inner) else "inconclusive"
+    v, note = _placebo(v, float(w.loc[best]) if best in w.index else None, f"sigma_psi {best:g}")
     add(
         "An interior optimum of sigma_psi (Table 2)",
         "best TR at 0.01 of 0.001-0.1",
-        "TR " + ", ".join(f"{s:g}: {fmt(r['mean'], r['ci95'])}" for s, r in tr.iterrows()) + f"; best {best:g}",
+        "TR " + ", ".join(f"{s:g}: {fmt(r['mean'], r['ci95'])}" for s, r in tr.iterrows()) + f"; best {best:g}" + note,
         v,
     )
     g4 = pd.read_csv(d / "table4_tr_gain_over_sparse.csv").set_index("train_route").loc["mean over routes"]
     t4 = pd.read_csv(d / "table4_generalisation.csv").set_index(["method", "metric"])
+    v, note = _placebo(verdict(g4["mean"], g4["ci95"], 0.0), w_default, f"sigma_psi {default:g}")
     add("Generalisation to the unseen test route (Table 4)", "TR +5.1% over the sparse expert, RC 100%",
         f"TR {fmt(g4['mean'], g4['ci95'], 1)}% over the sparse expert, RC "
-        f"{t4.loc[(ours, 'route_completion'), 'mean']:.1f}%", verdict(g4["mean"], g4["ci95"], 0.0))  # fmt: skip
+        f"{t4.loc[(ours, 'route_completion'), 'mean']:.1f}%{note}", v)  # fmt: skip
     return out
 
 
