@@ -139,6 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("render", help="drive one episode (an expert's, or a trained run's) and write it as a GIF",
                        formatter_class=_Help)  # fmt: skip
     scenario(r)
+    r.set_defaults(route=None)  # None: route00, or a --run's own route
     r.add_argument(
         "--run",
         default=None,
@@ -297,7 +298,7 @@ def _run_env_and_driver(args, extra: dict):
     from sirl.training import load, make_env
 
     model, spec = load(args.run)
-    env_args = {**spec.env_args(), **extra, **({} if args.route_given is None else {"route": args.route})}
+    env_args = {**spec.env_args(), **extra, **({} if args.route is None else {"route": args.route})}
     env = make_env(seed=args.seed, render_mode="rgb_array", **env_args)
     return env, ModelDriver(model, spec.method, args.run_mode)
 
@@ -315,6 +316,7 @@ def render(args) -> int:
     if args.run is not None:
         env, driver = _run_env_and_driver(args, extra)
     else:
+        args.route = "route00" if args.route is None else args.route
         env, driver = _make_env(args, "rgb_array", extra), _driver_of(args)
     frames = []
     weight = getattr(driver, "fusion_weight", None)  # SIRL's w on the readout
@@ -343,9 +345,6 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        if args.command == "render":  # --route given explicitly (a run renders its own route otherwise)
-            given = argv if argv is not None else sys.argv[1:]
-            args.route_given = args.route if any(a == "--route" or a.startswith("--route=") for a in given) else None
         limits.check_args(args)  # --out, seed ranges, the env config: before anything runs or is written
         commands = {"drive": drive, "render": render, "train": train_cmd, "evaluate": evaluate_cmd}
         return commands[args.command](args)

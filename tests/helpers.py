@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 
 from sirl.envs import TownEnv
 from sirl.envs.dynamics import RED
@@ -80,3 +81,16 @@ def train(method, route, steps, seed, out, sigma_psi=None, traffic="dense", env_
 
     run = {k: kw.pop(k) for k in RUN_ARGS if k in kw}
     return train_run(train_spec(method, route, seed, steps, sigma_psi, traffic, env_config, kw), out, **run)
+
+
+class Crash(BaseCallback):
+    """A stable-baselines3 callback that raises at env step ``at``: an interrupted run, in-process."""
+
+    def __init__(self, at: int) -> None:
+        super().__init__()
+        self.at = at
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.at:
+            raise RuntimeError(f"crash at step {self.num_timesteps}")
+        return True

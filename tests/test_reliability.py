@@ -29,14 +29,13 @@ import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from stable_baselines3.common.callbacks import BaseCallback
 
 from sirl import checkpoint
 from sirl.cli import main
 from sirl.envs import METRIC_KEYS, NAMED_ROUTES
 from sirl.envs.config import TRAFFIC, WEATHERS
 from sirl.training import load
-from tests.helpers import train
+from tests.helpers import Crash, train
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {"time_limit_s": 8.0}  # 80 steps per episode at most: several episodes per run
@@ -109,19 +108,6 @@ def test_killed_and_resumed_run_ends_where_an_uninterrupted_one_does(method, tmp
     (hit,) = kill_and_resume(tmp_path / "run", method, 0, [0.1])
     assert hit["checkpoints"], "killed after a complete checkpoint"
     assert_same_run(tmp_path / "ref", tmp_path / "run")
-
-
-class Crash(BaseCallback):
-    """Raises at env step ``at``: an interrupted run, in-process."""
-
-    def __init__(self, at: int) -> None:
-        super().__init__()
-        self.at = at
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps >= self.at:
-            raise RuntimeError(f"crash at step {self.num_timesteps}")
-        return True
 
 
 class _NoRename:

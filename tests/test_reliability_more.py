@@ -19,11 +19,10 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from stable_baselines3.common.callbacks import BaseCallback
 
 from sirl import checkpoint
 from sirl.cli import main
-from tests.helpers import train
+from tests.helpers import Crash, train
 
 QUICK = ["--route", "route03", "--steps", "30", "--seed", "1", "--traffic", "none", "--env-config",
          '{"time_limit_s": 2}', "--net-arch", "16,16", "--no-progress"]  # fmt: skip
@@ -39,17 +38,6 @@ def one_line(capsys) -> str:
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
     return err
-
-
-class Crash(BaseCallback):
-    def __init__(self, at: int) -> None:
-        super().__init__()
-        self.at = at
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps >= self.at:
-            raise RuntimeError(f"crash at step {self.num_timesteps}")
-        return True
 
 
 @pytest.fixture(scope="module")
