@@ -132,6 +132,7 @@ class Traffic:
     CONE_LENGTH = 25.0  # [m]
     PATH_LOOKAHEAD = 22.0  # [m] how far along its own path an NPC looks for the ego
     _PATH_DS = np.arange(1.0, PATH_LOOKAHEAD + 0.1, 1.5)  # [m] samples of that path, from the NPC's centre
+    PATH_MARGIN = 0.3  # [m] an NPC stops where its footprint on that path would come this close to the ego's
     ACTIVE_RADIUS = 160.0  # [m] NPCs farther than this from the ego are respawned
     STUCK_S = 60.0  # [s] an NPC stopped this long (not at a red light) is respawned
 
@@ -321,11 +322,20 @@ class Traffic:
         xy, h = t.pose(lane.ravel(), s.ravel())
         xy, h = xy.reshape(*lane.shape, 2), h.reshape(lane.shape)
         eh = float(ego["heading"])
-        lon, lat = to_local(xy[..., 0] - ego["xy"][0], xy[..., 1] - ego["xy"][1], eh)
+        dx, dy = xy[..., 0] - ego["xy"][0], xy[..., 1] - ego["xy"][1]
+        lon, lat = to_local(dx, dy, eh)
         c, sn = np.abs(np.cos(h - eh)), np.abs(np.sin(h - eh))
-        ext_lon = c * NPC_LENGTH / 2 + sn * NPC_WIDTH / 2  # the NPC's footprint, as a box in the ego's frame
-        ext_lat = sn * NPC_LENGTH / 2 + c * NPC_WIDTH / 2
-        hit = (np.abs(lon) < ego["length"] / 2 + ext_lon + 0.3) & (np.abs(lat) < ego["width"] / 2 + ext_lat + 0.3)
+        # the two footprints (rotated boxes) come within PATH_MARGIN of each other: separated along none of
+        # the four axes (separating axis theorem). The ego's two axes alone test the NPC's bounding box in the
+        # ego's frame, up to 1.4 times its size at 45 degrees: a turning NPC then stopped for an ego it would
+        # pass more than a metre clear of, in front of that ego, which waited for it (a deadlock)
+        hl, hw, m = ego["length"] / 2, ego["width"] / 2, self.PATH_MARGIN
+        hit = (np.abs(lon) < hl + c * NPC_LENGTH / 2 + sn * NPC_WIDTH / 2 + m) & (
+            np.abs(lat) < hw + sn * NPC_LENGTH / 2 + c * NPC_WIDTH / 2 + m
+        )
+        along, across = to_local(dx, dy, h)  # the ego's centre in each path sample's frame (sign aside)
+        hit &= np.abs(along) < NPC_LENGTH / 2 + c * hl + sn * hw + m
+        hit &= np.abs(across) < NPC_WIDTH / 2 + sn * hl + c * hw + m
         first = np.argmax(hit, axis=1)
         any_hit = hit.any(axis=1)
         rows = np.flatnonzero(any_hit)
