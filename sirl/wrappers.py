@@ -34,6 +34,15 @@ class PriorInfoWrapper(gym.Wrapper):
     (bool) for the env's current state; if it has ``reset(seed)``, that is called
     after each ``env.reset``. The prior is evaluated after the env moved, so ``info["prior"]`` is the
     prior for the *next* action.
+
+    Seeds: ``reset(seed=s)`` reseeds a :class:`~sirl.experts.SparseExpert` prior with ``s`` too, so every
+    episode driven with a seed (``sirl evaluate``, :func:`sirl.evaluation.evaluation_rows`, any
+    :func:`sirl.episode.run_episode`) sees the perception noise the sparse expert driving alone sees on that
+    seed (the experts table builds one per episode with it): at a fusion weight ~0 an evaluation episode
+    replays the expert's (tests/test_evaluation.py). ``reset()`` without a seed keeps the expert's stream
+    going, as the env keeps its ``np_random``: in training stable-baselines3 resets with the run's seed only
+    the first time, so the prior's noise is the stream of ``spec.seed`` (the seed :func:`sirl.training.make_env`
+    gives it too) across all training episodes (and a checkpoint saves it).
     """
 
     def __init__(self, env: gym.Env, prior: ControlPrior | Callable[[], dict[str, Any]]) -> None:

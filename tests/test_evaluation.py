@@ -53,3 +53,30 @@ def test_summary_and_table():
     from sirl.experiments.report import experts_table
 
     assert "| route00 | dense-expert | 2 | 16.00 ± 1.41 |" in experts_table(summary)
+
+
+SPARSE_TABLE_OPTIONS = {"interval_m": 5.0, "mode": "hold", "n_samples": 8}  # as expert_specs drives it
+TABLE_CONFIG = {"traffic": "dense", "pedestrians": True, "obstacles": True, "red_light_runners": True}
+
+
+@pytest.mark.parametrize("reseeded", [True, False])
+def test_the_prior_of_an_evaluation_env_replays_the_sparse_expert_on_each_seed(reseeded, monkeypatch):
+    """A SIRL whose fusion weight is ~0 acts as its prior's mean. On one env from ``make_env`` (seeded 0), driven
+    seed after seed as :func:`sirl.evaluation.evaluation_rows` drives it, the prior's mean gives each episode the
+    sparse expert's own metrics on that seed (the experts table's path: a SparseExpert per episode): the wrapper
+    reseeds the expert's perception noise at every ``reset(seed=...)``. The control (``reseeded=False``: the
+    expert's stream goes on across resets) shows the comparison would see it."""
+    from sirl.episode import PriorDriver, run_episode
+    from sirl.experts import SparseExpert
+    from sirl.training import make_env
+
+    if not reseeded:
+        monkeypatch.setattr(SparseExpert, "reset", lambda self, seed=None: self._clear())
+    config = {**TABLE_CONFIG, "time_limit_s": 20.0}
+    env = make_env(route="route00", seed=0, **config)
+    same = []
+    for seed in (3, 4):
+        got = run_episode(env, PriorDriver(), seed).metrics
+        want = ev.run_episode(ev.EpisodeSpec("sparse-expert", "route00", seed, config, SPARSE_TABLE_OPTIONS))
+        same.append({k: want[k] for k in got} == got)
+    assert same == [reseeded] * 2
