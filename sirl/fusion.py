@@ -32,6 +32,10 @@ from typing import Any
 import numpy as np
 
 PRIOR_CLIP_EPS = 1e-3  # prior_to_pretanh clips the prior's action to [-1 + eps, 1 - eps]
+# The clip alone keeps phi at w ~ 0 from replaying the sparse expert's episodes: the expert's full throttle (1)
+# comes out as 0.9995 and a full steer as 0.999 (a brake, 0, as 0.0005, still below the brake threshold), and
+# that much moves the traffic's timing. Driving tanh(atanh(clip(prior))) on route00, seeds 0-2 (dense), gave TR
+# 15.97, 15.41, 7.59 against the expert's own 12.75, 15.51, 12.96 (the prior's mean unclipped: those exactly).
 # tanh' at the clip: 1 - (1 - 1e-3)^2 = 1.999e-3. The default floor of action_std_to_pretanh: it never binds on a
 # clipped action (whose tanh' is at least this), so the map is the exact inverse of squash_moments' std on the
 # whole clipped range, and a brake or full-throttle prior (|a| -> 1 - 1e-3) gets a finite pre-tanh std of
