@@ -125,14 +125,10 @@ def fmt_range(xs: Sequence[float], fmt: str = "{:.1f}") -> str:
 
 
 def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``; ``platform.processor()`` elsewhere): machines here differ."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+    """The CPU's model name (:func:`sirl.precision.cpu_model`): machines here differ, so every result names it."""
+    from sirl.precision import cpu_model as model
+
+    return model()
 
 
 def platform_line() -> str:

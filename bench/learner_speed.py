@@ -4,9 +4,10 @@ Usage::
 
     python bench/learner_speed.py [--steps N] [--repeats R] [--threads T] [--json OUT]
 
-Target (issue "SIRL and its baselines"): SIRL with 3 agents costs at most 2x one SAC per env step,
-at the same network size (256x256) and batch (100), i.e. ``SIRL time/step / SAC time/step <= 2``
-(the same number as ``SAC steps/s / SIRL steps/s``).
+Targets: SIRL with 3 agents costs at most 1.4x one SAC per env step in fp32, and at most 0.9x with
+``precision="bf16"`` where the CPU multiplies bf16 natively (AMX or AVX512-BF16), at the same network size
+(256x256) and batch (100), i.e. ``SIRL time/step / SAC time/step`` (the same number as ``SAC steps/s / SIRL
+steps/s``). The first target of the project was 2x.
 
 Methods, built by :func:`sirl.training.make_model` (lr 1e-3, gamma 0.99, batch 100, learning_starts
 100, train_freq 1, one gradient step per env step, CPU):
@@ -17,6 +18,8 @@ Methods, built by :func:`sirl.training.make_model` (lr 1e-3, gamma 0.99, batch 1
 * ``sirl-3``: ``make_model(train_spec("sirl", ...), env)``, 3 SAC learners as one batched network; each learner
   trains on its own minibatch of 100 (one buffer sample of 300 per gradient step).
 * ``sirl-1``: the same with ``hyper={"n_agents": 1}``.
+* ``sirl-3-bf16``: ``sirl-3`` with ``hyper={"precision": "bf16"}`` (bf16 autocast, fp32 master weights); only
+  where :func:`sirl.precision.native_bf16` says the CPU has it (the line says so where it is skipped).
 
 Envs:
 
@@ -48,8 +51,8 @@ import warnings
 import common
 
 ENVS = ("pendulum", "town")
-METHODS = ("sac", "sac-fused", "sirl-3", "sirl-1")
-TARGET = 2.0  # SIRL-3 time per env step / SAC time per env step
+METHODS = ("sac", "sac-fused", "sirl-3", "sirl-1", "sirl-3-bf16")
+TARGETS = {"sirl-3": 1.4, "sirl-3-bf16": 0.9}  # SIRL time per env step / SAC time per env step
 WARMUP = 200
 SEED = 0
 
@@ -82,7 +85,10 @@ def _make_model(method: str, env):
     if method == "sac-fused":  # the same SAC with torch's fused Adam, as SIRL uses: the fairest pairing
         hyper = {"policy_kwargs": {"optimizer_kwargs": {"fused": True}}}
         return make_model(train_spec("sac", "route00", SEED, 1, hyper=hyper), env)
-    return make_model(train_spec("sirl", "route00", SEED, 1, hyper={"n_agents": int(method.split("-")[1])}), env)
+    hyper = {"n_agents": int(method.split("-")[1])}
+    if method.endswith("-bf16"):
+        hyper["precision"] = "bf16"
+    return make_model(train_spec("sirl", "route00", SEED, 1, hyper=hyper), env)
 
 
 def _run(env_name: str, method: str, steps: int, threads: int, profile: bool) -> dict:
@@ -165,7 +171,7 @@ def _ratios(runs: list[dict], threads: int) -> dict:
     """SIRL time per step / SAC time per step, per repeat (paired), per env."""
     out = {}
     for env_name in dict.fromkeys(x["env"] for x in runs if x["threads"] == threads):
-        for m, ref in (("sirl-3", "sac"), ("sirl-1", "sac"), ("sirl-3", "sac-fused")):
+        for m, ref in (("sirl-3", "sac"), ("sirl-1", "sac"), ("sirl-3", "sac-fused"), ("sirl-3-bf16", "sac")):
             per = []
             for r in sorted({x["repeat"] for x in runs}):
                 sel = {x["method"]: x for x in runs if (x["env"], x["threads"], x["repeat"]) == (env_name, threads, r)}
@@ -188,9 +194,15 @@ def main(argv: list[str] | None = None) -> int:
     import stable_baselines3
     import torch
 
+    from sirl.precision import NATIVE_BF16_FLAGS, cpu_flags, native_bf16
+
+    methods = METHODS if native_bf16("cpu") else tuple(m for m in METHODS if not m.endswith("-bf16"))
     code0 = common.code_hash(12, names=False)
     print(f"{common.platform_line()} | torch {torch.__version__} | stable-baselines3 {stable_baselines3.__version__}")
     print(f"steps={args.steps} (after a {WARMUP}-step warm-up), repeats={args.repeats}, torch threads={args.threads}")
+    bf16_flags = sorted(cpu_flags() & set(NATIVE_BF16_FLAGS))
+    print(f"native bf16: {', '.join(bf16_flags) if bf16_flags else 'none (no ' + ' or '.join(NATIVE_BF16_FLAGS) + ')'}"
+          + ("" if bf16_flags else ": sirl-3-bf16 skipped"))  # fmt: skip
     t_all = time.perf_counter()
     runs: list[dict] = []
 
@@ -199,14 +211,14 @@ def main(argv: list[str] | None = None) -> int:
         res["repeat"] = r
         runs.append(res)
         print(
-            f"  repeat {r} {env_name:8s} {method:6s} threads {threads}: {res['steps_per_s']:7.1f} steps/s "
+            f"  repeat {r} {env_name:8s} {method:11s} threads {threads}: {res['steps_per_s']:7.1f} steps/s "
             f"({res['ms_per_step']:.2f} ms/step, train {res['train_ms_per_step']:.2f})",
             flush=True,
         )
 
     for r in range(args.repeats):
         for env_name in ENVS:
-            for method in METHODS:
+            for method in methods:
                 one(env_name, method, args.threads, r)
     extra_threads = 2 if args.threads == 1 else 1
     if not args.no_extra:
@@ -214,11 +226,11 @@ def main(argv: list[str] | None = None) -> int:
             one("pendulum", method, extra_threads, 0)
 
     summary = _summary(runs)
-    print(f"\n{'env':8s} {'method':6s} {'thr':>3s} {'steps/s':>8s} {'min':>7s} {'max':>7s} {'ms/step':>8s} "
+    print(f"\n{'env':8s} {'method':11s} {'thr':>3s} {'steps/s':>8s} {'min':>7s} {'max':>7s} {'ms/step':>8s} "
           f"{'train ms':>9s} {'collect ms':>10s} {'episodes':>8s}")  # fmt: skip
     for s in summary.values():
         print(
-            f"{s['env']:8s} {s['method']:6s} {s['threads']:3d} {s['median_steps_per_s']:8.1f} "
+            f"{s['env']:8s} {s['method']:11s} {s['threads']:3d} {s['median_steps_per_s']:8.1f} "
             f"{s['min_steps_per_s']:7.1f} {s['max_steps_per_s']:7.1f} {s['median_ms_per_step']:8.2f} "
             f"{s['median_train_ms_per_step']:9.2f} {s['median_collect_ms_per_step']:10.2f} {s['episodes_in_timed']:8d}"
         )
@@ -227,8 +239,9 @@ def main(argv: list[str] | None = None) -> int:
     for t, rs in ratios.items():
         for k, v in rs.items():
             verdict = ""
-            if "sirl-3" in k:
-                verdict = " -> " + ("meets" if v["median"] <= TARGET else "MISSES") + f" the <= {TARGET:g}x target"
+            target = TARGETS.get(k.split("/")[1])
+            if target is not None:
+                verdict = " -> " + ("meets" if v["median"] <= target else "MISSES") + f" the <= {target:g}x target"
             print(
                 f"SIRL/SAC time per step, {k:30s} threads {t}: median {v['median']:.2f}x "
                 f"(repeats {', '.join(f'{p:.2f}' for p in v['per'])}){verdict}"
@@ -257,6 +270,7 @@ def main(argv: list[str] | None = None) -> int:
             stable_baselines3=stable_baselines3.__version__,
             steps=args.steps,
             warmup=WARMUP,
+            native_bf16=bf16_flags,
             repeats=args.repeats,
             threads=args.threads,
             code_hash_before=code0,

@@ -3,7 +3,10 @@
 Same networks (256x256), batch 100, lr 1e-3, gamma 0.99, learning_starts 100, one gradient step per env step,
 same number of steps and seeds; the mean return of 10 deterministic evaluation episodes after training, per seed.
 
-    python bench/pendulum_parity.py [--steps 8000] [--seeds 0,1,2] [--json OUT]
+    python bench/pendulum_parity.py [--steps 8000] [--seeds 0,1,2] [--bf16] [--json OUT]
+
+``--bf16`` adds SIRL with ``precision="bf16"`` (``sirl-1-bf16``), where the CPU multiplies bf16 natively
+(:func:`sirl.precision.native_bf16`; refused elsewhere, where it would be emulated and many times slower).
 """
 
 from __future__ import annotations
@@ -29,7 +32,9 @@ def run(method: str, seed: int, steps: int) -> dict:
     if method == "sac":
         model = SAC("MlpPolicy", env, policy_kwargs={"net_arch": [256, 256]}, device="cpu", **common)
     else:
-        model = SIRL("MlpPolicy", env, n_agents=1, use_prior=False, policy_kwargs={"net_arch": (256, 256)}, **common)
+        precision = "bf16" if method.endswith("-bf16") else "fp32"
+        model = SIRL("MlpPolicy", env, n_agents=1, use_prior=False, policy_kwargs={"net_arch": (256, 256)},
+                     precision=precision, **common)  # fmt: skip
     model.learn(steps)
     eval_env = gym.make("Pendulum-v1")
     returns = []
@@ -49,15 +54,27 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=8000)
     p.add_argument("--seeds", default="0,1,2")
+    p.add_argument("--bf16", action="store_true", help="also SIRL in bf16 (where the CPU has it natively)")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
-    jobs = [(m, s) for s in seeds for m in ("sac", "sirl-1")]
+    methods = ("sac", "sirl-1")
+    if args.bf16:
+        from sirl.precision import check_precision, cpu_model
+
+        try:
+            check_precision("bf16", "cpu")
+        except ValueError as e:  # the CPU has no native bf16: say so, run nothing
+            print(f"pendulum_parity: {e}", file=sys.stderr)
+            return 2
+        methods = (*methods, "sirl-1-bf16")
+    print(f"CPU: {cpu_model()}")
+    jobs = [(m, s) for s in seeds for m in methods]
     with ProcessPoolExecutor(max_workers=2) as pool:
         results = list(pool.map(run, *zip(*jobs, strict=True), [args.steps] * len(jobs)))
-    for m in ("sac", "sirl-1"):
+    for m in methods:
         r = [x["mean_return"] for x in results if x["method"] == m]
-        print(f"{m:7s} mean return over seeds {np.mean(r):8.1f} ± {np.std(r, ddof=1):6.1f}  per seed {np.round(r, 1)}")
+        print(f"{m:11s} mean return over seeds {np.mean(r):8.1f} ± {np.std(r, ddof=1):6.1f}  per seed {np.round(r, 1)}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)

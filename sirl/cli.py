@@ -20,6 +20,7 @@ from sirl.envs.config import TRAFFIC, WEATHERS
 from sirl.envs.town import NAMED_ROUTES
 from sirl.episode import MODES
 from sirl.errors import InputError
+from sirl.precision import PRECISIONS
 from sirl.spec import TRAFFIC_DEFAULT
 
 DRIVERS = (*registry.experts(), "random")
@@ -70,6 +71,23 @@ def _route(text: str) -> str | list[str]:
     if "," in text:  # a list of node names, checked by the env
         return [n.strip() for n in text.split(",")]
     raise argparse.ArgumentTypeError(f"invalid route {text!r}; allowed: {ROUTES} or comma-separated node names")
+
+
+def _device(text: str) -> str:
+    """``--device``: ``cpu``, ``cuda`` or ``cuda:N``, the latter two only where torch sees that GPU."""
+    import re
+
+    if text == "cpu":
+        return text
+    if not re.fullmatch(r"cuda(:\d+)?", text):
+        raise UsageError(f"argument --device: invalid value {text!r}; allowed: cpu, cuda, cuda:N")
+    import torch
+
+    index = int(text.split(":")[1]) if ":" in text else 0
+    if not torch.cuda.is_available() or index >= torch.cuda.device_count():
+        found = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        raise UsageError(f"argument --device: {text!r} is not here (torch sees {found} CUDA device(s)); allowed: cpu")
+    return text
 
 
 def _env_config(text: str) -> dict:
@@ -177,6 +195,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="SIRL: weight of TD3+BC's cloning term in the actor loss (None: 0)")  # fmt: skip
     t.add_argument("--target-entropy", type=_number("--target-entropy", float, -1e6, strict=True), default=None,
                    help="SIRL: SAC's target entropy of each learner (None: -dim(A) = -2)")  # fmt: skip
+    t.add_argument("--precision", choices=list(PRECISIONS), default=None,
+                   help="SIRL: the gradient steps' arithmetic; bf16 (autocast, fp32 master weights) only where the "
+                   "device multiplies bf16 natively (AMX, AVX512-BF16, CUDA) (None: fp32)")  # fmt: skip
+    t.add_argument("--device", default=None, help="torch device of the learners: cpu, cuda, cuda:N "
+                   "(None: configs/methods.yaml, cpu)")  # fmt: skip
     t.add_argument("--traffic", choices=list(TRAFFIC), default=TRAFFIC_DEFAULT, help="traffic density")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--env-config", type=_env_config, default=None, help='extra env config, JSON: {"time_limit_s": 8}')
@@ -195,10 +218,23 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--traffic", choices=list(TRAFFIC), default=None, help="None: the run's own")
     e.add_argument("--env-config", type=_env_config, default=None, help="JSON; None: the run's own (run.json)")
     e.add_argument("--json", action="store_true", help="one JSON object of metrics per episode")
+    x = sub.add_parser("export", help="write a run's policy alone (actor weights, run.json, episodes.csv): a small "
+                       "run that evaluate and render --run can drive", formatter_class=_Help)  # fmt: skip
+    x.add_argument("run_dir", help="a directory written by sirl train")
+    x.add_argument("--out", required=True, help="the policy-only run directory to write")
     return p
 
 
-SIRL_FLAGS = ("n_agents", "fusion_space", "rl_uncertainty", "bc_weight", "target_entropy")  # options of SIRL alone
+def export_cmd(args) -> int:
+    from sirl.training import export_policy
+
+    path = export_policy(args.run_dir, args.out)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB) with {args.out}/run.json")
+    return 0
+
+
+# options of SIRL alone
+SIRL_FLAGS = ("n_agents", "fusion_space", "rl_uncertainty", "bc_weight", "target_entropy", "precision")
 
 
 def train_cmd(args) -> int:
@@ -217,6 +253,8 @@ def train_cmd(args) -> int:
             hyper[name] = getattr(args, name)
     if args.net_arch is not None:
         hyper["net_arch"] = args.net_arch
+    if args.device is not None:
+        hyper["device"] = _device(args.device)
     if args.sigma_psi is not None and not registry.get(args.method).takes_sigma_psi:
         raise UsageError(f"argument --sigma-psi: {args.method!r} takes no prior std; allowed: with sirl or kl")
     if args.sigma_psi_space is not None:
@@ -346,7 +384,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         limits.check_args(args)  # --out, seed ranges, the env config: before anything runs or is written
-        commands = {"drive": drive, "render": render, "train": train_cmd, "evaluate": evaluate_cmd}
+        commands = {
+            "drive": drive,
+            "render": render,
+            "train": train_cmd,
+            "evaluate": evaluate_cmd,
+            "export": export_cmd,
+        }
         return commands[args.command](args)
     except (UsageError, InputError) as e:  # bad input only: any other ValueError is a failed run (exit 1)
         print(f"sirl: error: {e}", file=sys.stderr)

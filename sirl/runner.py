@@ -28,10 +28,11 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from sirl import registry
+from sirl import registry, threads
 from sirl import spec as run_spec
 from sirl.atomic import write_json_atomic
 from sirl.errors import InputError
+from sirl.precision import cpu_model
 from sirl.spec import TRAFFIC_DEFAULT, TrainSpec, freeze, thaw
 
 BACKENDS = ("local", "ray")
@@ -163,7 +164,8 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
     if eval_rows:
         write_csv_atomic(run_dir / "eval.csv", eval_rows)
     result = {"spec": asdict(s), "key": s.key(), "name": s.name(), "training_episodes": n_train,
-              "eval_episodes": len(eval_rows), "wall_s": round(time.perf_counter() - t0, 2)}  # fmt: skip
+              "eval_episodes": len(eval_rows), "wall_s": round(time.perf_counter() - t0, 2),
+              "torch_threads": threads.training_threads(), "cpu": cpu_model()}  # fmt: skip
     write_json_atomic(done, result)
     return result
 
@@ -182,10 +184,17 @@ def _drive_expert(s: RunSpec, config: dict) -> list[dict]:
     return rows
 
 
-def _worker(args: tuple[RunSpec, str, int | None, int | None, str]) -> dict[str, Any]:
+def _worker(args: tuple[RunSpec, str, int | None, int | None, str], n_threads: int | None = None) -> dict[str, Any]:
     *run, version = args
     run_spec._HASHES[run_spec.RUN_CODE] = version  # the grid's code version, not this process's
-    return execute(*run)
+    with threads.threads_env(n_threads):
+        return execute(*run)
+
+
+def _threads_for(concurrent: int) -> int | None:
+    """Torch threads of a run started with ``concurrent`` runs going (itself included): the spare cores shared
+    out (:func:`sirl.threads.spare_threads`), or None (leave it to ``$SIRL_TORCH_THREADS``) where that is set."""
+    return None if os.environ.get(threads.ENV) is not None else threads.spare_threads(concurrent)
 
 
 class GridError(RuntimeError):
@@ -200,6 +209,9 @@ def run_grid(specs: Iterable[RunSpec], root: str | Path, backend: str = "local",
     ``backend``: ``"local"`` (``workers`` processes, default one per core) or ``"ray"`` (``address`` of a
     cluster, or a local Ray instance with ``workers`` CPUs; on a cluster ``root`` must be a folder every node
     sees). ``progress``: a bar for the grid and one per running run. ``checkpoint_every``: see :func:`execute`.
+    Torch threads (local backend): a run that starts while fewer runs than ``workers`` are left gets the spare
+    cores (:func:`sirl.threads.spare_threads`; ``$SIRL_TORCH_THREADS``, where set, wins); on Ray every run is a
+    task of one CPU with one thread. ``result.json`` records the threads and the CPU model of each run.
 
     The local backend spawns its worker processes, which import the calling script: in a script, call
     ``run_grid`` under ``if __name__ == "__main__":`` (notebooks need nothing).
@@ -239,7 +251,7 @@ def _run_local(args: Sequence[tuple], workers: int, progress: bool, bar, failed:
     if workers == 1:
         for s, root, _, every, version in args:
             try:
-                _worker((s, root, 1 if progress else None, every, version))
+                _worker((s, root, 1 if progress else None, every, version), _threads_for(1))
             except Exception as e:
                 failed.append(_failure(s, e))
             bar.update()
@@ -252,7 +264,9 @@ def _run_local(args: Sequence[tuple], workers: int, progress: bool, bar, failed:
             while pending and free:
                 (s, root, _, every, version), pos = pending.pop(0), free.pop(0)
                 job = (s, root, pos if progress else None, every, version)
-                running[pool.submit(_worker, job)] = (pos, s)
+                # fewer runs left than workers: this one gets the spare cores as threads
+                n_threads = _threads_for(min(workers, len(running) + 1 + len(pending)))
+                running[pool.submit(_worker, job, n_threads)] = (pos, s)
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
             for f in finished:
                 pos, s = running.pop(f)

@@ -6,10 +6,16 @@ thread and 22 s with torch's default of two. So :func:`sirl.training.train` (and
 experiment runner) and the ``learn`` of every agent of :mod:`sirl.agents` call :func:`set_training_threads`,
 which sets ``torch.set_num_threads`` to ``$SIRL_TORCH_THREADS`` (default 1). ``SIRL_TORCH_THREADS=torch``
 leaves torch's own setting alone (e.g. after your own ``torch.set_num_threads(n)``).
+
+The experiment runner shares the cores out (:func:`spare_threads`): a run that starts while fewer runs than
+cores are left gets the spare cores as threads (the last runs of a grid, a grid of one run), unless
+``$SIRL_TORCH_THREADS`` is set, which always wins. The thread count did not change a run's numbers where
+measured (a 450-step SIRL run on an AMD EPYC: the same parameters, bit for bit, with 1 and 2 threads).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 from sirl.errors import InputError
@@ -41,3 +47,29 @@ def set_training_threads() -> int | None:
         if torch.get_num_threads() != n:
             torch.set_num_threads(n)
     return n
+
+
+def spare_threads(concurrent: int, cores: int | None = None) -> int:
+    """Threads for each of ``concurrent`` runs side by side on ``cores`` cores (default: this machine's):
+    the cores shared out evenly, at least one each."""
+    if isinstance(concurrent, bool) or not (isinstance(concurrent, int) and concurrent >= 1):
+        raise InputError(f"concurrent: bad value {concurrent!r}; allowed: an integer >= 1")
+    cores = cores or os.cpu_count() or 1
+    return max(1, cores // concurrent)
+
+
+@contextlib.contextmanager
+def threads_env(n: int | None):
+    """``$SIRL_TORCH_THREADS`` set to ``n`` inside the block (nothing if ``n`` is None), restored after it."""
+    if n is None:
+        yield
+        return
+    before = os.environ.get(ENV)
+    os.environ[ENV] = str(n)
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(ENV, None)
+        else:
+            os.environ[ENV] = before

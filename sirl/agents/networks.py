@@ -15,6 +15,7 @@ from torch import nn
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # as stable-baselines3's SAC actor
 EPS = 1e-6
+LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))  # as torch.distributions.Normal computes it
 
 
 class BatchedLinear(nn.Module):
@@ -45,7 +46,7 @@ class BatchedMLP(nn.Module):
         dims = (d_in, *hidden)
         layers: list[nn.Module] = []
         for a, b in itertools.pairwise(dims):
-            layers += [BatchedLinear(n, a, b), nn.ReLU()]
+            layers += [BatchedLinear(n, a, b), nn.ReLU(inplace=True)]  # in place: baddbmm's output is not needed
         layers.append(BatchedLinear(n, dims[-1], d_out))
         self.net = nn.Sequential(*layers)
 
@@ -62,7 +63,7 @@ class EnsembleActor(nn.Module):
         self.body = BatchedMLP(n, obs_dim, 2 * act_dim, hidden)
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        out = self.body(obs)
+        out = self.body(obs).float()  # fp32 from here (a no-op in fp32; under bf16 autocast the head's output)
         mu, log_std = out[..., : self.act_dim], out[..., self.act_dim :]
         return mu, torch.clamp(log_std, LOG_STD_MIN, LOG_STD_MAX).exp()
 
@@ -78,13 +79,20 @@ class EnsembleCritic(nn.Module):
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         x = torch.cat([obs, act], dim=-1)  # (n, B, d)
         x = x.repeat_interleave(self.n_critics, dim=0)  # member i's batch to its n_critics Q-nets
-        return self.q(x).view(self.n, self.n_critics, x.shape[1], 1)
+        return self.q(x).float().view(self.n, self.n_critics, x.shape[1], 1)  # fp32, as the actor's
+
+
+def gaussian_log_prob(u: torch.Tensor, mu: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
+    """Elementwise log-density of ``N(mu, sigma)`` at ``u``: ``torch.distributions.Normal(mu, sigma).log_prob(u)``
+    operation for operation (the same bits), without building the distribution and checking its arguments,
+    which cost more than the arithmetic at these sizes."""
+    return -((u - mu) ** 2) / (2 * sigma**2) - sigma.log() - LOG_SQRT_2PI
 
 
 def squashed_sample(mu: torch.Tensor, sigma: torch.Tensor, deterministic: bool = False):
     """Reparameterised sample of ``tanh(u)``, ``u ~ N(mu, sigma)``, and its log-density (summed over actions)."""
     u = mu if deterministic else mu + sigma * torch.randn_like(mu)
     a = torch.tanh(u)
-    log_prob = torch.distributions.Normal(mu, sigma).log_prob(u).sum(-1)
+    log_prob = gaussian_log_prob(u, mu, sigma).sum(-1)
     log_prob = log_prob - torch.log(1.0 - a.pow(2) + EPS).sum(-1)  # change of variables through tanh
     return a, log_prob

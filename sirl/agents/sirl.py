@@ -45,6 +45,9 @@ Options beyond the default (each documented in the README):
   reward's scale; TD3+BC's default alpha = 2.5 is ``bc_weight = 0.4``). It keeps the learners near the
   actions the buffer holds, which under a narrow prior are the prior's: without it their critics are never
   shown other actions and the actors follow the critics' extrapolation (see the README).
+- ``precision``: ``"fp32"`` (default) or ``"bf16"``: the gradient steps' forward passes under bf16 autocast
+  (:mod:`sirl.precision`: fp32 master weights, optimiser and losses), only where the device multiplies bf16
+  natively (refused elsewhere); the behaviour policy stays in fp32.
 """
 
 from __future__ import annotations
@@ -58,7 +61,6 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.utils import polyak_update
 
 from sirl.agents.networks import EnsembleActor, EnsembleCritic, squashed_sample
 from sirl.fusion import (
@@ -70,6 +72,7 @@ from sirl.fusion import (
     prior_to_pretanh,
     squash_moments,
 )
+from sirl.precision import PRECISIONS, autocast, check_precision
 from sirl.threads import set_training_threads
 
 SIGMA_PSI_DEFAULT = 0.01  # the prior's std sigma_psi in normalised action units: the paper's best (Table 2)
@@ -136,6 +139,7 @@ class SIRL(OffPolicyAlgorithm):
     :param fusion_space: where the Gaussians are fused, one of :data:`FUSION_SPACES` (see the module).
     :param rl_uncertainty: the RL policy's std in the fusion, one of :data:`UNCERTAINTIES`.
     :param bc_weight: weight of TD3+BC's behaviour-cloning term in the actor loss (0: SAC's own loss).
+    :param precision: the gradient steps' arithmetic, one of :data:`sirl.precision.PRECISIONS` (see the module).
     Other parameters as stable-baselines3's ``SAC`` (defaults: the paper's lr 1e-3 and gamma 0.99,
     BCF's batch of 100 and 256x256 networks). The actors' and critics' Adam is torch's fused
     implementation (``policy_kwargs={"optimizer_kwargs": {}}`` gives the default one).
@@ -147,7 +151,8 @@ class SIRL(OffPolicyAlgorithm):
     def __init__(self, policy: str | type[SIRLPolicy], env, sigma_psi: float | None = SIGMA_PSI_DEFAULT,
                  n_agents: int = 3, use_prior: bool = True, fusion_space: str = "pretanh",
                  sigma_psi_space: str = "pretanh",
-                 rl_uncertainty: str = "total", bc_weight: float = 0.0, learning_rate: float = 1e-3,
+                 rl_uncertainty: str = "total", bc_weight: float = 0.0, precision: str = "fp32",
+                 learning_rate: float = 1e-3,
                  buffer_size: int = 1_000_000, learning_starts: int = 100, batch_size: int = 100,
                  tau: float = 0.005, gamma: float = 0.99, train_freq: int = 1, gradient_steps: int = 1,
                  target_entropy: str | float = "auto", policy_kwargs: dict | None = None,
@@ -174,6 +179,8 @@ class SIRL(OffPolicyAlgorithm):
             or not (np.isfinite(bc_weight) and bc_weight >= 0)
         ):
             raise ValueError(f"bc_weight: bad value {bc_weight!r}; allowed: a number >= 0")
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision: bad value {precision!r}; allowed: {list(PRECISIONS)}")
         # fused Adam: one kernel per parameter tensor instead of ~10 (same update rule; a fifth of the step on CPU)
         policy_kwargs = {"n_agents": n_agents, "optimizer_kwargs": {"fused": True}, **(policy_kwargs or {})}
         super().__init__(
@@ -183,7 +190,8 @@ class SIRL(OffPolicyAlgorithm):
         )  # fmt: skip
         self.sigma_psi, self.n_agents, self.use_prior = sigma_psi, n_agents, use_prior
         self.fusion_space, self.rl_uncertainty, self.bc_weight = fusion_space, rl_uncertainty, float(bc_weight)
-        self.sigma_psi_space = sigma_psi_space
+        self.sigma_psi_space, self.precision = sigma_psi_space, precision
+        check_precision(precision, str(self.device))  # bf16 only where the device multiplies it natively
         self.target_entropy = target_entropy
         self._last_prior: list[dict | None] | None = None
         self._episode_stats = {"w": [], "sigma_pi": []}
@@ -194,6 +202,8 @@ class SIRL(OffPolicyAlgorithm):
         _check_fusion_space(self.fusion_space)  # also on load: a model saved with 'raw-prior' is refused
         super()._setup_model()
         self.actor, self.critic, self.critic_target = self.policy.actor, self.policy.critic, self.policy.critic_target
+        self._critic_params = list(self.critic.parameters())
+        self._target_params = list(self.critic_target.parameters())
         act_dim = int(np.prod(self.action_space.shape))
         if self.target_entropy == "auto":
             self.target_entropy = -float(act_dim)
@@ -329,26 +339,28 @@ class SIRL(OffPolicyAlgorithm):
             rew = data.rewards.float().view(n, batch_size, 1)
             done = data.dones.float().view(n, batch_size, 1)
             # entropy coefficients, one per learner
-            mu, sigma = self.actor(obs)
-            a_pi, logp = squashed_sample(mu, sigma)  # (n, B, A), (n, B)
+            with self._autocast():
+                a_pi, logp = squashed_sample(*self.actor(obs))  # (n, B, A), (n, B)
             alpha = self.log_ent_coef.detach().exp()[:, None]  # (n, 1), as SAC: the value before its update
             ent_coef_loss = -(self.log_ent_coef[:, None] * (logp + self.target_entropy).detach()).mean(1).sum()
             self.ent_coef_optimizer.zero_grad()
             ent_coef_loss.backward()
             self.ent_coef_optimizer.step()
             # critics: each learner's own SAC target
-            with torch.no_grad():
+            with torch.no_grad(), self._autocast():
                 a2, logp2 = squashed_sample(*self.actor(nxt))
                 q_next = self.critic_target(nxt, a2).min(dim=1).values.squeeze(-1)  # (n, B)
                 target = rew.squeeze(-1) + (1 - done.squeeze(-1)) * self.gamma * (q_next - alpha * logp2)
-            q = self.critic(obs, act).squeeze(-1)  # (n, n_critics, B)
+            with self._autocast():
+                q = self.critic(obs, act).squeeze(-1)  # (n, n_critics, B)
             critic_loss = 0.5 * F.mse_loss(q, target[:, None, :].expand_as(q), reduction="none").mean(-1).sum()
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
             # actors
             self.critic.requires_grad_(False)  # the actor loss needs no critic gradients
-            q_pi = self.critic(obs, a_pi).min(dim=1).values.squeeze(-1)
+            with self._autocast():
+                q_pi = self.critic(obs, a_pi).min(dim=1).values.squeeze(-1)
             actor_loss = (alpha * logp - q_pi).mean(1).sum()
             if self.bc_weight > 0:  # TD3+BC: the cloning term scaled by each learner's mean |Q|
                 bc = (a_pi - act).pow(2).sum(-1).mean(1)  # (n,)
@@ -358,7 +370,7 @@ class SIRL(OffPolicyAlgorithm):
             actor_loss.backward()
             self.actor.optimizer.step()
             self.critic.requires_grad_(True)
-            polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+            polyak(self._critic_params, self._target_params, self.tau)
             logs["actor_loss"].append(actor_loss.item() / n)
             logs["critic_loss"].append(critic_loss.item() / n)
             logs["ent_coef"].append(alpha.mean().item())
@@ -368,11 +380,31 @@ class SIRL(OffPolicyAlgorithm):
         for k, v in logs.items():
             self.logger.record(f"train/{k}", float(np.mean(v)))
 
+    def _autocast(self):
+        return autocast(getattr(self, "precision", "fp32"), self.device.type)
+
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "_last_prior", "_warned_no_prior"]
+        return [
+            *super()._excluded_save_params(),
+            "actor",
+            "critic",
+            "critic_target",
+            "_last_prior",
+            "_warned_no_prior",
+            "_critic_params",
+            "_target_params",
+        ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer", "ent_coef_optimizer"], ["log_ent_coef"]
+
+
+@torch.no_grad()
+def polyak(params: list[torch.Tensor], target_params: list[torch.Tensor], tau: float) -> None:
+    """stable-baselines3's ``polyak_update`` (``target = (1 - tau) target + tau param``, in place) with the same two
+    operations per tensor, the same bits, as two foreach kernels instead of a Python loop over the tensors."""
+    torch._foreach_mul_(target_params, 1 - tau)
+    torch._foreach_add_(target_params, params, alpha=tau)
 
 
 def _check_fusion_space(fusion_space: str) -> None:

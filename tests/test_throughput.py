@@ -1,0 +1,163 @@
+"""Throughput work on the learners: the same bits where it is overhead removal, bf16 only where native, the
+second core shared out by the runner, and CUDA where a GPU is there."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.utils import polyak_update
+
+from sirl import precision, runner, threads
+from sirl.agents.networks import EnsembleCritic, gaussian_log_prob, squashed_sample
+from sirl.agents.sirl import polyak
+from sirl.cli import main
+from sirl.errors import InputError
+from sirl.spec import train_spec
+from sirl.training import make_env, make_model
+
+SHORT = {"time_limit_s": 6.0}
+
+
+def test_gaussian_log_prob_is_torch_normal_bit_for_bit():
+    g = torch.Generator().manual_seed(0)
+    mu = torch.randn(3, 50, 2, generator=g, dtype=torch.float32)
+    sigma = torch.rand(3, 50, 2, generator=g) * 2 + 1e-3
+    u = mu + sigma * torch.randn(3, 50, 2, generator=g)
+    assert torch.equal(gaussian_log_prob(u, mu, sigma), torch.distributions.Normal(mu, sigma).log_prob(u))
+    # and a hand value: N(0, 1) at 0 is -log(sqrt(2 pi)); N(1, 2) at 3 is -1/2 - log 2 - log(sqrt(2 pi))
+    value = gaussian_log_prob(torch.tensor([0.0, 3.0]), torch.tensor([0.0, 1.0]), torch.tensor([1.0, 2.0]))
+    expected = torch.tensor([-0.5 * np.log(2 * np.pi), -0.5 - np.log(2) - 0.5 * np.log(2 * np.pi)], dtype=torch.float32)
+    assert torch.allclose(value, expected)
+
+
+def test_squashed_sample_log_prob_includes_tanh_change_of_variables():
+    mu, sigma = torch.zeros(1, 1, 2), torch.ones(1, 1, 2)
+    a, logp = squashed_sample(mu, sigma, deterministic=True)
+    assert torch.equal(a, torch.zeros(1, 1, 2))
+    assert logp.item() == pytest.approx(2 * (-0.5 * np.log(2 * np.pi)) - 2 * np.log(1 + 1e-6), abs=1e-6)
+
+
+def test_polyak_is_stable_baselines3_polyak_update_bit_for_bit():
+    a, b = EnsembleCritic(3, 7, 2), EnsembleCritic(3, 7, 2)
+    c = EnsembleCritic(3, 7, 2)
+    c.load_state_dict(b.state_dict())
+    polyak_update(a.parameters(), b.parameters(), 0.005)
+    polyak(list(a.parameters()), list(c.parameters()), 0.005)
+    for x, y in zip(b.parameters(), c.parameters(), strict=True):
+        assert torch.equal(x, y)
+    assert not torch.equal(next(a.parameters()), next(c.parameters()))  # moved by tau, not copied
+
+
+@pytest.fixture
+def no_native_bf16(monkeypatch):
+    monkeypatch.setattr(precision, "cpu_flags", lambda: frozenset({"avx2", "fma"}))
+    monkeypatch.setattr(precision, "cpu_model", lambda: "Test CPU 9000")
+
+
+def test_native_bf16_is_read_from_the_cpu_flags(monkeypatch, no_native_bf16):
+    assert not precision.native_bf16("cpu")
+    for flag in precision.NATIVE_BF16_FLAGS:
+        monkeypatch.setattr(precision, "cpu_flags", lambda flag=flag: frozenset({"avx2", flag}))
+        assert precision.native_bf16("cpu")
+
+
+def test_bf16_without_native_support_is_refused_naming_the_cpu(no_native_bf16):
+    with pytest.raises(InputError, match=r"this CPU \(Test CPU 9000\) has no native bf16 .*use precision 'fp32'"):
+        precision.check_precision("bf16", "cpu")
+    assert precision.check_precision("fp32", "cpu") == "fp32"
+    with pytest.raises(InputError, match=r"precision: bad value 'fp16'; allowed: \['fp32', 'bf16'\]"):
+        precision.check_precision("fp16", "cpu")
+    env = make_env("route00", "dense", 0, **SHORT)
+    with pytest.raises(ValueError, match="no native bf16"):
+        make_model(train_spec("sirl", "route00", 0, 1, env_config=SHORT, hyper={"precision": "bf16"}), env)
+
+
+def test_cli_precision_and_device_errors(capsys, no_native_bf16, tmp_path):
+    assert main(["train", "--steps", "10", "--out", str(tmp_path / "a"), "--precision", "bf16"]) == 2
+    assert "no native bf16" in capsys.readouterr().err
+    assert main(["train", "--steps", "10", "--out", str(tmp_path / "b"), "--method", "sac", "--precision", "bf16"]) == 2
+    assert "--precision: only for --method sirl, got 'sac'" in capsys.readouterr().err
+    assert main(["train", "--steps", "10", "--out", str(tmp_path / "c"), "--device", "tpu"]) == 2
+    assert "--device: invalid value 'tpu'; allowed: cpu, cuda, cuda:N" in capsys.readouterr().err
+    if not torch.cuda.is_available():
+        assert main(["train", "--steps", "10", "--out", str(tmp_path / "d"), "--device", "cuda"]) == 2
+        assert "'cuda' is not here (torch sees 0 CUDA device(s))" in capsys.readouterr().err
+    assert not any((tmp_path / x).exists() for x in "abcd")  # refused before anything was written
+
+
+def test_bf16_trains_with_fp32_master_weights_and_bf16_matmuls(monkeypatch):
+    """Where the CPU has no native bf16 this runs emulated (slow, so few steps): it checks the arithmetic, not
+    the speed (bench/learner_speed.py --precision bf16 measures that on a CPU that has it)."""
+    monkeypatch.setattr(precision, "native_bf16", lambda device="cpu": True)
+    env = make_env("route00", "dense", 0, **SHORT)
+    model = make_model(
+        train_spec("sirl", "route00", 0, 1, env_config=SHORT, hyper={"precision": "bf16", "learning_starts": 30}), env
+    )
+    assert model.precision == "bf16"
+    before = [p.detach().clone() for p in model.critic.parameters()]
+    model.learn(45)
+    assert all(p.dtype == torch.float32 for p in model.policy.parameters())
+    assert all(not torch.equal(a, b) for a, b in zip(before, model.critic.parameters(), strict=True))
+    obs = torch.zeros(3, 4, model.observation_space.shape[0])
+    with model._autocast():
+        assert model.critic.q(torch.zeros(6, 4, obs.shape[-1] + 2)).dtype == torch.bfloat16  # the matmuls
+        assert model.critic(obs, torch.zeros(3, 4, 2)).dtype == torch.float32  # the losses' inputs
+        assert model.actor(obs)[0].dtype == torch.float32
+    logged = model.logger.name_to_value
+    assert np.isfinite(logged["train/critic_loss"]) and np.isfinite(logged["train/actor_loss"])
+    env.close()
+
+
+def test_spare_threads_share_the_cores_out():
+    assert threads.spare_threads(1, 2) == 2
+    assert threads.spare_threads(2, 2) == 1
+    assert threads.spare_threads(3, 2) == 1
+    assert threads.spare_threads(3, 16) == 5
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(InputError, match="concurrent: bad value"):
+            threads.spare_threads(bad, 2)
+
+
+def test_threads_env_restores_the_variable(monkeypatch):
+    monkeypatch.setenv(threads.ENV, "3")
+    with threads.threads_env(1):
+        assert threads.training_threads() == 1
+    assert threads.training_threads() == 3
+    with threads.threads_env(None):
+        assert threads.training_threads() == 3
+
+
+def test_a_grid_of_one_run_gets_every_core_unless_the_variable_says_otherwise(tmp_path, monkeypatch):
+    specs = [runner.spec("sparse-expert", "route00", 0, env_config=SHORT)]
+    monkeypatch.delenv(threads.ENV, raising=False)
+    [result] = runner.run_grid(specs, tmp_path / "a", workers=1, progress=False)
+    assert result["torch_threads"] == threads.spare_threads(1)
+    assert result["cpu"] == precision.cpu_model()
+    monkeypatch.setenv(threads.ENV, "1")
+    [result] = runner.run_grid(specs, tmp_path / "b", workers=1, progress=False)
+    assert result["torch_threads"] == 1
+    assert json.loads((tmp_path / "b" / specs[0].name() / "result.json").read_text())["torch_threads"] == 1
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device here (CI has none)")
+@pytest.mark.parametrize("prec", ["fp32", "bf16"])
+def test_sirl_trains_and_drives_on_cuda(tmp_path, prec):
+    if prec == "bf16" and not precision.native_bf16("cuda"):
+        pytest.skip("this GPU has no bf16")
+    from sirl.training import load
+
+    spec = train_spec("sirl", "route00", 0, 150, env_config=SHORT, hyper={"device": "cuda", "precision": prec,
+                                                                            "learning_starts": 50})  # fmt: skip
+    from sirl.training import train
+
+    model, rows = train(spec, tmp_path / "run", progress_bar=False)
+    assert model.device.type == "cuda" and next(model.policy.parameters()).is_cuda
+    assert rows
+    loaded, _ = load(tmp_path / "run")
+    env = make_env("route00", "dense", 1, **SHORT)
+    obs, info = env.reset(seed=1)
+    action, _ = loaded.predict(obs, prior=info["prior"], deterministic=True)
+    assert env.action_space.contains(action.astype(env.action_space.dtype))
