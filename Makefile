@@ -8,7 +8,7 @@ PROFILE ?= quick
 FIND_LINKS := $(if $(wildcard /opt/wheels),--find-links /opt/wheels,)
 export PYGAME_HIDE_SUPPORT_PROMPT := 1
 
-.PHONY: setup test test-all lint format bench experts-table quickstart reproduce readme lock clean lab \
+.PHONY: setup test test-all lint format bench experts-table models quickstart reproduce readme lock clean lab \
 	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6 \
 	beyond-target-entropy beyond-fusion-space
 
@@ -39,6 +39,17 @@ format: setup
 bench: setup
 	$(BIN)/python bench/env_speed.py
 	$(BIN)/python bench/expert_cost.py
+
+# The trained models shipped under models/ (the actor weights alone, about 1 MB each): SIRL and SAC on route00,
+# seed 0, at the quick profile's budget (Table 1's runs). `sirl evaluate models/route00_sirl_s0` and
+# `sirl render --run models/route00_sirl_s0` drive them; the quickstart does.
+MODEL_STEPS ?= 3600
+models: setup
+	for m in sirl sac; do \
+		$(BIN)/sirl train --method $$m --route route00 --steps $(MODEL_STEPS) --seed 0 --no-progress --resume \
+			--out runs/models/route00_$${m}_s0 && \
+		$(BIN)/sirl export runs/models/route00_$${m}_s0 --out models/route00_$${m}_s0 || exit 1; \
+	done
 
 # The experts on every route (20 seeds, dense traffic) and on 50 random routes: data/experts/, README table.
 # Cached per episode: an interrupted run resumes.

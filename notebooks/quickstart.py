@@ -85,3 +85,28 @@ study.run(backend, workers, ray_address)
 train = study.save(study.training(), "quickstart_sirl_training")
 print(train[["episode", "timesteps", "total_reward", "route_completion", "collisions", "w", "sigma_pi"]])
 print(study.evals()[["eval_route", "total_reward", "route_completion", "collisions"]])
+
+# %% [markdown]
+# ## Trained agents without training: the shipped models
+# `models/` holds the actor weights alone (about 1 MB each) of Table 1's route00 runs of SIRL and SAC with seed 0
+# at the quick budget (`make models` remakes them). `sirl evaluate DIR` and `sirl render --run DIR` drive them
+# as any run directory; they cannot train on (no critics, no optimiser state, no replay buffer).
+
+# %%
+from sirl.evaluation import evaluation_rows
+
+models = X.repo_root() / "models"
+shipped = pd.DataFrame(
+    [
+        {"model": name, **row}
+        for name in ("route00_sirl_s0", "route00_sac_s0")
+        for row in evaluation_rows(models / name, episodes=1, seed=1000, env_config=p.env_config or None)
+    ]
+)
+shipped[["model", "route", "seed", "total_reward", "route_completion", "collisions", "red_lights", "steps"]]
+
+# %%
+gif = figures / "quickstart_route00_sirl_shipped.gif"
+args = ["render", "--run", str(models / "route00_sirl_s0"), "--seed", "1000", "--every", "3", "--size", "360"]
+assert sirl_cli([*args, "--seconds", str(gif_seconds), "--out", str(gif)]) == 0
+shown(gif)

@@ -130,6 +130,8 @@ def check_args(args) -> None:
             f"argument --seed: {args.seed} with --episodes {episodes} uses seeds up to {args.seed + episodes - 1}; "
             f"allowed: seed + episodes - 1 <= {SEED_MAX}"
         )
+    if command == "export":
+        check_out(args.out, "dir")
     if command == "train":
         check_out(args.out, "dir")
         from sirl.envs.config import validate_config

@@ -128,12 +128,67 @@ def read_spec(run_dir: str | Path) -> TrainSpec:
                          f"model.zip; {type(e).__name__}: {e})") from e  # fmt: skip
 
 
+POLICY_FILE = "policy.pt"  # a shipped run's actor weights alone (export_policy)
+
+
 def load(run_dir: str | Path, env: gym.Env | None = None):
-    """``(model, spec)``: the model in ``run_dir/model.zip``, of the method its ``run.json`` names."""
+    """``(model, spec)``: the model in ``run_dir/model.zip``, of the method its ``run.json`` names; a run of
+    :func:`export_policy` (``policy.pt``, no ``model.zip``) loads as a model that drives but cannot train."""
     spec = read_spec(run_dir)
+    if not (Path(run_dir) / "model.zip").exists() and (Path(run_dir) / POLICY_FILE).exists():
+        return _load_policy(Path(run_dir), spec, env), spec
     cls = registry.get(spec.method).cls()
     check_model(Path(run_dir) / "model.zip", spec.method)  # a zip of another class loads silently otherwise
     try:
         return cls.load(Path(run_dir) / "model.zip", env=env, device="cpu"), spec
     except Exception as e:  # missing, truncated or foreign zip: "not a readable run"
         raise InputError(f"run directory {str(run_dir)!r}: no readable model.zip ({type(e).__name__}: {e})") from e
+
+
+def export_policy(run_dir: str | Path, out: str | Path) -> Path:
+    """Write the actor weights of the run in ``run_dir`` to ``out/policy.pt``, with its ``run.json`` and
+    ``episodes.csv``: a small run that :func:`load` (``sirl evaluate``, ``sirl render --run``) can drive, without
+    the critics, the optimisers or the replay buffer (SIRL route00: about 1 MB against 16 MB)."""
+    import shutil
+
+    import torch
+
+    model, _ = load(run_dir)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    weights = {k: v.detach().cpu().clone() for k, v in model.policy.actor.state_dict().items()}
+    tmp = out / f".{POLICY_FILE}.tmp"
+    torch.save(weights, tmp)
+    tmp.replace(out / POLICY_FILE)
+    for name in ("run.json", "episodes.csv"):
+        if (Path(run_dir) / name).exists():
+            shutil.copyfile(Path(run_dir) / name, out / name)
+    return out / POLICY_FILE
+
+
+def _load_policy(run_dir: Path, spec: TrainSpec, env: gym.Env | None):
+    """A model of ``spec`` whose actor holds ``run_dir/policy.pt``; its critics are untrained, so ``learn`` is
+    refused."""
+    import dataclasses
+
+    import torch
+
+    from sirl.spec import freeze, thaw
+
+    small = dataclasses.replace(spec, hyper=freeze({**thaw(spec.hyper), "buffer_size": 1, "device": "cpu"}))
+    env = env if env is not None else make_env(seed=spec.seed, **spec.env_args())
+    model = make_model(small, env)
+    try:
+        weights = torch.load(run_dir / POLICY_FILE, map_location="cpu", weights_only=True)
+        model.policy.actor.load_state_dict(weights)
+    except Exception as e:  # truncated file, another method's or another network's weights
+        raise InputError(f"run directory {str(run_dir)!r}: {POLICY_FILE} does not fit {spec.method!r} "
+                         f"({type(e).__name__}: {e})") from e  # fmt: skip
+
+    def no_training(*args, **kwargs):
+        raise InputError(f"run directory {str(run_dir)!r} holds the policy alone ({POLICY_FILE}: no critics, "
+                         "optimisers or replay buffer): it drives, but cannot train; use sirl train")  # fmt: skip
+
+    model.learn = no_training
+    model.policy_only = True
+    return model

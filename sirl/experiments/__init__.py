@@ -109,6 +109,13 @@ class StudyRun:
         return f"{self.study.name} ({p.name}): {len(self.specs)} runs, seeds {list(p.seeds)}{budget}"
 
 
+def repo_root() -> Path:
+    """The folder relative paths of the studies are taken from: the working directory, or the folder above it
+    where that is ``notebooks/`` (papermill runs the notebooks there)."""
+    here = Path.cwd()
+    return here.parent if here.name == "notebooks" else here
+
+
 def study(name: str, profile_name: str = "quick", runs_dir: str = "runs", data_dir: str = "data",
           figures_dir: str = "figures", configs: str | Path = CONFIGS) -> StudyRun:  # fmt: skip
     """Study ``name`` (``configs/studies/NAME.yaml``) under profile ``profile_name``, with its folders.
@@ -117,8 +124,7 @@ def study(name: str, profile_name: str = "quick", runs_dir: str = "runs", data_d
     there); each gets the profile's name as a sub-folder, so the profiles never mix their files.
     """
     s = load_study(name, profile_name, Path(configs))
-    here = Path.cwd()
-    root = here.parent if here.name == "notebooks" else here
+    root = repo_root()
     runs, data, figures = ((Path(d) if Path(d).is_absolute() else root / d) / profile_name
                            for d in (runs_dir, data_dir, figures_dir))  # fmt: skip
     for f in (data, figures):
