@@ -6,7 +6,7 @@
 from __future__ import annotations
 
 from sirl import registry
-from sirl.experiments.stats import fmt, verdict
+from sirl.experiments.stats import SAFETY_KINDS, fmt, paired_safety, verdict
 
 PLACEBO_W = 0.01  # the RL policy's weight in phi below which phi is the prior: a TR difference is not learning
 
@@ -16,6 +16,32 @@ def _placebo(v: str, w: float | None, where: str) -> tuple[str, str]:
     if w is None or not w < PLACEBO_W:
         return v, ""
     return ("inconclusive" if v == "agrees" else v), f"; w = {w:.1e} at {where}: phi is the prior (placebo)"
+
+
+def _safety(episodes, ours: str, routes: str) -> dict | None:
+    """:func:`paired_safety` of ``ours`` against the sparse expert on the evaluation episodes both drove:
+    ``routes="train"`` the training routes, ``"test"`` the unseen route; units are (training route, seed)."""
+    ref = registry.role("prior")
+    ep = episodes[(episodes["eval_route"] == episodes["train_route"]) if routes == "train"
+                  else (episodes["eval_route"] == "test")]  # fmt: skip
+    keys = ["train_route", "train_seed", "eval_route", "seed"]
+    cols = [*SAFETY_KINDS, "driving_score"]
+    both = ep[ep["method"] == ours][[*keys, *cols]].merge(ep[ep["method"] == ref][[*keys, *cols]], on=keys,
+                                                          suffixes=("", "_ref"))  # fmt: skip
+    if both.empty:
+        return None
+    units = both.groupby(["train_route", "train_seed"]).mean(numeric_only=True)
+    mine = units[cols]
+    theirs = units[[f"{c}_ref" for c in cols]].rename(columns=lambda c: c.removesuffix("_ref"))
+    return paired_safety(mine, theirs)
+
+
+def _paid(v: str, safety: dict | None) -> str:
+    """A TR verdict that 'agrees' while SIRL is not shown to be as safe as the sparse expert says so."""
+    if v == "agrees" and safety is not None and safety["verdict"] != "no less safe":
+        return "agrees on TR, " + ("less safe than the sparse expert" if safety["verdict"] == "less safe"
+                                   else "safety inconclusive")  # fmt: skip
+    return v
 
 
 def claims(data_dir) -> list[dict[str, str]]:
@@ -36,6 +62,12 @@ def claims(data_dir) -> list[dict[str, str]]:
     Where Table 2 has the fusion weight ``w`` and it is below :data:`PLACEBO_W` (phi is the prior to within 1%),
     a claim about SIRL's TR (1, 5 and 6) is never 'agrees': the mechanism rules it out, whatever the TR, and
     the row says so.
+
+    TR counts no infraction, so the TR claims against the sparse expert (1 and 6) carry a ``safety`` column:
+    :func:`sirl.experiments.stats.paired_safety` on the episodes both drove (collisions by kind, red lights,
+    driving score; SIRL / sparse expert, per episode), and a TR 'agrees' where SIRL is not shown no less safe
+    becomes "agrees on TR, less safe than the sparse expert" (or "..., safety inconclusive"). The other rows'
+    safety is '-'.
     """
     from pathlib import Path
 
@@ -49,8 +81,11 @@ def claims(data_dir) -> list[dict[str, str]]:
     default = registry.get(ours).sigma_psi_default()
     w_default = float(w.loc[default]) if default in w.index else None
 
-    def add(claim, paper, ours, v):
-        out.append({"claim": claim, "paper": paper, "ours": ours, "verdict": v})
+    def add(claim, paper, ours, v, safety=None):
+        s = "-" if safety is None else f"{safety['verdict']} (SIRL/sparse expert per episode: {safety['text']})"
+        out.append({"claim": claim, "paper": paper, "ours": ours, "verdict": _paid(v, safety), "safety": s})
+
+    episodes = pd.read_csv(d / "table1_eval_episodes.csv")
 
     t1 = pd.read_csv(d / "table1_driving_performance.csv")
     gain = pd.read_csv(d / "table1_tr_gain_over_sparse.csv").set_index("train_route")
@@ -58,7 +93,7 @@ def claims(data_dir) -> list[dict[str, str]]:
     per_route = ", ".join(f"{r} {fmt(gain.loc[r, 'mean'], gain.loc[r, 'ci95'], 1)}" for r in gain.index[:-1])
     v, note = _placebo(verdict(g["mean"], g["ci95"], 0.0), w_default, f"sigma_psi {default:g}")
     add("SIRL's TR beats the sparse expert's (Table 1)", "+15.79% on average", f"{fmt(g['mean'], g['ci95'], 1)}% "
-        f"({per_route}){note}", v)  # fmt: skip
+        f"({per_route}){note}", v, _safety(episodes, ours, "train"))  # fmt: skip
     rc = t1[t1["metric"] == "route_completion"].set_index(["method", "route"])["mean"]
     sirl_rc = rc.loc[ours]
     add("SIRL completes every route (Table 1)", "RC 100% on all 4", ", ".join(f"{r} {v:.1f}%" for r, v in
@@ -94,7 +129,7 @@ def claims(data_dir) -> list[dict[str, str]]:
     v, note = _placebo(verdict(g4["mean"], g4["ci95"], 0.0), w_default, f"sigma_psi {default:g}")
     add("Generalisation to the unseen test route (Table 4)", "TR +5.1% over the sparse expert, RC 100%",
         f"TR {fmt(g4['mean'], g4['ci95'], 1)}% over the sparse expert, RC "
-        f"{t4.loc[(ours, 'route_completion'), 'mean']:.1f}%{note}", v)  # fmt: skip
+        f"{t4.loc[(ours, 'route_completion'), 'mean']:.1f}%{note}", v, _safety(episodes, ours, "test"))  # fmt: skip
     return out
 
 

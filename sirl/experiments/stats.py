@@ -65,3 +65,90 @@ def verdict(ours_mean: float, ours_ci: float, threshold: float, higher: bool = T
     if higher:
         return "agrees" if lo > threshold else "disagrees" if hi < threshold else "inconclusive"
     return "agrees" if hi < threshold else "disagrees" if lo > threshold else "inconclusive"
+
+
+# -- statistics made for RL evaluation (Agarwal et al. 2021, rliable) -------------------------------------------
+# rliable's metrics are used as they are; its bootstrap (rliable.library) is not: rliable 1.2 needs arch < 8, and
+# arch 7 fails to import under pandas 3 (pandas' deprecate_kwarg changed), so the stratified bootstrap below
+# resamples as rliable.library.StratifiedBootstrap(task_bootstrap=False) does, with percentile intervals.
+
+SAFETY_KINDS = ("collisions_vehicle", "collisions_pedestrian", "collisions_static", "red_lights")
+
+
+def iqm(scores) -> float:
+    """rliable's interquartile mean of a (runs x tasks) score matrix: the 25% trimmed mean over all scores."""
+    from rliable import metrics
+
+    return float(metrics.aggregate_iqm(np.asarray(scores, dtype=float)))
+
+
+def stratified_bootstrap(statistic, *scores, reps: int = 2000, confidence: float = 0.95, seed: int = 0):
+    """``(point, low, high)`` of ``statistic(*scores)`` with a stratified bootstrap percentile interval.
+
+    Each of ``scores`` is a (runs x tasks) matrix (all of one shape where they are paired, e.g. a method and the
+    expert on the same episodes); a resample draws runs with replacement within each task (column) separately,
+    the same draw for every matrix, so tasks are never mixed and pairs stay paired.
+    """
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence: bad value {confidence!r}; allowed: a number in (0, 1)")
+    if isinstance(reps, bool) or not (isinstance(reps, int) and reps >= 1):
+        raise ValueError(f"reps: bad value {reps!r}; allowed: an integer >= 1")
+    mats = [np.asarray(s, dtype=float) for s in scores]
+    if not mats or any(m.ndim != 2 or m.shape[0] < 1 for m in mats):
+        raise ValueError(f"scores: bad shapes {[m.shape for m in mats]}; allowed: (runs x tasks) matrices")
+    n_runs, n_tasks = mats[0].shape
+    if any(m.shape != (n_runs, n_tasks) for m in mats[1:]):
+        raise ValueError(f"scores: shapes {[m.shape for m in mats]} differ; paired matrices must have one shape")
+    rng = np.random.default_rng(seed)
+    cols = np.arange(n_tasks)[None, :]
+    stats_ = np.empty(reps)
+    for r in range(reps):
+        rows = rng.integers(0, n_runs, size=(n_runs, n_tasks))
+        stats_[r] = statistic(*(m[rows, cols] for m in mats))
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(stats_, [alpha, 1 - alpha])
+    return float(statistic(*mats)), float(low), float(high)
+
+
+def iqm_ci(scores, reps: int = 2000, confidence: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
+    """``(IQM, low, high)``: rliable's IQM with a stratified bootstrap interval (:func:`stratified_bootstrap`)."""
+    return stratified_bootstrap(iqm, scores, reps=reps, confidence=confidence, seed=seed)
+
+
+def probability_of_improvement(x, y, reps: int = 2000, confidence: float = 0.95, seed: int = 0):
+    """``(P, low, high)``: rliable's probability that ``x`` beats ``y`` (Mann-Whitney U over runs, averaged over
+    tasks; 0.5 for equal scores) with a stratified bootstrap interval, x and y resampled together."""
+    from rliable import metrics
+
+    return stratified_bootstrap(
+        lambda a, b: float(metrics.probability_of_improvement(a, b)), x, y, reps=reps, confidence=confidence, seed=seed
+    )
+
+
+def paired_safety(ours, ref, confidence: float = 0.95) -> dict:
+    """Whether ``ours`` is no less safe than ``ref`` on the same episodes: two per-seed tables (index: seed, one
+    row per training seed, each the mean over that seed's paired evaluation episodes) with the columns
+    :data:`SAFETY_KINDS` and ``driving_score``.
+
+    Per kind (and for the driving score) the paired difference ours - ref over seeds, its mean and Student-t CI.
+    The verdict: ``"less safe"`` where some kind's CI lies wholly above 0 or the driving score's wholly below;
+    ``"no less safe"`` where every kind's mean difference is <= 0 and the driving score's >= 0;
+    ``"inconclusive"`` otherwise. Returns ``{"verdict", "text", "diff": {kind: (mean, half)}}``.
+    """
+    ours, ref = ours.sort_index(), ref.sort_index()
+    if list(ours.index) != list(ref.index):
+        raise ValueError(f"paired_safety: seeds differ: {list(ours.index)} and {list(ref.index)}")
+    diff, less, worse_mean = {}, False, False
+    for kind in (*SAFETY_KINDS, "driving_score"):
+        mean, half, _ = mean_ci(ours[kind] - ref[kind], confidence)
+        diff[kind] = (mean, half)
+        sign = -1 if kind == "driving_score" else 1  # more infractions are worse, a lower driving score is
+        if np.isfinite(half) and sign * mean - half > 0:
+            less = True
+        if sign * mean > 0:
+            worse_mean = True
+    verdict_ = "less safe" if less else "no less safe" if not worse_mean else "inconclusive"
+    names = {"collisions_vehicle": "vehicles", "collisions_pedestrian": "pedestrians", "collisions_static": "static",
+             "red_lights": "red lights", "driving_score": "DS"}  # fmt: skip
+    parts = [f"{names[k]} {ours[k].mean():.2f}/{ref[k].mean():.2f}" for k in (*SAFETY_KINDS, "driving_score")]
+    return {"verdict": verdict_, "text": ", ".join(parts), "diff": diff}

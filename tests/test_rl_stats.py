@@ -1,0 +1,79 @@
+"""rliable's IQM and probability of improvement with a stratified bootstrap, and the paired safety verdict."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sirl.experiments import stats
+
+
+def test_iqm_is_the_mean_of_the_middle_half():
+    assert stats.iqm(np.arange(1, 9).reshape(8, 1)) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert stats.iqm([[0.0], [10.0], [10.0], [1000.0]]) == pytest.approx(10.0)  # an outlier does not move it
+
+
+def test_stratified_bootstrap_never_mixes_tasks():
+    # task 0 is 1 on every run, task 1 is 100: every resample within tasks has the same mean, 50.5
+    scores = np.array([[1.0, 100.0]] * 5)
+    point, low, high = stats.stratified_bootstrap(np.mean, scores, reps=200)
+    assert point == low == high == pytest.approx(50.5)
+
+
+def test_bootstrap_interval_contains_the_point_and_is_reproducible():
+    rng = np.random.default_rng(0)
+    scores = rng.normal(10, 2, size=(6, 3))
+    a = stats.iqm_ci(scores, reps=300, seed=1)
+    b = stats.iqm_ci(scores, reps=300, seed=1)
+    assert a == b
+    assert a[1] <= a[0] <= a[2] and a[1] < a[2]
+
+
+def test_probability_of_improvement():
+    x, y = np.full((5, 2), 2.0), np.ones((5, 2))
+    assert stats.probability_of_improvement(x, y, reps=50) == (1.0, 1.0, 1.0)
+    assert stats.probability_of_improvement(y, x, reps=50) == (0.0, 0.0, 0.0)
+    assert stats.probability_of_improvement(y, y, reps=50)[0] == 0.5
+    # runs 3, 1 against 2, 0 (one task): of the 4 pairs, 3 > 2, 3 > 0, 1 > 0 win: P = 3/4
+    assert stats.probability_of_improvement([[3.0], [1.0]], [[2.0], [0.0]], reps=10)[0] == pytest.approx(0.75)
+
+
+def test_bootstrap_rejects_bad_input():
+    with pytest.raises(ValueError, match=r"shapes .* differ"):
+        stats.stratified_bootstrap(np.mean, np.ones((3, 2)), np.ones((4, 2)))
+    with pytest.raises(ValueError, match="reps: bad value 0"):
+        stats.iqm_ci(np.ones((3, 2)), reps=0)
+    with pytest.raises(ValueError, match="bad shapes"):
+        stats.iqm_ci(np.ones(3))
+
+
+def _units(**cols):
+    n = len(next(iter(cols.values())))
+    base = {k: [0.0] * n for k in (*stats.SAFETY_KINDS, "driving_score")}
+    return pd.DataFrame({**base, **cols}, index=pd.Index(range(n), name="train_seed"))
+
+
+def test_paired_safety_verdicts():
+    ref = _units(collisions_pedestrian=[0.5, 0.5, 0.5, 0.5], driving_score=[60.0, 60, 60, 60])
+    same_or_better = _units(collisions_pedestrian=[0.0, 0.5, 0.0, 0.5], driving_score=[70.0, 60, 65, 60])
+    assert stats.paired_safety(same_or_better, ref)["verdict"] == "no less safe"
+    clearly_worse = _units(collisions_pedestrian=[2.0, 2.1, 1.9, 2.0], driving_score=[60.0, 60, 60, 60])
+    out = stats.paired_safety(clearly_worse, ref)
+    assert out["verdict"] == "less safe" and "pedestrians 2.00/0.50" in out["text"]
+    noisy = _units(collisions_pedestrian=[0.0, 1.5, 0.0, 1.0], driving_score=[60.0, 60, 60, 60])
+    assert stats.paired_safety(noisy, ref)["verdict"] == "inconclusive"  # more on average, CI reaches below 0
+    lower_score = _units(collisions_pedestrian=[0.5] * 4, driving_score=[40.0, 41, 39, 40])
+    assert stats.paired_safety(lower_score, ref)["verdict"] == "less safe"
+    with pytest.raises(ValueError, match="seeds differ"):
+        stats.paired_safety(ref.iloc[:2], ref)
+
+
+def test_claims_report_safety_beside_tr(tmp_path):
+    """A TR 'agrees' paid for with more collisions is not reported as 'agrees'."""
+    from sirl.experiments.claims import _paid
+
+    assert _paid("agrees", {"verdict": "less safe"}) == "agrees on TR, less safe than the sparse expert"
+    assert _paid("agrees", {"verdict": "inconclusive"}) == "agrees on TR, safety inconclusive"
+    assert _paid("agrees", {"verdict": "no less safe"}) == "agrees"
+    assert _paid("inconclusive", {"verdict": "less safe"}) == "inconclusive"
