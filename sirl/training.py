@@ -148,7 +148,7 @@ def load(run_dir: str | Path, env: gym.Env | None = None):
 def export_policy(run_dir: str | Path, out: str | Path) -> Path:
     """Write the actor weights of the run in ``run_dir`` to ``out/policy.pt``, with its ``run.json`` and
     ``episodes.csv``: a small run that :func:`load` (``sirl evaluate``, ``sirl render --run``) can drive, without
-    the critics, the optimisers or the replay buffer (SIRL route00: about 1 MB against 16 MB)."""
+    the critics, the optimisers or the replay buffer (SIRL route00: about 1 MB against its 12 MB model.zip)."""
     import shutil
 
     import torch

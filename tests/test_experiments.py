@@ -156,8 +156,10 @@ def _evals(tr: dict[tuple[str, int], float], route="route00", eval_route=None):
     for (m, seed), v in tr.items():
         for ep, dv in enumerate((-0.5, 0.5)):  # two episodes per run, averaging to v
             rows.append({"method": m, "train_route": route, "eval_route": eval_route or route, "train_seed": seed,
-                         "episode": ep, "total_reward": v + dv, "route_completion": 100.0,
-                         "sigma_psi": _default_sigma(m)})  # fmt: skip
+                         "episode": ep, "seed": 10_000 + 100 * seed + ep, "total_reward": v + dv,
+                         "route_completion": 100.0, "sigma_psi": _default_sigma(m), "collisions_vehicle": 0.0,
+                         "collisions_pedestrian": 0.0, "collisions_static": 0.0, "red_lights": 0.0,
+                         "driving_score": 100.0})  # fmt: skip
     return pd.DataFrame(rows)
 
 
@@ -220,14 +222,17 @@ def test_a_study_puts_each_profile_in_its_own_folders(tmp_path, monkeypatch):
     assert X.study("table2", "smoke").data == tmp_path / "data/smoke"
 
 
-def _write_tables(d: Path, sirl_tr: float, sirl_rc: float, sigma_tr: dict[float, float]) -> None:
+def _write_tables(d: Path, sirl_tr: float, sirl_rc: float, sigma_tr: dict[float, float], sirl_ped: float = 0) -> None:
     ev = _evals({("sirl", 0): sirl_tr, ("sirl", 1): sirl_tr + 0.2, ("sparse-expert", 0): 10.0,
                  ("sparse-expert", 1): 10.2, ("sac", 0): -1.0, ("sac", 1): -1.0})  # fmt: skip
     ev.loc[ev["method"] == "sirl", "route_completion"] = sirl_rc
+    if sirl_ped:  # per seed: 2.0 and 2.1 pedestrians per episode against the sparse expert's none
+        ev.loc[ev["method"] == "sirl", "collisions_pedestrian"] = sirl_ped + 0.1 * ev["train_seed"]
     ev.loc[ev["method"] == "sac", "route_completion"] = 3.0
     X.write_table(X.table1(ev, ("route00",)), d / "table1_driving_performance.csv")
     X.write_table(X.tr_gain_over_sparse(ev), d / "table1_tr_gain_over_sparse.csv")
     test = ev.assign(eval_route="test")
+    X.write_table(pd.concat([ev, test], ignore_index=True), d / "table1_eval_episodes.csv")
     X.write_table(X.table4(test), d / "table4_generalisation.csv")
     X.write_table(X.tr_gain_over_sparse(test, eval_route="test"), d / "table4_tr_gain_over_sparse.csv")
     first = pd.DataFrame([{"method": "sirl", "train_route": "route00", "sigma_psi": 0.01, "train_seed": s,
@@ -253,6 +258,16 @@ def test_claims_verdicts_follow_the_numbers(tmp_path):
     assert v["SIRL completes every route"] == v["A safe first training episode"] == "disagrees"
     assert v["An interior optimum of sigma_psi"] == "disagrees"
     assert "|" in markdown_table(claims(tmp_path)).splitlines()[2]
+
+
+def test_a_tr_gain_paid_with_collisions_is_not_agrees(tmp_path):
+    _write_tables(tmp_path, 12.0, 100.0, {0.1: 10.0, 0.01: 12.0, 0.001: 11.0}, sirl_ped=2.0)
+    rows = {c["claim"].split(" (")[0]: c for c in claims(tmp_path)}
+    for claim in ("SIRL's TR beats the sparse expert's", "Generalisation to the unseen test route"):
+        assert rows[claim]["verdict"] == "agrees on TR, less safe than the sparse expert", claim
+        assert rows[claim]["safety"].startswith("less safe (SIRL/sparse expert per episode:")
+        assert "pedestrians 2.05/0.00" in rows[claim]["safety"]
+    assert rows["SIRL completes every route"]["safety"] == "-"
 
 
 def test_the_mean_over_routes_is_the_papers_pooled_gain():

@@ -145,3 +145,20 @@ def test_beyond_fusion_space(shared):
     _figure(shared, "beyond_fusion_space_curve.png")
     deploy = pd.read_csv(data / "beyond_fusion_space_deployments.csv")
     assert set(deploy["policy"]) == variants | {v + " [rl-only]" for v in variants} | {"sparse-expert"}
+
+
+def test_ablation_route00(shared):
+    """One of the study's variants (the notebook's ``variants`` subset, as a screen would), the experts beside."""
+    from sirl.experiments.tables import ABLATION_COLUMNS
+
+    picked = ["(f) TD3+BC term"]
+    data = execute("ablation_route00", shared, variants=picked)
+    t = pd.read_csv(data / "ablation_route00.csv")
+    assert list(t.columns[: len(ABLATION_COLUMNS)]) == list(ABLATION_COLUMNS)
+    assert set(t["config"]) == {*picked, *(f"{v} [rl-only]" for v in picked), "sparse-expert", "dense-expert"}
+    assert (t["n_seeds"] == 2).all() and (t["eval_episodes"] == 1).all()
+    sirl = t[t["config"].isin(picked)]
+    assert sirl["w"].between(0, 1).all() and sirl["tr_gain_pct"].notna().all()
+    assert sirl["prob_improvement"].between(0, 1).all()
+    assert (t["tr_iqm_ci_low"] <= t["tr_iqm"] + 1e-9).all() and (t["tr_iqm"] <= t["tr_iqm_ci_high"] + 1e-9).all()
+    assert t.loc[t["config"] == "sparse-expert", "tr_gain_pct"].isna().all()  # no gain over itself

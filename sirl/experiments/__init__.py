@@ -30,6 +30,7 @@ from sirl.experiments.probes import ensemble_spread, rl_only_evals
 from sirl.experiments.stats import fmt, mean_ci, per_seed, summarise, verdict
 from sirl.experiments.tables import (
     TABLE3_METRICS,
+    ablation_table,
     show,
     table1,
     table2,
@@ -45,7 +46,8 @@ from sirl.experiments.tables import (
 from sirl.registry import CONFIGS
 
 __all__ = [
-    "TABLE3_METRICS", "Profile", "Study", "StudyRun", "action_distributions", "ensemble_spread", "fmt",
+    "TABLE3_METRICS", "Profile", "Study", "StudyRun", "ablation_table", "action_distributions", "ensemble_spread",
+    "fmt",
     "learning_curves", "load_study", "mean_ci", "paper", "per_seed", "profile", "profiles", "rl_only_evals", "show",
     "study", "study_specs", "summarise", "table1", "table2", "table2_variance", "table3", "table4",
     "target_entropy_table", "tr_gain_over_sparse", "variant_curves", "variant_table", "verdict", "wide", "write_table",

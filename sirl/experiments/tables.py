@@ -13,7 +13,7 @@ import numpy as np
 
 from sirl import registry
 from sirl.experiments.config import paper
-from sirl.experiments.stats import fmt, mean_ci, per_seed, summarise
+from sirl.experiments.stats import fmt, iqm_ci, mean_ci, per_seed, probability_of_improvement, summarise
 
 
 def table2_variance(evals, values: tuple[float, ...], train_episodes=None, route: str = "route00"):
@@ -200,6 +200,64 @@ def variant_table(evals, train_episodes=None, route: str = "route00"):
         out.append(summarise(t, ["policy"], ["w", "sigma_pi", "train_total_reward"]))
     out = pd.concat(out, ignore_index=True).sort_values(["policy", "metric"]).reset_index(drop=True)
     return out.assign(paper=None)  # not in the paper
+
+
+ABLATION_COLUMNS = (
+    "config", "n_seeds", "eval_episodes", "tr_mean", "tr_ci_low", "tr_ci_high", "tr_iqm", "tr_iqm_ci_low",
+    "tr_iqm_ci_high", "tr_gain_pct", "tr_gain_ci_low", "tr_gain_ci_high", "prob_improvement", "driving_score",
+    "collisions", "red_lights", "w", "sigma_pi",
+)  # fmt: skip
+ABLATION_EXTRA = ("collisions_vehicle", "collisions_pedestrian", "collisions_static", "outside_route_lanes",
+                  "route_completion", "steps")  # fmt: skip
+
+
+def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int = 2000):
+    """One row per policy (each SIRL variant, its ``[rl-only]`` deployment where present, the experts) on
+    ``route``: :data:`ABLATION_COLUMNS` then :data:`ABLATION_EXTRA` and the probability of improvement's interval.
+
+    A run's score is the mean over its evaluation episodes. TR: mean and 95% Student-t CI over seeds; rliable's
+    IQM with a stratified bootstrap CI (runs x 1 task); the gain over the sparse expert in percent, paired by
+    seed (as Table 1's) with its Student-t CI; rliable's probability of improvement over the sparse expert.
+    Safety and episode columns: means over seeds. ``w`` and ``sigma_pi``: means over the training episodes.
+    """
+    import pandas as pd
+
+    prior = registry.role("prior")
+    e = evals[evals["eval_route"] == route].copy()
+    e["config"] = np.where(e["method"].map(lambda m: registry.get(m).learns), e["variant"], e["method"])
+    metrics = ["total_reward", "driving_score", "collisions", "red_lights", *ABLATION_EXTRA]
+    seeds = per_seed(e, ["config"], metrics)
+    episodes = e.groupby(["config", "train_seed"]).size().groupby("config").min()
+    ref = seeds[seeds["config"] == prior].set_index("train_seed")["total_reward"]
+    train = None
+    if train_episodes is not None and len(train_episodes):
+        train = train_episodes[train_episodes["method"] == registry.role("ours")].groupby("variant")[["w", "sigma_pi"]]
+        train = train.mean()
+    rows = []
+    for config, g in seeds.groupby("config", sort=False):
+        tr = g.set_index("train_seed")["total_reward"]
+        mean, half, n = mean_ci(tr)
+        scores = tr.to_numpy()[:, None]
+        point, lo, hi = iqm_ci(scores, reps=reps)
+        row = {"config": config, "n_seeds": n, "eval_episodes": int(episodes[config]), "tr_mean": mean,
+               "tr_ci_low": mean - half, "tr_ci_high": mean + half, "tr_iqm": point, "tr_iqm_ci_low": lo,
+               "tr_iqm_ci_high": hi}  # fmt: skip
+        common = tr.index.intersection(ref.index)
+        level = abs(ref.loc[common].mean()) if len(common) else 0.0
+        if config != prior and len(common) and level > 0:
+            gm, gh, _ = mean_ci(100 * (tr.loc[common] - ref.loc[common]) / level)
+            p_imp, p_lo, p_hi = probability_of_improvement(tr.loc[common].to_numpy()[:, None],
+                                                           ref.loc[common].to_numpy()[:, None], reps=reps)  # fmt: skip
+            row.update(tr_gain_pct=gm, tr_gain_ci_low=gm - gh, tr_gain_ci_high=gm + gh, prob_improvement=p_imp,
+                       prob_improvement_ci_low=p_lo, prob_improvement_ci_high=p_hi)  # fmt: skip
+        for m in metrics[1:]:
+            row[m] = float(g[m].mean())
+        base = str(config).removesuffix(" [rl-only]")
+        if train is not None and base in train.index:
+            row["w"], row["sigma_pi"] = (float(train.loc[base, k]) for k in ("w", "sigma_pi"))
+        rows.append(row)
+    columns = [*ABLATION_COLUMNS, *ABLATION_EXTRA, "prob_improvement_ci_low", "prob_improvement_ci_high"]
+    return pd.DataFrame(rows).reindex(columns=columns)
 
 
 def write_table(df, path) -> None:

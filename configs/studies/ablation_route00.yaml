@@ -1,0 +1,41 @@
+# The ablation: the paper's SIRL (as specified, with the correctness fixes) on route00 at the long budget, and one
+# change at a time from it, each fixed here before any run. The sparse and the dense expert drive the same
+# evaluation episodes. Screen with the quick profile's seeds, then at least 5 seeds for the rows that matter.
+#   (a) BCF's target entropy, -7 for its 2-d action (here the action is 2-d too); the initial alpha stays SB3's 1.0
+#   (b) the paper's sigma_psi^2 = 0.01 read as a variance: sigma_psi = 0.1
+#   (d) a discount that can see the +20 at the route's end: gamma 0.999 (0.99 over ~2300 steps leaves 1e-9)
+#   (e) fusion in action space alone
+#   (f) TD3+BC's cloning term alone (its published alpha 2.5 = bc_weight 0.4)
+#   (g) epistemic-only uncertainty alone (the spread of the learners' means)
+#   (i) sigma_psi in normalised action units (carried into pre-tanh space by tanh's derivative)
+# and, for reference, the four-change variant of the study beyond the paper. Not here yet: (c) the sparse prior
+# in gap mode (the prior's mode is a make_env argument, not a hyper-parameter a variant can set) and (h) the best
+# combination, which is chosen from the screen.
+description: "Ablation on route00: the paper's SIRL and one change at a time"
+notebook: ablation_route00
+parameters:
+  eval_episodes: 20      # evaluation episodes per run (the experts drive the same ones)
+  rl_only_episodes: 5    # of those, driven again by each run's ensemble alone (mode rl-only)
+runs:
+  - methods: [sirl]
+    routes: first
+    budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants:
+      "paper": {}
+      "(a) target entropy -7": {target_entropy: -7.0}
+      "(b) sigma_psi 0.1 (variance reading)": {sigma_psi: 0.1}
+      "(d) gamma 0.999": {gamma: 0.999}
+      "(e) action-space fusion": {fusion_space: action}
+      "(f) TD3+BC term": {bc_weight: 0.4}
+      "(g) epistemic uncertainty": {rl_uncertainty: epistemic}
+      "(i) sigma_psi in action units": {sigma_psi_space: action}
+      "four changes (reference)": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1}
+  - methods: [sparse-expert, dense-expert]
+    routes: first
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+profiles:
+  smoke: {long_steps: 200, parameters: {eval_episodes: 1, rl_only_episodes: 1}}
+  quick: {seeds: [0, 1, 2, 3, 4]}
