@@ -42,12 +42,7 @@ import pandas as pd
 from sirl import experiments as X
 
 study = X.study("ablation_route00", profile, runs_dir, data_dir, figures_dir)
-labels = {dict(s.tags).get("variant") for s in study.specs} - {None}
-unknown = sorted(set(variants or ()) - labels)
-if unknown:
-    raise ValueError(f"variants: bad value {unknown!r}; allowed: labels of {sorted(labels)}")
-if variants is not None:  # a subset: its SIRL runs and every expert run
-    study.specs = [s for s in study.specs if dict(s.tags).get("variant", variants[0]) in variants]
+study.only(variants)  # a subset of the variants (a screen), with every expert run
 rl_only_episodes = study.study.param("rl_only_episodes")
 print(study)
 

@@ -60,12 +60,7 @@ from sirl import experiments as X
 from sirl.plots import shown
 
 study = X.study("beyond_fusion_space", profile, runs_dir, data_dir, figures_dir)
-labels = {dict(s.tags).get("variant") for s in study.specs} - {None}
-unknown = sorted(set(variants or ()) - labels)
-if unknown:
-    raise ValueError(f"variants: bad value {unknown!r}; allowed: labels of {sorted(labels)}")
-if variants is not None:  # a subset: its SIRL runs and every sparse-expert run
-    study.specs = [s for s in study.specs if dict(s.tags).get("variant", variants[0]) in variants]
+study.only(variants)  # a subset of the variants (a screen), with every expert run
 rl_only_episodes = study.study.param("rl_only_episodes")
 print(study)
 

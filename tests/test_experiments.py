@@ -326,3 +326,15 @@ def test_a_placebo_phi_is_never_agrees(tmp_path):
                   "Generalisation to the unseen test route"):  # fmt: skip
         assert rows[claim]["verdict"] == "inconclusive" and "placebo" in rows[claim]["ours"], claim
     assert rows["SIRL completes every route"]["verdict"] == "agrees"
+
+
+def test_a_study_screens_a_subset_of_its_variants(tmp_path):
+    run = X.study("ablation_route00", "smoke", str(tmp_path / "r"), str(tmp_path / "d"), str(tmp_path / "f"))
+    n_experts = sum(1 for s in run.specs if "variant" not in dict(s.tags))
+    assert n_experts == 4  # sparse and dense expert, 2 seeds
+    run.only(["paper", "(f) TD3+BC term"])
+    assert {dict(s.tags).get("variant") for s in run.specs} == {"paper", "(f) TD3+BC term", None}
+    assert len(run.specs) == 2 * 2 + n_experts
+    with pytest.raises(ValueError, match=r"variants: bad value \['\(z\) nothing'\]"):
+        run.only(["(z) nothing"])
+    assert len(run.only(None).specs) == 8  # None keeps what there is

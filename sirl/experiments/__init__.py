@@ -68,6 +68,17 @@ class StudyRun:
     def profile(self) -> Profile:
         return self.study.profile
 
+    def only(self, variants: list[str] | None) -> StudyRun:
+        """Keep the runs of these variant labels (a screen of a study) and every run without a variant (the
+        experts); ``None`` keeps all. A label the study does not have is a ``ValueError`` naming the allowed ones."""
+        labels = {dict(s.tags).get("variant") for s in self.specs} - {None}
+        unknown = sorted(set(variants or ()) - labels)
+        if unknown:
+            raise ValueError(f"variants: bad value {unknown!r}; allowed: labels of {sorted(labels)}")
+        if variants is not None:
+            self.specs = [s for s in self.specs if dict(s.tags).get("variant", variants[0]) in variants]
+        return self
+
     def run(self, backend: str = "local", workers: int | None = None, address: str | None = None,
             progress: bool | None = None) -> StudyRun:  # fmt: skip
         """Compute every run that is not cached yet (:func:`sirl.runner.run_grid`). ``progress``: progress bars
