@@ -111,6 +111,22 @@ def test_bf16_trains_with_fp32_master_weights_and_bf16_matmuls(monkeypatch):
     env.close()
 
 
+def test_a_bf16_model_loaded_where_bf16_is_not_native_trains_on_in_fp32(monkeypatch, tmp_path):
+    from sirl.agents import SIRL
+
+    monkeypatch.setattr(precision, "native_bf16", lambda device="cpu": True)
+    env = make_env("route00", "dense", 0, **SHORT)
+    model = make_model(train_spec("sirl", "route00", 0, 1, env_config=SHORT, hyper={"precision": "bf16"}), env)
+    model.save(tmp_path / "m.zip")
+    loaded = SIRL.load(tmp_path / "m.zip", env=env)  # where it is native: as it was
+    assert loaded.precision == "bf16"
+    monkeypatch.setattr(precision, "native_bf16", lambda device="cpu": False)
+    with pytest.warns(UserWarning, match="trained with precision 'bf16'.*trains on in fp32 here"):
+        loaded = SIRL.load(tmp_path / "m.zip", env=env)
+    assert loaded.precision == "fp32"
+    env.close()
+
+
 def test_spare_threads_share_the_cores_out():
     assert threads.spare_threads(1, 2) == 2
     assert threads.spare_threads(2, 2) == 1

@@ -62,6 +62,7 @@ from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 
+from sirl import precision as amp
 from sirl.agents.networks import EnsembleActor, EnsembleCritic, squashed_sample
 from sirl.fusion import (
     SIGMA_PSI_SPACES,
@@ -200,6 +201,14 @@ class SIRL(OffPolicyAlgorithm):
 
     def _setup_model(self) -> None:
         _check_fusion_space(self.fusion_space)  # also on load: a model saved with 'raw-prior' is refused
+        if getattr(self, "precision", "fp32") == "bf16" and not amp.native_bf16(str(self.device)):
+            # only on load (__init__ refused it): a model trained in bf16 elsewhere drives here in fp32 as any
+            # model does, and trains on in fp32 rather than in emulated bf16
+            import warnings
+
+            warnings.warn(f"this model trained with precision 'bf16', which {amp.cpu_model()} has no native support "
+                          "for: it trains on in fp32 here", UserWarning, stacklevel=2)  # fmt: skip
+            self.precision = "fp32"
         super()._setup_model()
         self.actor, self.critic, self.critic_target = self.policy.actor, self.policy.critic, self.policy.critic_target
         self._critic_params = list(self.critic.parameters())
