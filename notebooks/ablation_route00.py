@@ -37,8 +37,6 @@ ray_address = None  # a Ray cluster's address; None: a local Ray instance
 variants = None  # labels of the study's variants to run (a subset: a screen); None: all
 
 # %%
-import pandas as pd
-
 from sirl import experiments as X
 
 study = X.study("ablation_route00", profile, runs_dir, data_dir, figures_dir)
@@ -50,6 +48,6 @@ print(study)
 study.run(backend, workers, ray_address)
 evals, train = study.evals(), study.training()
 rl_only = X.rl_only_evals(study.specs, study.runs, rl_only_episodes)
-both = pd.concat([evals, rl_only.assign(variant=rl_only["variant"] + " [rl-only]")], ignore_index=True)
+both = X.deployments(evals, rl_only)
 table = study.save(X.ablation_table(both, train), "ablation_route00")
 table.round(3)

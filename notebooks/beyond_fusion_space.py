@@ -54,8 +54,6 @@ ray_address = None  # a Ray cluster's address; None: a local Ray instance
 variants = None  # labels of the study's variants to run (a subset, with the same runs); None: all
 
 # %%
-import pandas as pd
-
 from sirl import experiments as X
 from sirl.plots import shown
 
@@ -104,6 +102,6 @@ spread.groupby("variant").mean(numeric_only=True).drop(columns="train_seed").rou
 # %%
 rl_only = X.rl_only_evals(study.specs, study.runs, rl_only_episodes)
 first = evals[evals["episode"] < rl_only_episodes]
-both = pd.concat([first, rl_only.assign(variant=rl_only["variant"] + " [rl-only]")], ignore_index=True)
+both = X.deployments(first, rl_only)
 deployments = study.save(X.variant_table(both), "beyond_fusion_space_deployments")
 X.show(deployments)

@@ -26,7 +26,7 @@ from pathlib import Path
 from sirl.experiments.config import Profile, Study, load_study, paper, profile, profiles
 from sirl.experiments.figures import action_distributions, learning_curves, variant_curves
 from sirl.experiments.grids import study_specs
-from sirl.experiments.probes import ensemble_spread, rl_only_evals
+from sirl.experiments.probes import deployments, ensemble_spread, rl_only_evals
 from sirl.experiments.stats import fmt, mean_ci, per_seed, summarise, verdict
 from sirl.experiments.tables import (
     TABLE3_METRICS,
@@ -46,8 +46,8 @@ from sirl.experiments.tables import (
 from sirl.registry import CONFIGS
 
 __all__ = [
-    "TABLE3_METRICS", "Profile", "Study", "StudyRun", "ablation_table", "action_distributions", "ensemble_spread",
-    "fmt",
+    "TABLE3_METRICS", "Profile", "Study", "StudyRun", "ablation_table", "action_distributions", "deployments",
+    "ensemble_spread", "fmt",
     "learning_curves", "load_study", "mean_ci", "paper", "per_seed", "profile", "profiles", "rl_only_evals", "show",
     "study", "study_specs", "summarise", "table1", "table2", "table2_variance", "table3", "table4",
     "target_entropy_table", "tr_gain_over_sparse", "variant_curves", "variant_table", "verdict", "wide", "write_table",

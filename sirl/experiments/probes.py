@@ -62,6 +62,17 @@ def ensemble_spread(specs, runs, route: str = "route00", seed: int = 123, steps:
     return pd.DataFrame(rows)
 
 
+RL_ONLY = " [rl-only]"  # the label suffix of a variant's ensemble-alone deployment
+
+
+def deployments(evals, rl_only):
+    """Both deployments in one table: ``evals`` (the composite policy phi, and the experts) and the rows of
+    :func:`rl_only_evals`, whose variant labels get :data:`RL_ONLY` appended."""
+    import pandas as pd
+
+    return pd.concat([evals, rl_only.assign(variant=rl_only["variant"] + RL_ONLY)], ignore_index=True)
+
+
 def rl_only_evals(specs, runs, episodes: int):
     """The learned part alone (``mode="rl-only"``: SIRL's ensemble, no prior) of each trained SIRL run in ``specs``,
     on the first ``episodes`` of the run's own evaluation episodes (same seeds). Cached per run in

@@ -13,6 +13,7 @@ import numpy as np
 
 from sirl import registry
 from sirl.experiments.config import paper
+from sirl.experiments.probes import RL_ONLY
 from sirl.experiments.stats import fmt, iqm_ci, mean_ci, per_seed, probability_of_improvement, summarise
 
 
@@ -252,7 +253,7 @@ def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int
                        prob_improvement_ci_low=p_lo, prob_improvement_ci_high=p_hi)  # fmt: skip
         for m in metrics[1:]:
             row[m] = float(g[m].mean())
-        base = str(config).removesuffix(" [rl-only]")
+        base = str(config).removesuffix(RL_ONLY)
         if train is not None and base in train.index:
             row["w"], row["sigma_pi"] = (float(train.loc[base, k]) for k in ("w", "sigma_pi"))
         rows.append(row)
