@@ -13,6 +13,7 @@ import yaml
 
 from sirl import experiments as X
 from sirl import registry
+from sirl.errors import InputError
 from sirl.experiments.claims import claims
 from sirl.experiments.report import markdown_table
 from sirl.registry import CONFIGS, learners
@@ -338,3 +339,20 @@ def test_a_study_screens_a_subset_of_its_variants(tmp_path):
     with pytest.raises(ValueError, match=r"variants: bad value \['\(z\) nothing'\]"):
         run.only(["(z) nothing"])
     assert len(run.only(None).specs) == 8  # None keeps what there is
+
+
+def test_a_variant_can_set_env_config_and_a_bad_one_is_named(tmp_path):
+    specs = X.study_specs(X.load_study("ablation_route00", "smoke"))
+    gap = [s for s in specs if dict(s.tags).get("variant") == "(c) sparse prior in gap mode"]
+    paper = [s for s in specs if dict(s.tags).get("variant") == "paper"]
+    pairs = zip(gap, paper, strict=True)
+    assert gap and all(dict(s.env_config) == {**dict(p.env_config), "mode": "gap"} for s, p in pairs)
+    assert all("mode" not in dict(s.env_config) for s in specs if s not in gap), "only the gap variant"
+    assert gap[0].train_spec().env_args()["mode"] == "gap", "make_env's mode, not a hyper-parameter"
+    configs = _copy_configs(tmp_path)
+    path = configs / "studies" / "ablation_route00.yaml"
+    raw = yaml.safe_load(path.read_text())
+    raw["runs"][0]["variants"]["(c) sparse prior in gap mode"] = {"env_config": "gap"}
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(InputError, match=r"env_config: bad value 'gap'; allowed: a mapping"):
+        X.study_specs(X.load_study("ablation_route00", "smoke", configs), configs)

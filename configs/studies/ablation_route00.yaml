@@ -3,13 +3,13 @@
 # evaluation episodes. Screen with the quick profile's seeds, then at least 5 seeds for the rows that matter.
 #   (a) BCF's target entropy, -7 for its 2-d action (here the action is 2-d too); the initial alpha stays SB3's 1.0
 #   (b) the paper's sigma_psi^2 = 0.01 read as a variance: sigma_psi = 0.1
+#   (c) the sparse prior in gap mode: a prior only at the query points (every 5 m), none in between (phi = pi)
 #   (d) a discount that can see the +20 at the route's end: gamma 0.999 (0.99 over ~2300 steps leaves 1e-9)
 #   (e) fusion in action space alone
 #   (f) TD3+BC's cloning term alone (its published alpha 2.5 = bc_weight 0.4)
 #   (g) epistemic-only uncertainty alone (the spread of the learners' means)
 #   (i) sigma_psi in normalised action units (carried into pre-tanh space by tanh's derivative)
-# and, for reference, the four-change variant of the study beyond the paper. Not here yet: (c) the sparse prior
-# in gap mode (the prior's mode is a make_env argument, not a hyper-parameter a variant can set) and (h) the best
+# and, for reference, the four-change variant of the study beyond the paper. Not here yet: (h) the best
 # combination, which is chosen from the screen.
 description: "Ablation on route00: the paper's SIRL and one change at a time"
 notebook: ablation_route00
@@ -26,6 +26,7 @@ runs:
       "paper": {}
       "(a) target entropy -7": {target_entropy: -7.0}
       "(b) sigma_psi 0.1 (variance reading)": {sigma_psi: 0.1}
+      "(c) sparse prior in gap mode": {env_config: {mode: gap}}
       "(d) gamma 0.999": {gamma: 0.999}
       "(e) action-space fusion": {fusion_space: action}
       "(f) TD3+BC term": {bc_weight: 0.4}

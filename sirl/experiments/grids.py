@@ -5,12 +5,13 @@ and optionally ``budget`` (``steps``, ``long_steps``, ``N*steps``, ``N*long_step
 experts take none), ``eval_routes`` (``train``: the training route; ``train+generalise``: and ``test`` where the
 route is one of the profile's ``generalise_from``; or a list), ``eval_episodes`` (default the profile's),
 ``sigma_psi`` (a list: one run per value), ``variants`` (``{label: hyper-parameter overrides}``, where a
-``sigma_psi`` key sets the run's sigma_psi; labels go to the ``variant`` column) and ``tag_hyper`` (hyper keys
-copied into columns of their own). Each expands over the profile's seeds. A value ``{param: NAME}`` is the
-study's parameter NAME (``{param: NAME, read_as: variance}``: its square roots, for values that are a
-variance, as the paper's sigma_psi^2 may be). A group ``{from: STUDY}`` takes another study's runs, filtered
-by ``methods`` (a list or ``learners``), ``routes`` (``first``, ``generalise_from`` or a list) and ``seeds``
-(``first`` or a list), so that the studies share runs.
+``sigma_psi`` key sets the run's sigma_psi and an ``env_config`` mapping is laid over the profile's env
+config, e.g. ``{env_config: {mode: gap}}`` for the sparse prior in gap mode; labels go to the ``variant``
+column) and ``tag_hyper`` (hyper keys copied into columns of their own). Each expands over the profile's
+seeds. A value ``{param: NAME}`` is the study's parameter NAME (``{param: NAME, read_as: variance}``: its
+square roots, for values that are a variance, as the paper's sigma_psi^2 may be). A group ``{from: STUDY}``
+takes another study's runs, filtered by ``methods`` (a list or ``learners``), ``routes`` (``first``,
+``generalise_from`` or a list) and ``seeds`` (``first`` or a list), so that the studies share runs.
 """
 
 from __future__ import annotations
@@ -86,12 +87,20 @@ def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
             for label, overrides in variants.items():
                 hyper = dict(overrides or {})
                 variant_sigma = hyper.pop("sigma_psi", None)
+                variant_env = hyper.pop("env_config", None) or {}
+                if not isinstance(variant_env, dict):
+                    raise InputError(f"{study.path.name}: {where}.variants[{label!r}].env_config: bad value "
+                                     f"{variant_env!r}; allowed: a mapping of env config keys")  # fmt: skip
                 tags = {"variant": label} if label is not None else {}
                 tags.update({k: hyper[k] for k in tag_keys if k in hyper})
                 for sigma in sigmas:
                     sigma = variant_sigma if sigma is None else sigma
                     for seed in p.seeds:
-                        common = {"eval_routes": evals, "eval_episodes": n_eval, "env_config": p.env_config}
+                        common = {
+                            "eval_routes": evals,
+                            "eval_episodes": n_eval,
+                            "env_config": {**p.env_config, **variant_env},
+                        }
                         if learns:
                             out.append(spec(method, route, seed, steps, sigma_psi=sigma, hyper={**p.hyper, **hyper},
                                             tags=tags, **common))  # fmt: skip
