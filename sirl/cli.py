@@ -185,6 +185,14 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--sigma-psi-space", choices=["pretanh", "action"], default=None,
                    help="the unit of sigma_psi (sirl, kl): pretanh (the prior's pre-tanh std) or action (its "
                    "action-space std, carried into pre-tanh space by tanh's derivative); None: pretanh")  # fmt: skip
+    t.add_argument("--sigma-psi-hazard", type=_positive_float("--sigma-psi-hazard"), default=None,
+                   help="SIRL, beyond the paper: the prior's std where the sparse expert flags a hazard "
+                   "(a pedestrian, a light, a leader, a crossing, an obstacle), sigma_psi elsewhere "
+                   "(None: off)")  # fmt: skip
+    t.add_argument("--training-reward", choices=["tr", "infraction"], default=None,
+                   help="beyond the paper: the learner's reward, tr (the paper's) or infraction (less a "
+                   "penalty per collision and red light, as the driving score weighs them; metrics "
+                   "unchanged) (None: tr)")  # fmt: skip
     t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=None,
                    help="SIRL: learners in the ensemble (None: configs/methods.yaml, 3)")  # fmt: skip
     t.add_argument("--fusion-space", choices=["pretanh", "action"], default=None,
@@ -234,7 +242,15 @@ def export_cmd(args) -> int:
 
 
 # options of SIRL alone
-SIRL_FLAGS = ("n_agents", "fusion_space", "rl_uncertainty", "bc_weight", "target_entropy", "precision")
+SIRL_FLAGS = (
+    "n_agents",
+    "sigma_psi_hazard",
+    "fusion_space",
+    "rl_uncertainty",
+    "bc_weight",
+    "target_entropy",
+    "precision",
+)
 
 
 def train_cmd(args) -> int:
@@ -261,7 +277,10 @@ def train_cmd(args) -> int:
         if not registry.get(args.method).takes_sigma_psi:
             raise UsageError(f"argument --sigma-psi-space: {args.method!r} takes no prior std; allowed: sirl or kl")
         hyper["sigma_psi_space"] = args.sigma_psi_space
-    spec = train_spec(args.method, args.route, args.seed, args.steps, args.sigma_psi, args.traffic, args.env_config,
+    env_config = dict(args.env_config or {})
+    if args.training_reward is not None:
+        env_config["training_reward"] = args.training_reward  # a make_env argument, beside the env's config
+    spec = train_spec(args.method, args.route, args.seed, args.steps, args.sigma_psi, args.traffic, env_config,
                       hyper)  # fmt: skip
     finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches
     _, rows = train(spec, args.out, progress_bar=not args.no_progress, checkpoint_every=args.checkpoint_every,

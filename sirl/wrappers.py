@@ -4,6 +4,8 @@
   ``info["prior"]`` on reset and every step.
 - :class:`ResidualActionWrapper` executes ``clip(prior + residual)`` for Residual RL
   (:class:`sirl.agents.residual.ResidualSAC`).
+- :class:`InfractionPenaltyWrapper` (beyond the paper) makes collisions and red lights cost reward in training;
+  the env's own metrics, TR included, are left as they are.
 - :class:`FirstEpisodeRecorder` records what a policy does in its first episode (the paper's Figure 6). It
   sits between the env with the prior (:class:`PriorInfoWrapper`) and the learner, so it sees the action the
   env executes (for Residual RL: prior + residual) and the prior that was in force when the action was
@@ -67,6 +69,43 @@ class PriorInfoWrapper(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["prior"] = self._prior()
         return obs, reward, terminated, truncated, info
+
+
+TRAINING_REWARDS = ("tr", "infraction")  # the learner's reward: the paper's TR, or TR less infraction penalties
+
+
+class InfractionPenaltyWrapper(gym.Wrapper):
+    """The reward less a penalty for each collision and red light of the step (``info["events"]``).
+
+    An infraction of kind k costs ``scale * (1 - f_k)``, with f_k the CARLA leaderboard's coefficient for it
+    (:data:`sirl.envs.dynamics.INFRACTION_FACTORS`: pedestrian 0.5, vehicle 0.6, static 0.65, red light 0.7) and
+    ``scale`` the env's completion bonus (20): what the driving score's factor would take from a completed
+    route's reward (a pedestrian 10, a vehicle 8, a static object 7, a red light 6). Only the reward the
+    learner sees changes: ``info["metrics"]`` (TR, the paper's metric, included) stays the env's.
+    """
+
+    def __init__(self, env: gym.Env, scale: float | None = None) -> None:
+        super().__init__(env)
+        ok = isinstance(scale, int | float) and not isinstance(scale, bool) and np.isfinite(scale) and scale >= 0
+        if scale is not None and not ok:
+            raise ValueError(f"scale: bad value {scale!r}; allowed: None (the completion bonus) or a number >= 0")
+        self.scale = scale
+
+    @property
+    def penalties(self) -> dict[str, float]:
+        """The penalty of one infraction of each kind (read at each step: a reset may change the bonus)."""
+        from sirl.envs.dynamics import INFRACTION_FACTORS
+
+        scale = self.env.unwrapped.config["completion_bonus"] if self.scale is None else self.scale
+        return {k: float(scale) * (1.0 - f) for k, f in INFRACTION_FACTORS.items()}
+
+    def penalty(self, events: dict) -> float:
+        """The penalty for one step's ``info["events"]``."""
+        return float(sum(c * events.get(k, 0) for k, c in self.penalties.items()))
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward - self.penalty(info.get("events", {})), terminated, truncated, info
 
 
 class ResidualActionWrapper(gym.Wrapper):

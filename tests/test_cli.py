@@ -53,6 +53,8 @@ def test_render_writes_a_gif(tmp_path, capsys):
         (["train", "--steps", "10", "--out", "r", "--fusion-space", "tanh"], ["--fusion-space", "tanh"]),
         (["train", "--steps", "10", "--out", "r", "--bc-weight", "-1"], ["--bc-weight", "-1"]),
         (["train", "--steps", "10", "--out", "r", "--method", "sac", "--bc-weight", "1"], ["--bc-weight", "sac"]),
+        (["train", "--steps", "10", "--out", "r", "--sigma-psi-hazard", "0"], ["--sigma-psi-hazard", "0"]),
+        (["train", "--steps", "10", "--out", "r", "--training-reward", "safe"], ["--training-reward", "safe"]),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(args, names, capsys):

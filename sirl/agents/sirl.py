@@ -38,6 +38,11 @@ Options beyond the default (each documented in the README):
   reach the ends) would make it reach them, but distort the middle (0.4 -> tanh(1.52) = 0.91): it would be
   no longer BCF's code nor the expert's action. ``atanh`` (``"pretanh"``) is the map that is exact on the
   whole range; in BCF's own task (velocities, no brake threshold) the shrink toward 0 was harmless.
+- ``sigma_psi_hazard`` (beyond the paper; default None, off): the prior's std where the sparse expert flags a
+  hazard (``info["prior"]["hazard"]``: its last query's speed was limited by a pedestrian, a light, a leader,
+  a crossing or an obstacle, :data:`sirl.experts.sparse.HAZARDS`), in the unit of ``sigma_psi``, and
+  ``sigma_psi`` elsewhere: a prior whose confidence depends on the state, tight where the expert knows best
+  (with a tight ``sigma_psi_hazard`` phi is the prior there, in training and deployment alike).
 - ``rl_uncertainty``: ``"total"`` (default, the mixture's variance) or ``"epistemic"`` (only the spread of
   the learners' means, so that agreeing learners steer).
 - ``bc_weight``: adds TD3+BC's behaviour-cloning term (Fujimoto and Gu, 2021) to each learner's actor loss,
@@ -135,6 +140,8 @@ class SIRL(OffPolicyAlgorithm):
         itself reports.
     :param sigma_psi_space: the unit of that std, one of :data:`sirl.fusion.SIGMA_PSI_SPACES`: ``"pretanh"``
         (default: a pre-tanh std) or ``"action"`` (normalised action units); see the module.
+    :param sigma_psi_hazard: beyond the paper (None: off): the prior's std where it flags a hazard (see the
+        module), ``sigma_psi`` elsewhere.
     :param n_agents: SAC learners in the ensemble (the paper: 3).
     :param use_prior: ``False`` trains the ensemble alone (the behaviour policy is then the mixture).
     :param fusion_space: where the Gaussians are fused, one of :data:`FUSION_SPACES` (see the module).
@@ -151,7 +158,7 @@ class SIRL(OffPolicyAlgorithm):
 
     def __init__(self, policy: str | type[SIRLPolicy], env, sigma_psi: float | None = SIGMA_PSI_DEFAULT,
                  n_agents: int = 3, use_prior: bool = True, fusion_space: str = "pretanh",
-                 sigma_psi_space: str = "pretanh",
+                 sigma_psi_space: str = "pretanh", sigma_psi_hazard: float | None = None,
                  rl_uncertainty: str = "total", bc_weight: float = 0.0, precision: str = "fp32",
                  learning_rate: float = 1e-3,
                  buffer_size: int = 1_000_000, learning_starts: int = 100, batch_size: int = 100,
@@ -165,6 +172,12 @@ class SIRL(OffPolicyAlgorithm):
             or not (np.isfinite(sigma_psi) and sigma_psi > 0)
         ):
             raise ValueError(f"sigma_psi: bad value {sigma_psi!r}; allowed: a number > 0 or None")
+        if sigma_psi_hazard is not None and (
+            isinstance(sigma_psi_hazard, bool)
+            or not isinstance(sigma_psi_hazard, Real)
+            or not (np.isfinite(sigma_psi_hazard) and sigma_psi_hazard > 0)
+        ):
+            raise ValueError(f"sigma_psi_hazard: bad value {sigma_psi_hazard!r}; allowed: a number > 0 or None (off)")
         if isinstance(n_agents, bool) or not (isinstance(n_agents, int) and n_agents >= 1):
             raise ValueError(f"n_agents: bad value {n_agents!r}; allowed: an integer >= 1")
         _check_fusion_space(fusion_space)
@@ -192,6 +205,7 @@ class SIRL(OffPolicyAlgorithm):
         self.sigma_psi, self.n_agents, self.use_prior = sigma_psi, n_agents, use_prior
         self.fusion_space, self.rl_uncertainty, self.bc_weight = fusion_space, rl_uncertainty, float(bc_weight)
         self.sigma_psi_space, self.precision = sigma_psi_space, precision
+        self.sigma_psi_hazard = None if sigma_psi_hazard is None else float(sigma_psi_hazard)
         check_precision(precision, str(self.device))  # bf16 only where the device multiplies it natively
         self.target_entropy = target_entropy
         self._last_prior: list[dict | None] | None = None
@@ -234,8 +248,14 @@ class SIRL(OffPolicyAlgorithm):
             mu[i] = prior_to_pretanh(scaled) if self.fusion_space == "pretanh" else scaled
             if np.any(np.isnan(given)) or np.any(given < 0):
                 raise ValueError(f"info['prior']['std']: bad value {given.tolist()}; allowed: numbers >= 0 or inf")
-            # the prior's own std, or sigma_psi where the prior gives one
-            std[i] = given if self.sigma_psi is None else np.where(np.isinf(given), np.inf, self.sigma_psi)
+            # the prior's own std, or sigma_psi where the prior gives one (sigma_psi_hazard at a hazard)
+            sigma = self.sigma_psi
+            if getattr(self, "sigma_psi_hazard", None) is not None:
+                if "hazard" not in p:
+                    raise ValueError("sigma_psi_hazard needs info['prior']['hazard'] (as sirl.experts.SparseExpert "
+                                     f"reports it); this prior gives only {sorted(p)}")  # fmt: skip
+                sigma = self.sigma_psi_hazard if p["hazard"] else sigma
+            std[i] = given if sigma is None else np.where(np.isinf(given), np.inf, sigma)
             if self.fusion_space == "pretanh" and self.sigma_psi_space == "action":
                 std[i] = action_std_to_pretanh(scaled, std[i])  # an action-space std, carried into pre-tanh
         return torch.as_tensor(mu, device=self.device), torch.as_tensor(std, device=self.device)

@@ -112,6 +112,11 @@ def light_states(
     return states
 
 
+# The CARLA leaderboard's infraction penalty coefficients (its driving score multiplies one per infraction)
+INFRACTION_FACTORS = {"collisions_pedestrian": 0.5, "collisions_vehicle": 0.6, "collisions_static": 0.65,
+                      "red_lights": 0.7}  # fmt: skip
+
+
 def driving_score(
     route_completion: float,
     collisions_pedestrian: int,
@@ -124,5 +129,7 @@ def driving_score(
     Penalty coefficients: pedestrian 0.50, vehicle 0.60, static 0.65, red light 0.70,
     each raised to the number of such infractions.
     """
-    penalty = 0.5**collisions_pedestrian * 0.6**collisions_vehicle * 0.65**collisions_static * 0.7**red_lights
+    f = INFRACTION_FACTORS
+    penalty = (f["collisions_pedestrian"] ** collisions_pedestrian * f["collisions_vehicle"] ** collisions_vehicle
+               * f["collisions_static"] ** collisions_static * f["red_lights"] ** red_lights)  # fmt: skip
     return float(route_completion * penalty)

@@ -261,6 +261,51 @@ def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int
     return pd.DataFrame(rows).reindex(columns=columns)
 
 
+SAFE_SIRL_COLUMNS = (
+    "policy", "n_seeds", "eval_episodes", "tr_mean", "tr_gain_pct", "tr_gain_ci_low", "tr_gain_ci_high",
+    "driving_score", "collisions", "collisions_pedestrian", "red_lights", "train_collisions", "train_red_lights",
+)  # fmt: skip
+SAFE_SIRL_EXTRA = ("train_route", "eval_route", "tr_ci_low", "tr_ci_high", "prob_improvement", "collisions_vehicle",
+                   "collisions_static", "route_completion", "steps", "w", "train_episodes",
+                   "expert_train_collisions", "expert_train_red_lights")  # fmt: skip
+
+
+def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_route: str | None = None,
+                    reps: int = 2000):  # fmt: skip
+    """One row per policy trained on ``train_route`` and evaluated on ``eval_route`` (default the same):
+    :data:`SAFE_SIRL_COLUMNS` then :data:`SAFE_SIRL_EXTRA`; the evaluation columns as :func:`ablation_table`'s
+    (TR's gain over the sparse expert paired by seed, safety means over seeds).
+
+    Safe while learning: ``train_collisions`` and ``train_red_lights`` are each run's sums over its training
+    episodes (mean over seeds; ``train_episodes`` their number), and ``expert_train_*`` what the sparse expert
+    makes in as many episodes (its mean per evaluation episode on the training route, times that number).
+    """
+    import pandas as pd
+
+    eval_route = train_route if eval_route is None else eval_route
+    e = evals[evals["train_route"] == train_route]
+    t = train_episodes[train_episodes["train_route"] == train_route] if len(train_episodes) else train_episodes
+    table = ablation_table(e, t, route=eval_route, reps=reps).rename(columns={"config": "policy"})
+    table.insert(1, "train_route", train_route)
+    table.insert(2, "eval_route", eval_route)
+    prior = registry.role("prior")
+    expert = evals[(evals["method"] == prior) & (evals["train_route"] == train_route)
+                   & (evals["eval_route"] == train_route)]  # fmt: skip
+    rate = {k: float(per_seed(expert, ["method"], [k])[k].mean()) if len(expert) else float("nan")
+            for k in ("collisions", "red_lights")}  # fmt: skip
+    if len(t):
+        ours = t[t["method"] == registry.role("ours")]
+        runs = ours.groupby(["variant", "train_seed"]).agg(
+            train_collisions=("collisions", "sum"), train_red_lights=("red_lights", "sum"),
+            train_episodes=("collisions", "size"))  # fmt: skip
+        means = runs.groupby("variant").mean()
+        for col in means.columns:
+            table[col] = table["policy"].map(means[col])
+        table["expert_train_collisions"] = table["train_episodes"] * rate["collisions"]
+        table["expert_train_red_lights"] = table["train_episodes"] * rate["red_lights"]
+    return pd.DataFrame(table).reindex(columns=[*SAFE_SIRL_COLUMNS, *SAFE_SIRL_EXTRA])
+
+
 def write_table(df, path) -> None:
     """``df`` to CSV at ``path``, atomically."""
     from pathlib import Path

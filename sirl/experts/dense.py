@@ -39,6 +39,8 @@ class DenseExpert:
         self.params = params or ExpertParams()
         self.hold_m = float(hold_m)
         self.reason = ""  # what limited the speed at the last plan (for debugging and tests)
+        self.reasons = np.array([], dtype=object)  # the same for each sample of the last plan
+        self.slowdown = np.array([])  # how far [m/s^2] the reason held the acceleration below the road's own
 
     def act(self) -> np.ndarray:
         return self.plan(Perception.from_env(self.env))
@@ -52,7 +54,9 @@ class DenseExpert:
         """Actions ``(k, 2)`` for ``k`` perceptions of the same scene (e.g. Monte Carlo samples), vectorised.
 
         ``zs``: a list of perceptions, or one batched perception (:meth:`Perception.noisy` with ``k``).
-        Every sample is planned independently; :attr:`reason` tells what limited the speed of the first.
+        Every sample is planned independently; :attr:`reasons` tells what limited the speed of each
+        (:attr:`reason`: of the first), :attr:`slowdown` by how much (the free road's acceleration less the
+        planned one, m/s^2).
         """
         u, p = self.env.unwrapped, self.params
         ego, poly = u.ego_params, u.route.polyline
@@ -111,12 +115,10 @@ class DenseExpert:
         cruise = min(p.cruise_speed, np.sqrt(2 * z0.brake_decel * 9.0))
         v_des = np.minimum(cruise, v_allowed)
         gap_ped, caution = self._pedestrian_gaps(z0, sc, offset)
-        reason0 = "cruise" if v_des[0] >= cruise - 1e-9 else "curve"
-        if caution[0] and v_des[0] > p.caution_speed:
-            reason0 = "caution"
+        reasons = np.where(v_des >= cruise - 1e-9, "cruise", "curve").astype(object)
+        reasons[caution & (v_des > p.caution_speed)] = "caution"
         v_des = np.where(caution, np.minimum(v_des, p.caution_speed), v_des)
-        if squeeze[0] and v_des[0] > p.squeeze_speed:
-            reason0 = "obstacle"
+        reasons[squeeze & (v_des > p.squeeze_speed)] = "obstacle"
         v_des = np.where(squeeze, np.minimum(v_des, p.squeeze_speed), v_des)
         a_free = p.max_accel * (1.0 - (v / np.maximum(v_des, 0.1)) ** 4)
 
@@ -140,11 +142,10 @@ class DenseExpert:
             "crossing": stop_accel(self._crossing_gaps(sc, offset, u.town, z0)),
         }
         acc = a_free.copy()
-        self.reason = reason0
         for why, a in candidates.items():
-            if a[0] < acc[0]:
-                self.reason = why
+            reasons[a < acc] = why
             acc = np.minimum(acc, a)
+        self.reasons, self.reason, self.slowdown = reasons, reasons[0], a_free - acc
         return np.stack([steer, self._throttle(acc, v)], axis=1).astype(np.float32)
 
     def _throttle(self, acc: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -20,6 +20,13 @@ from sirl.envs.dynamics import BRAKE_THRESHOLD
 from sirl.experts.dense import DenseExpert
 from sirl.experts.perception import ExpertParams, Perception
 
+# What limits the dense expert's speed where it knows best (sirl.experts.dense: DenseExpert.reasons): anything
+# but the road itself (its cruise speed, or a curve). Waiting pedestrians ("caution") and an obstacle lower the
+# speed it aims at; the others count as a hazard where they hold its acceleration at least HAZARD_SLOWDOWN below
+# the free road's (a leader far ahead, whose IDM term is small, does not).
+HAZARDS = ("caution", "obstacle", "light", "vehicle", "pedestrian", "crossing")
+HAZARD_SLOWDOWN = 0.5  # m/s^2
+
 
 class ControlPrior(Protocol):
     """Any prior usable with :class:`~sirl.wrappers.PriorInfoWrapper`: ``reset(seed)`` and ``__call__() -> dict``."""
@@ -71,6 +78,7 @@ class SparseExpert:
         self.mean = np.zeros(2, dtype=np.float32)
         self.sample_std = np.zeros(2, dtype=np.float32)
         self.fresh = False
+        self.hazard = False
         self._odometer = 0.0
         self._last_xy: np.ndarray | None = None
         self._next_query = 0.0
@@ -85,14 +93,17 @@ class SparseExpert:
         self._clear()
 
     def query(self) -> tuple[np.ndarray, np.ndarray]:
-        """Monte Carlo estimate of the dense expert's action: ``(mean, sample std)``."""
+        """Monte Carlo estimate of the dense expert's action: ``(mean, sample std)``. Sets :attr:`hazard`:
+        whether any sample's speed was limited by one of :data:`HAZARDS` (not by the road alone)."""
         z = Perception.from_env(self.env)
         if self.n_samples == 1 or self.noise_scale == 0.0:
             a = self.dense.plan(z)
-            return a.astype(np.float32), np.zeros(2, dtype=np.float32)
-        std = self.env.unwrapped.weather.position_noise
-        acts = self.dense.plan_batch(z.noisy(self.rng, std, self.noise_scale, k=self.n_samples))
-        return monte_carlo_action(acts)
+            out = a.astype(np.float32), np.zeros(2, dtype=np.float32)
+        else:
+            std = self.env.unwrapped.weather.position_noise
+            out = monte_carlo_action(self.dense.plan_batch(z.noisy(self.rng, std, self.noise_scale, k=self.n_samples)))
+        self.hazard = is_hazard(self.dense.reasons, self.dense.slowdown)
+        return out
 
     def update(self) -> bool:
         """Advance the odometer to the env's current state and query if due; returns ``fresh``."""
@@ -116,12 +127,14 @@ class SparseExpert:
         return self.fresh
 
     def __call__(self) -> dict[str, Any]:
-        """The prior at the env's current state: ``{"mean", "std", "fresh", "sample_std"}``."""
+        """The prior at the env's current state: ``{"mean", "std", "fresh", "sample_std", "hazard"}``
+        (``hazard``: the last query's, see :meth:`query`; held between queries as the command is)."""
         fresh = self.update()
         std = np.full(2, self.sigma, dtype=np.float32)
         if self.mode == "gap" and not fresh:
             std = np.full(2, np.inf, dtype=np.float32)
-        return {"mean": self.mean.copy(), "std": std, "fresh": fresh, "sample_std": self.sample_std.copy()}
+        return {"mean": self.mean.copy(), "std": std, "fresh": fresh, "sample_std": self.sample_std.copy(),
+                "hazard": self.hazard}  # fmt: skip
 
     def act(self) -> np.ndarray:
         """Drive: the held (or fresh) command."""
@@ -132,6 +145,15 @@ class SparseExpert:
         """Mean distance [m] between consecutive distance-triggered queries of this episode."""
         q = np.asarray(self.query_odometer)
         return float(np.diff(q).mean()) if len(q) > 1 else float("nan")
+
+
+def is_hazard(reasons: np.ndarray, slowdown: np.ndarray) -> bool:
+    """Whether any sample of a plan was slowed by a hazard: its reason one of :data:`HAZARDS`, and for those
+    that act on the acceleration (not on the speed aimed at) a slowdown of at least :data:`HAZARD_SLOWDOWN`."""
+    reasons, slowdown = np.asarray(reasons, dtype=object), np.asarray(slowdown, dtype=float)
+    aimed = np.isin(reasons, ("caution", "obstacle"))
+    braking = np.isin(reasons, HAZARDS) & ~aimed & (slowdown >= HAZARD_SLOWDOWN)
+    return bool((aimed | braking).any())
 
 
 def monte_carlo_action(acts: np.ndarray, brake_threshold: float = BRAKE_THRESHOLD) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,55 @@
+# Beyond the paper: a SIRL better than its prior and no less safe, each configuration fixed here before any run.
+# The base is the one variant that beat the sparse expert's TR (action-space fusion, TD3+BC's cloning term with
+# its published alpha 2.5 = bc_weight 0.4, target entropy -6, sigma_psi 0.1): it won by driving faster and
+# colliding more, which TR does not count. Two mechanisms, each an option beyond the paper:
+#   hazard prior: sigma_psi_hazard 0.001, the prior's action-space std where the sparse expert flags a hazard
+#     (its speed held down by a pedestrian, a light, a leader, a crossing or an obstacle; sirl.experts.sparse).
+#     Against the learners' action-space std of about 0.1 that makes w about 1e-4 there: phi is the prior where
+#     the expert knows best, in training and deployment alike; elsewhere w stays about 0.4 (sigma_psi 0.1).
+#   infraction reward: the learner's reward less what the CARLA driving score's factor would take from a
+#     completed route's +20 (a pedestrian 10, a vehicle 8, a static object 7, a red light 6); TR stays the env's.
+# The final design has both; its ablations drop one at a time (the base drops both). The paper's SIRL and the
+# experts drive the same evaluation episodes. The final design also on route01-03, and on the unseen test route.
+# The paper's SIRL, the base and the experts on route00 are the ablation's runs (ablation_route00.yaml).
+description: "Beyond the paper: a SIRL better than its prior and no less safe"
+notebook: safe_sirl
+parameters:
+  eval_episodes: 20      # evaluation episodes per run (the experts drive the same ones)
+runs:
+  - methods: [sirl]
+    routes: first
+    budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants:
+      "paper": {}
+      "base (four changes)": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1}
+      "base + hazard prior": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
+                              sigma_psi_hazard: 0.001}
+      "base + infraction reward": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
+                                   env_config: {training_reward: infraction}}
+  - methods: [sirl]
+    routes: first
+    budget: long_steps
+    eval_routes: train+generalise   # route00 and the unseen test route
+    eval_episodes: {param: eval_episodes}
+    variants: &final
+      "safe sirl (final)": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
+                            sigma_psi_hazard: 0.001, env_config: {training_reward: infraction}}
+  - methods: [sirl]
+    routes: [route01, route02, route03]
+    budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants: *final
+  - methods: [sparse-expert, dense-expert]
+    routes: train
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+  - methods: [sparse-expert, dense-expert]
+    routes: first
+    eval_routes: [test]
+    eval_episodes: {param: eval_episodes}
+profiles:
+  smoke: {long_steps: 200, parameters: {eval_episodes: 1}}
+  quick: {seeds: [0, 1, 2, 3, 4]}

@@ -1,0 +1,115 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Beyond the paper: a SIRL better than its prior and no less safe
+#
+# The one SIRL that beat the sparse expert's total reward here (action-space fusion, TD3+BC's cloning term,
+# target entropy -6, sigma_psi 0.1: the *base*) won by driving faster and colliding more; TR counts neither
+# collisions nor red lights. Two mechanisms beyond the paper, each a documented option, fixed before any run
+# (`configs/studies/safe_sirl.yaml` says why each value):
+#
+# - **hazard prior** (`sigma_psi_hazard`): the prior's std is tight (0.001) where the sparse expert flags a
+#   hazard (its speed held down by a pedestrian, a light, a leader, a crossing or an obstacle), so phi is the
+#   prior there, in training and deployment alike; elsewhere sigma_psi (0.1) lets the learners drive;
+# - **infraction reward** (`training_reward: infraction`): the learner's reward less what the CARLA driving
+#   score would take from a completed route for each collision and red light; TR stays the env's.
+#
+# The final design has both; its ablations drop one (the base drops both). **The claims checked**: a TR gain over
+# the sparse expert of at least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes
+# (driving score at least the expert's, collisions of each kind and red lights at most its); and safe while
+# learning (the training episodes' collisions and red lights at most what the expert makes in as many).
+
+# %% tags=["parameters"]
+profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
+runs_dir = "runs"  # runs are cached here, under the profile's name (relative: to the repository root)
+data_dir = "data"  # tables (CSV) go here, under the profile's name
+figures_dir = "figures"  # figures go here, under the profile's name
+backend = "local"  # local (one process per core) | ray
+workers = None  # processes or Ray CPUs; None: one per core
+ray_address = None  # a Ray cluster's address; None: a local Ray instance
+variants = None  # labels of the study's variants to run (a subset: a screen); None: all
+gif_seconds = 60  # length of the final design's GIF on route00 [simulated s]
+
+# %%
+import pandas as pd
+
+from sirl import experiments as X
+from sirl.cli import main as sirl_cli
+from sirl.plots import shown
+
+study = X.study("safe_sirl", profile, runs_dir, data_dir, figures_dir)
+study.only(variants)
+final = "safe sirl (final)"
+print(study)
+
+# %%
+study.run(backend, workers, ray_address)
+evals, train = study.evals(), study.training()
+
+# %% [markdown]
+# ## Route00: the final design, its ablations, the paper's SIRL and the experts
+# A run's score is the mean over its evaluation episodes; TR's gain over the sparse expert is paired by seed
+# (Student-t CI over seeds), with rliable's probability of improvement; safety columns are means over seeds.
+# `train_*`: each run's sums over its training episodes, beside what the sparse expert makes in as many
+# (`expert_train_*`).
+
+# %%
+table = study.save(X.safe_sirl_table(evals, train, "route00"), "safe_sirl")
+table.round(3)
+
+# %% [markdown]
+# ## The final design on the other training routes and on the unseen test route
+
+# %%
+routes = [X.safe_sirl_table(evals, train, r) for r in study.profile.routes[1:]]
+routes.append(X.safe_sirl_table(evals, train, "route00", "test"))
+keep = [final, "sparse-expert", "dense-expert"]
+others = pd.concat([t[t["policy"].isin(keep)] for t in routes], ignore_index=True)
+others = study.save(others, "safe_sirl_routes")
+others.round(3)
+
+# %% [markdown]
+# ## The verdicts
+# Each against the sparse expert on the same episodes (route00): TR's gain, the safety columns, learning.
+
+# %%
+rows = table.set_index("policy")
+prior = rows.loc["sparse-expert"]
+verdicts = []
+for policy in [p for p in rows.index if p not in ("sparse-expert", "dense-expert")]:
+    r = rows.loc[policy]
+    safety = ["driving_score"] if r["driving_score"] < prior["driving_score"] else []
+    safety += [k for k in ("collisions_vehicle", "collisions_pedestrian", "collisions_static", "red_lights")
+               if r[k] > prior[k]]  # fmt: skip
+    learning = [k for k in ("collisions", "red_lights") if r[f"train_{k}"] > r[f"expert_train_{k}"]]
+    verdicts.append({
+        "policy": policy, "n_seeds": r["n_seeds"], "tr_gain_pct": r["tr_gain_pct"],
+        "tr_gain_ci_low": r["tr_gain_ci_low"],
+        "tr_goal": bool(r["n_seeds"] >= 5 and r["tr_gain_pct"] >= 15.79 and r["tr_gain_ci_low"] > 0),
+        "worse_than_the_expert_on": ", ".join(safety) or "nothing",
+        "worse_while_learning_on": ", ".join(learning) or "nothing",
+    })  # fmt: skip
+pd.DataFrame(verdicts)
+
+# %% [markdown]
+# ## The final design driving route00
+
+# %%
+done = [s for s in study.specs if dict(s.tags).get("variant") == final and s.route == "route00"
+        and (study.runs / s.name() / "model.zip").exists()]  # fmt: skip
+if done:
+    gif = study.figures / "safe_sirl_route00.gif"
+    args = ["render", "--run", str(study.runs / done[0].name()), "--every", "3", "--size", "360"]
+    assert sirl_cli([*args, "--seconds", str(gif_seconds), "--out", str(gif)]) == 0
+    shown(gif)

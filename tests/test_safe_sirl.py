@@ -1,0 +1,128 @@
+"""Beyond the paper, for a SIRL no less safe than its prior: the sparse expert's hazard flag, SIRL's
+``sigma_psi_hazard`` (a prior tight where the expert knows best) and the infraction-aware training reward."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sirl.envs.dynamics import INFRACTION_FACTORS, driving_score
+from sirl.errors import InputError
+from sirl.experts import SparseExpert
+from sirl.experts.sparse import HAZARD_SLOWDOWN, is_hazard
+from sirl.wrappers import InfractionPenaltyWrapper
+from tests.helpers import LONG_GREEN, QUIET, force_light, make_env
+
+
+def test_is_hazard_by_hand():
+    assert not is_hazard(["cruise", "curve"], [0.0, 3.0]), "the road alone is no hazard, however much it slows"
+    assert is_hazard(["cruise", "caution"], [0.0, 0.0]), "waiting pedestrians lower the speed aimed at"
+    assert is_hazard(["obstacle"], [0.0])
+    for why in ("light", "vehicle", "pedestrian", "crossing"):
+        assert not is_hazard([why], [HAZARD_SLOWDOWN - 1e-6]), f"{why}: a small IDM term is no hazard"
+        assert is_hazard(["cruise", why], [0.0, HAZARD_SLOWDOWN]), f"{why}: any sample slowed enough"
+    assert not is_hazard([], [])
+
+
+def test_the_sparse_expert_flags_a_red_light_ahead_and_not_the_empty_road():
+    env = make_env(0, route="route00", **QUIET, **LONG_GREEN)
+    _, junction, arm = env.route.stop_lines[0]
+    force_light(env, junction, arm, green=True)
+    expert = SparseExpert(env, n_samples=1, seed=0)
+    out = expert()
+    assert out["fresh"] and out["hazard"] is False and expert.dense.reason in ("cruise", "curve")
+    force_light(env, junction, arm, green=False)
+    for _ in range(600):
+        env.step(expert.act())
+        if env.ego[3] < 0.05:
+            break
+    out = expert()  # standing at the red light: a standstill re-query
+    assert expert.dense.reason == "light" and out["hazard"] is True
+
+
+def _sirl(sigma_psi_hazard, **kw):
+    from sirl.agents import SIRL
+    from sirl.training import make_env as make_town
+
+    env = make_town("route00", "light", 0, time_limit_s=5.0, pedestrians=False)
+    return SIRL("MlpPolicy", env, sigma_psi=0.1, sigma_psi_hazard=sigma_psi_hazard, seed=0, **kw)
+
+
+def test_sigma_psi_hazard_sets_the_priors_std_at_hazards_only():
+    model = _sirl(0.001)
+    mean = np.array([0.0, 0.5])
+    priors = [{"mean": mean, "std": np.full(2, 0.01), "fresh": True, "hazard": h} for h in (True, False)]
+    priors.append({"mean": mean, "std": np.full(2, np.inf), "fresh": False, "hazard": True})  # gap mode: none
+    _, std = model._prior_tensors(priors, 3)
+    std = std.numpy()
+    assert std[0].tolist() == [0.001, 0.001] and std[1].tolist() == [0.1, 0.1] and np.isinf(std[2]).all()
+    obs = np.zeros((3, *model.observation_space.shape), dtype=np.float32)
+    _, w, _ = model.composite(obs, priors, deterministic=True)
+    assert (w[0] < 1e-4).all() and (w[1] > 100 * w[0]).all() and (w[2] == 1.0).all()
+    off = _sirl(None)
+    _, std = off._prior_tensors(priors[:2], 2)
+    assert std.tolist() == [[0.1, 0.1], [0.1, 0.1]], "off (the paper's): sigma_psi everywhere"
+    with pytest.raises(ValueError, match=r"sigma_psi_hazard needs info\['prior'\]\['hazard'\]"):
+        model._prior_tensors([{"mean": mean, "std": np.ones(2), "fresh": True}], 1)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), True, "0.01"])
+def test_a_bad_sigma_psi_hazard_is_named(bad):
+    with pytest.raises(ValueError, match=r"sigma_psi_hazard: bad value"):
+        _sirl(bad)
+
+
+def test_the_infraction_penalty_is_what_the_driving_score_takes_from_a_completed_route():
+    env = InfractionPenaltyWrapper(make_env(0, route="route00", **QUIET))
+    assert env.penalties == pytest.approx(
+        {"collisions_pedestrian": 10.0, "collisions_vehicle": 8.0, "collisions_static": 7.0, "red_lights": 6.0}
+    )
+    assert env.penalty({}) == 0.0 and env.penalty({"collisions_vehicle": 2, "red_lights": 1}) == pytest.approx(22.0)
+    for kind, f in INFRACTION_FACTORS.items():  # one infraction: the score's factor of a completed route
+        args = {k: int(k == kind) for k in INFRACTION_FACTORS}
+        score = driving_score(100.0, args["collisions_pedestrian"], args["collisions_vehicle"],
+                              args["collisions_static"], args["red_lights"])  # fmt: skip
+        assert 20.0 * (1 - score / 100.0) == pytest.approx(env.penalties[kind]) and score == pytest.approx(100 * f)
+    with pytest.raises(ValueError, match=r"scale: bad value -1"):
+        InfractionPenaltyWrapper(make_env(0, route="route00", **QUIET), scale=-1)
+
+
+def test_the_infraction_reward_changes_the_learners_reward_and_not_the_metrics():
+    """A red light run on purpose: the wrapped env pays 6 less on that step; TR and the metrics are the env's."""
+    from sirl.training import make_env as make_town
+
+    def run(reward):
+        env = make_town("route00", "none", 0, training_reward=reward, pedestrians=False, obstacles=False,
+                        **LONG_GREEN)  # fmt: skip
+        env.reset(seed=0)
+        u = env.unwrapped
+        _, junction, arm = u.route.stop_lines[0]
+        force_light(u, junction, arm, green=False)
+        rewards, info = [], {}
+        for _ in range(2000):
+            _, r, term, trunc, info = env.step(env.prior.act() * [1.0, 0.0] + [0.0, 1.0])  # its steer, full throttle
+            rewards.append(r)
+            if info["metrics"]["red_lights"] or term or trunc:
+                break
+        return np.array(rewards), info["metrics"]
+
+    tr, m_tr = run("tr")
+    inf, m_inf = run("infraction")
+    assert m_tr["red_lights"] == 1 and m_tr == m_inf, "the same episode, the same metrics (TR included)"
+    assert (inf - tr)[:-1].tolist() == [0.0] * (len(tr) - 1) and inf[-1] - tr[-1] == pytest.approx(-6.0)
+    with pytest.raises(InputError, match=r"training_reward: bad value 'safe'; allowed: \['tr', 'infraction'\]"):
+        make_town("route00", "light", 0, training_reward="safe")
+
+
+def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
+    import json
+
+    from sirl.cli import main
+
+    out = tmp_path / "run"
+    args = ["train", "--steps", "120", "--out", str(out), "--traffic", "none", "--no-progress",
+            "--sigma-psi-hazard", "0.001", "--training-reward", "infraction",
+            "--env-config", '{"time_limit_s": 4}']  # fmt: skip
+    assert main(args) == 0
+    spec = json.loads((out / "run.json").read_text())
+    assert spec["hyper"]["sigma_psi_hazard"] == 0.001 and spec["env_config"]["training_reward"] == "infraction"
