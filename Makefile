@@ -10,7 +10,7 @@ export PYGAME_HIDE_SUPPORT_PROMPT := 1
 
 .PHONY: setup test test-all lint format bench experts-table models quickstart reproduce readme lock clean lab \
 	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6 \
-	beyond-target-entropy beyond-fusion-space ablation
+	beyond-target-entropy beyond-fusion-space ablation safe-sirl
 
 setup: $(STAMP)
 
@@ -93,10 +93,16 @@ beyond-fusion-space: setup
 	$(call notebook,beyond_fusion_space)
 
 # The ablation on route00 (not part of reproduce): the paper's SIRL and one change at a time, at the long budget
-# (30k steps), 5 seeds, 20 evaluation episodes per run: about 9 x 5 runs of 20-40 min each on one core, so hours
+# (30k steps), 5 seeds, 20 evaluation episodes per run: about 10 x 5 runs of 20-40 min each on one core, so hours
 # on 2 cores (spread it over a Ray cluster, or screen with VARIANTS). data/PROFILE/ablation_route00.csv.
 ablation: setup
 	$(call notebook,ablation_route00)
+
+# Beyond the paper (not part of reproduce): a SIRL better than its prior and no less safe, its ablations, and the
+# final design on route01-03 and test (quick: 40 runs of 30k steps, 10 of them the ablation's, 5 seeds, 20
+# evaluation episodes; hours on 2 cores). data/PROFILE/safe_sirl.csv and safe_sirl_routes.csv.
+safe-sirl: setup
+	$(call notebook,safe_sirl)
 
 # The README's generated blocks (results, claims, experts table) from data/quick and data/experts.
 readme: setup

@@ -162,3 +162,22 @@ def test_ablation_route00(shared):
     assert sirl["prob_improvement"].between(0, 1).all()
     assert (t["tr_iqm_ci_low"] <= t["tr_iqm"] + 1e-9).all() and (t["tr_iqm"] <= t["tr_iqm_ci_high"] + 1e-9).all()
     assert t.loc[t["config"] == "sparse-expert", "tr_gain_pct"].isna().all()  # no gain over itself
+
+
+def test_safe_sirl(shared):
+    """The final design alone (a screen), on both smoke routes and the test route, the experts beside."""
+    from sirl.experiments.tables import SAFE_SIRL_COLUMNS
+
+    final = "safe sirl (final)"
+    data = execute("safe_sirl", shared, variants=[final], gif_seconds=2)
+    t = pd.read_csv(data / "safe_sirl.csv")
+    assert list(t.columns[: len(SAFE_SIRL_COLUMNS)]) == list(SAFE_SIRL_COLUMNS)
+    assert set(t["policy"]) == {final, "sparse-expert", "dense-expert"} and (t["n_seeds"] == 2).all()
+    row = t.set_index("policy").loc[final]
+    assert row["train_episodes"] >= 2 and row["train_collisions"] >= 0 and np.isfinite(row["tr_gain_pct"])
+    assert row["expert_train_collisions"] >= 0 and np.isfinite(row["expert_train_red_lights"])
+    routes = pd.read_csv(data / "safe_sirl_routes.csv")
+    assert set(zip(routes["train_route"], routes["eval_route"], strict=True)) == {("route01", "route01"),
+                                                                               ("route00", "test")}  # fmt: skip
+    assert set(routes["policy"]) == {final, "sparse-expert", "dense-expert"}
+    _figure(shared, "safe_sirl_route00.gif")
