@@ -1,7 +1,8 @@
 # The ablation: the paper's SIRL (as specified, with the correctness fixes) on route00 at the long budget, and one
 # change at a time from it, each fixed here before any run. The sparse and the dense expert drive the same
 # evaluation episodes. Screen with the quick profile's seeds, then at least 5 seeds for the rows that matter.
-#   (a) BCF's target entropy, -7 for its 2-d action (here the action is 2-d too); the initial alpha stays SB3's 1.0
+#   (a) BCF's target entropy, -7 for its 2-d action (here the action is 2-d too); the initial alpha stays SB3's 1.0:
+#       BCF's main.py starts its entropy temperature at exp(log_beta = -0.01) = 0.99, the same to 1%
 #   (b) the paper's sigma_psi^2 = 0.01 read as a variance: sigma_psi = 0.1
 #   (c) the sparse prior in gap mode: a prior only at the query points (every 5 m), none in between (phi = pi)
 #   (d) a discount that can see the +20 at the route's end: gamma 0.999 (0.99 over ~2300 steps leaves 1e-9)
