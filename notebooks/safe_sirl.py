@@ -39,6 +39,7 @@ backend = "local"  # local (one process per core) | ray
 workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
 variants = None  # labels of the study's variants to run (a subset: a screen); None: all
+compute = True  # False: tabulate only the runs already cached (a partial grid; rl-only episodes are still driven)
 gif_seconds = 60  # length of the final design's GIF on route00 [simulated s]
 
 # %%
@@ -54,7 +55,7 @@ final = "safe sirl (final)"
 print(study)
 
 # %%
-study.run(backend, workers, ray_address)
+study.run(backend, workers, ray_address) if compute else study.cached()
 evals, train = study.evals(), study.training()
 
 # %% [markdown]

@@ -356,3 +356,13 @@ def test_a_variant_can_set_env_config_and_a_bad_one_is_named(tmp_path):
     path.write_text(yaml.safe_dump(raw))
     with pytest.raises(InputError, match=r"env_config: bad value 'gap'; allowed: a mapping"):
         X.study_specs(X.load_study("ablation_route00", "smoke", configs), configs)
+
+
+def test_a_partial_grid_is_tabulated_from_the_cached_runs_alone(tmp_path):
+    run = X.study("safe_sirl", "smoke", str(tmp_path / "r"), str(tmp_path / "d"), str(tmp_path / "f"))
+    assert len(run.specs) > 2
+    done = run.specs[1]
+    (run.runs / done.name()).mkdir(parents=True)
+    (run.runs / done.name() / "result.json").write_text("{}")
+    (run.runs / run.specs[0].name()).mkdir(parents=True)  # started, not finished: no result.json
+    assert run.cached().specs == [done]

@@ -81,6 +81,13 @@ class StudyRun:
             self.specs = [s for s in self.specs if dict(s.tags).get("variant", variants[0]) in variants]
         return self
 
+    def cached(self) -> StudyRun:
+        """Keep only the runs already finished in :attr:`runs` (a partial grid, tabulated without computing)."""
+        from sirl.runner import is_done
+
+        self.specs = [s for s in self.specs if is_done(s, self.runs)]
+        return self
+
     def run(self, backend: str = "local", workers: int | None = None, address: str | None = None,
             progress: bool | None = None) -> StudyRun:  # fmt: skip
         """Compute every run that is not cached yet (:func:`sirl.runner.run_grid`). ``progress``: progress bars
