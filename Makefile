@@ -10,7 +10,7 @@ export PYGAME_HIDE_SUPPORT_PROMPT := 1
 
 .PHONY: setup test test-all lint format bench experts-table models quickstart reproduce readme lock clean lab \
 	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6 \
-	beyond-target-entropy beyond-fusion-space ablation safe-sirl
+	beyond-target-entropy beyond-fusion-space ablation safe-sirl beyond-grid
 
 setup: $(STAMP)
 
@@ -103,6 +103,11 @@ ablation: setup
 # evaluation episodes; hours on 2 cores). data/PROFILE/safe_sirl.csv and safe_sirl_routes.csv.
 safe-sirl: setup
 	$(call notebook,safe_sirl)
+
+# The runs of both (they share some), every seed 0 before any seed 1, so a grid cut short covers every
+# configuration: then `make ablation safe-sirl` tabulates them.
+beyond-grid: setup
+	$(BIN)/python -m sirl.experiments ablation_route00 safe_sirl --profile $(PROFILE) $(if $(WORKERS),--workers $(WORKERS))
 
 # The README's generated blocks (results, claims, experts table) from data/quick and data/experts.
 readme: setup

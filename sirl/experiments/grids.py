@@ -130,3 +130,9 @@ def study_specs(study: Study, configs: Path = CONFIGS) -> list[RunSpec]:
     for i, g in enumerate(study.runs):
         out += _derived(study, g, configs) if "from" in g else _group(study, g, i)
     return list(dict.fromkeys(out))
+
+
+def seed_major(specs: list[RunSpec]) -> list[RunSpec]:
+    """``specs`` with every run of the first seed before any of the next (otherwise in their order): a grid
+    cut short then covers every configuration with a few seeds rather than a few configurations with all."""
+    return sorted(specs, key=lambda s: s.seed)
