@@ -88,7 +88,7 @@ quickstart: setup
 # Beyond the paper (not part of reproduce): SIRL with lower entropy targets for its SAC learners.
 beyond-target-entropy: setup
 	$(call notebook,beyond_target_entropy)
-# Beyond the paper: SIRL fused in action space, its learners with TD3+BC's cloning term (quick: 12 runs of 30k steps, about 65 min on 2 cores).
+# Beyond the paper: SIRL fused in action space, its learners with TD3+BC's cloning term (quick: 12 runs of 30k steps, 6 of them the ablation's; about 65 min on 2 cores on an Intel Xeon).
 beyond-fusion-space: setup
 	$(call notebook,beyond_fusion_space)
 
@@ -104,10 +104,11 @@ ablation: setup
 safe-sirl: setup
 	$(call notebook,safe_sirl)
 
-# The runs of both (they share some), every seed 0 before any seed 1, so a grid cut short covers every
-# configuration: then `make ablation safe-sirl` tabulates them.
+# The runs of the ablation, the safe-SIRL study and the fusion-space study (they share some), every seed 0 before
+# any seed 1, so a grid cut short covers every configuration: then `make ablation safe-sirl beyond-fusion-space`
+# tabulates them.
 beyond-grid: setup
-	$(BIN)/python -m sirl.experiments ablation_route00 safe_sirl --profile $(PROFILE) $(if $(WORKERS),--workers $(WORKERS))
+	$(BIN)/python -m sirl.experiments ablation_route00 safe_sirl beyond_fusion_space --profile $(PROFILE) $(if $(WORKERS),--workers $(WORKERS))
 
 # The README's generated blocks (results, claims, experts table) from data/quick and data/experts.
 readme: setup

@@ -54,13 +54,16 @@ def test_variants_merge_hyper_and_evaluate_the_expert_on_the_same_episodes():
     s = X.load_study("beyond_fusion_space", "quick")
     p, specs = s.profile, X.study_specs(s)
     sirl = [x for x in specs if x.method == "sirl"]
-    assert len(sirl) == 4 * 3 and {x.steps for x in sirl} == {p.long_steps} and {x.eval_episodes for x in specs} == {10}
+    assert len(sirl) == 4 * 3 and {x.steps for x in sirl} == {p.long_steps} and {x.eval_episodes for x in specs} == {20}
     wide = [x for x in sirl if dict(x.tags)["variant"] == "same, sigma_psi 0.05"]
     assert {x.sigma_psi for x in wide} == {0.05} and dict(wide[0].hyper)["fusion_space"] == "action"
     paper = [x for x in sirl if dict(x.tags)["variant"] == "sirl (paper: pre-tanh fusion)"]
     assert {x.sigma_psi for x in paper} == {0.01} and "fusion_space" not in dict(paper[0].hyper)
     experts = [x for x in specs if x.method == "sparse-expert"]
     assert [x.eval_seed() for x in experts] == [x.eval_seed() for x in paper], "the same evaluation episodes"
+    ablation = set(X.study_specs(X.load_study("ablation_route00", "quick")))
+    shared = {dict(x.tags)["variant"] for x in sirl if x in ablation}
+    assert shared == {"sirl (paper: pre-tanh fusion)", "same, sigma_psi 0.1"}, "the ablation's runs, computed once"
     smoke = X.load_study("beyond_fusion_space", "smoke")
     assert smoke.param("eval_episodes") == 1 and smoke.profile.long_steps == 200, "the study's smoke overrides"
     te = X.study_specs(X.load_study("beyond_target_entropy", "smoke"))

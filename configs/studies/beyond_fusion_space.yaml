@@ -5,7 +5,8 @@
 description: "Beyond the paper: SIRL fused in action space with TD3+BC learners"
 notebook: beyond_fusion_space
 parameters:
-  eval_episodes: 10      # evaluation episodes per run (the sparse expert drives the same ones)
+  eval_episodes: 20      # evaluation episodes per run (the sparse expert drives the same ones); 20 since the
+                         # ablation's, so its paper and sigma_psi 0.1 runs are the ablation's (10 before)
   rl_only_episodes: 3    # of those, driven again by each run's ensemble alone (mode rl-only)
 runs:
   - methods: [sirl]
