@@ -72,12 +72,18 @@ table.round(3)
 # %% [markdown]
 # ## The final design on the other training routes and on the unseen test route
 
+
 # %%
-routes = [X.safe_sirl_table(evals, train, r) for r in study.profile.routes[1:]]
-routes.append(X.safe_sirl_table(evals, train, "route00", "test"))
+def has(train_route, eval_route):  # the final design's runs there, finished (a partial grid may lack them)
+    e = evals[(evals["train_route"] == train_route) & (evals["eval_route"] == eval_route)]
+    return bool((e.get("variant") == final).any())
+
+
+pairs = [(r, r) for r in study.profile.routes[1:]] + [("route00", "test")]
+routes = [X.safe_sirl_table(evals, train, r, e) for r, e in pairs if has(r, e)]
 keep = [final, "sparse-expert", "dense-expert"]
-others = pd.concat([t[t["policy"].isin(keep)] for t in routes], ignore_index=True)
-others = study.save(others, "safe_sirl_routes")
+others = pd.concat([t[t["policy"].isin(keep)] for t in routes], ignore_index=True) if routes else pd.DataFrame()
+others = study.save(others.reindex(columns=table.columns), "safe_sirl_routes")
 others.round(3)
 
 # %% [markdown]
