@@ -37,7 +37,7 @@ runs:
       "safe sirl (final)": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
                             sigma_psi_hazard: 0.001, env_config: {training_reward: infraction}}
   - methods: [sirl]
-    routes: [route01, route02, route03]
+    routes: rest                    # the profile's other training routes (quick: route01-03)
     budget: long_steps
     eval_routes: train
     eval_episodes: {param: eval_episodes}

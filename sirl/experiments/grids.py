@@ -1,6 +1,7 @@
 """The runs of a study: its run groups (``configs/studies/NAME.yaml``) expanded into :class:`sirl.runner.RunSpec`.
 
-A run group names ``methods`` and ``routes`` (``train``: the profile's routes; ``first``: its first; or a list),
+A run group names ``methods`` and ``routes`` (``train``: the profile's routes; ``first``: its first; ``rest``:
+the others; or a list),
 and optionally ``budget`` (``steps``, ``long_steps``, ``N*steps``, ``N*long_steps`` or a number of env steps;
 experts take none), ``eval_routes`` (``train``: the training route; ``train+generalise``: and ``test`` where the
 route is one of the profile's ``generalise_from``; or a list), ``eval_episodes`` (default the profile's),
@@ -41,7 +42,7 @@ def _value(study: Study, v):
 
 def _routes(study: Study, v, where: str) -> tuple[str, ...]:
     p = study.profile
-    named = {"train": p.routes, "first": p.routes[:1], "generalise_from": p.generalise_from}
+    named = {"train": p.routes, "first": p.routes[:1], "rest": p.routes[1:], "generalise_from": p.generalise_from}
     if isinstance(v, str) and v in named:
         return tuple(named[v])
     if isinstance(v, list) and v and all(isinstance(r, str) for r in v):
