@@ -280,7 +280,6 @@ def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_ro
     episodes (mean over seeds; ``train_episodes`` their number), and ``expert_train_*`` what the sparse expert
     makes in as many episodes (its mean per evaluation episode on the training route, times that number).
     """
-    import pandas as pd
 
     eval_route = train_route if eval_route is None else eval_route
     e = evals[evals["train_route"] == train_route]
@@ -303,7 +302,7 @@ def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_ro
             table[col] = table["policy"].map(means[col])
         table["expert_train_collisions"] = table["train_episodes"] * rate["collisions"]
         table["expert_train_red_lights"] = table["train_episodes"] * rate["red_lights"]
-    return pd.DataFrame(table).reindex(columns=[*SAFE_SIRL_COLUMNS, *SAFE_SIRL_EXTRA])
+    return table.reindex(columns=[*SAFE_SIRL_COLUMNS, *SAFE_SIRL_EXTRA])
 
 
 def write_table(df, path) -> None:
