@@ -22,11 +22,11 @@ $(STAMP): environment.lock pyproject.toml
 
 # pytest exits 5 when it collects no tests: that is a broken suite, so it fails loudly.
 test: setup
-	@$(BIN)/python -m pytest -q -n 2 tests; rc=$$?; \
+	@$(BIN)/python -m pytest -q -n 2 --dist loadgroup tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 test-all: setup
-	$(BIN)/python -m pytest -q -n 2 -m "slow or not slow" tests
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m "slow or not slow" tests
 
 lint: setup
 	$(BIN)/ruff check .

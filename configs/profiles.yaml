@@ -15,13 +15,13 @@
 
 smoke:                # what `make test` runs: seconds per notebook, every code path
   seeds: [0, 1]
-  steps: 200
+  steps: 120          # two 60-step training episodes
   long_steps: 2000
   routes: [route00, route01]
   eval_episodes: 1
   generalise_from: [route00]
-  env_config: {time_limit_s: 8.0}
-  hyper: {learning_starts: 50}
+  env_config: {time_limit_s: 6.0}
+  hyper: {learning_starts: 50, net_arch: [64, 64]}  # small networks: the code paths, not the numbers
   checkpoint_every: null
 
 quick:                # the default of `make reproduce`: every table and figure on 2 cores in well under an hour

@@ -65,10 +65,12 @@ def test_variants_merge_hyper_and_evaluate_the_expert_on_the_same_episodes():
     shared = {dict(x.tags)["variant"] for x in sirl if x in ablation}
     assert shared == {"sirl (paper: pre-tanh fusion)", "same, sigma_psi 0.1"}, "the ablation's runs, computed once"
     smoke = X.load_study("beyond_fusion_space", "smoke")
-    assert smoke.param("eval_episodes") == 1 and smoke.profile.long_steps == 200, "the study's smoke overrides"
-    te = X.study_specs(X.load_study("beyond_target_entropy", "smoke"))
+    assert smoke.param("eval_episodes") == 1 and smoke.profile.long_steps == 120, "the study's smoke overrides"
+    te_study = X.load_study("beyond_target_entropy", "smoke")
+    te = X.study_specs(te_study)
     assert sorted({dict(x.hyper)["target_entropy"] for x in te if x.method == "sirl"}) == [-10.0, -6.0, -2.0]
-    assert {x.steps for x in te if x.method == "sirl"} == {2 * X.profile("smoke").steps}
+    assert te_study.profile.steps == 60 < X.profile("smoke").steps, "the study's own smoke budget"
+    assert {x.steps for x in te if x.method == "sirl"} == {2 * te_study.profile.steps}, "twice the profile's steps"
     assert {dict(x.tags)["target_entropy"] for x in te if x.method == "sirl"} == {-2.0, -6.0, -10.0}
 
 

@@ -12,6 +12,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+# one xdist worker runs them all, in this order (``make test`` distributes with ``--dist loadgroup``): the later
+# notebooks find the earlier ones' runs cached instead of waiting on their locks, and the other worker has the rest
+pytestmark = pytest.mark.xdist_group("notebooks")
+
 NOTEBOOKS = Path(__file__).parents[1] / "notebooks"
 METRICS_0_100 = ("route_completion", "outside_route_lanes", "driving_score")
 
@@ -27,6 +31,9 @@ def shared(tmp_path_factory, worker_id):
 
 
 def execute(name: str, shared: Path, **params) -> Path:
+    """Runs ``notebooks/{name}.py`` in the smoke profile; its runs in the kernel itself (``workers`` 1: no worker
+    processes to start, while the other xdist worker has the rest of the suite; the runner's tests cover
+    several workers)."""
     import jupytext
     import papermill as pm
 
@@ -35,7 +42,7 @@ def execute(name: str, shared: Path, **params) -> Path:
     jupytext.write(nb, src)
     out = shared / "executed" / f"{name}.ipynb"
     parameters = {"profile": "smoke", "runs_dir": str(shared / "runs"), "data_dir": str(shared / "data"),
-                  "figures_dir": str(shared / "figures"), "workers": 2, **params}  # fmt: skip
+                  "figures_dir": str(shared / "figures"), "workers": 1, **params}  # fmt: skip
     pm.execute_notebook(src, out, parameters=parameters, kernel_name="python3", progress_bar=False,
                         cwd=str(NOTEBOOKS.parent))  # fmt: skip
     return shared / "data" / "smoke"
@@ -130,7 +137,7 @@ def test_beyond_target_entropy(shared):
 
 
 def test_beyond_fusion_space(shared):
-    data = execute("beyond_fusion_space", shared)  # the study's smoke overrides: 200 steps, 1 evaluation episode
+    data = execute("beyond_fusion_space", shared)  # the study's smoke overrides: 120 steps, 1 evaluation episode
     t = pd.read_csv(data / "beyond_fusion_space.csv")
     variants = {"sirl (paper: pre-tanh fusion)", "sirl, action-space fusion + TD3+BC, target entropy -6",
                 "same, sigma_psi 0.05", "same, sigma_psi 0.1"}  # fmt: skip
@@ -139,7 +146,7 @@ def test_beyond_fusion_space(shared):
     assert set(gain["policy"]) == variants and (gain["n"] == 2).all()
     _in_range(t[t["metric"] == "w"], "mean", 0, 1)
     curve = pd.read_csv(data / "beyond_fusion_space_curve.csv")
-    assert set(curve["variant"]) == variants and curve["timesteps"].between(1, 200).all()
+    assert set(curve["variant"]) == variants and curve["timesteps"].between(1, 120).all()
     spread = pd.read_csv(data / "beyond_fusion_space_spread.csv")
     assert set(spread["variant"]) == variants and len(spread) == 8
     _figure(shared, "beyond_fusion_space_curve.png")
@@ -148,10 +155,11 @@ def test_beyond_fusion_space(shared):
 
 
 def test_ablation_route00(shared):
-    """One of the study's variants (the notebook's ``variants`` subset, as a screen would), the experts beside."""
+    """One of the study's variants (the notebook's ``variants`` subset, as a screen would), the experts beside: the
+    four-change reference, whose runs the fusion-space study has made (the studies share them)."""
     from sirl.experiments.tables import ABLATION_COLUMNS
 
-    picked = ["(f) TD3+BC term"]
+    picked = ["four changes (reference)"]
     data = execute("ablation_route00", shared, variants=picked)
     t = pd.read_csv(data / "ablation_route00.csv")
     assert list(t.columns[: len(ABLATION_COLUMNS)]) == list(ABLATION_COLUMNS)

@@ -21,7 +21,9 @@ SHORT = {"time_limit_s": 6.0}  # 60-step episodes
 def tiny(method: str, seed: int = 0, route: str = "route00", **kw) -> RunSpec:
     steps = 0 if method.endswith("expert") else 130
     hyper = (
-        {} if method.endswith("expert") else {"learning_starts": 40, **({"n_agents": 2} if method == "sirl" else {})}
+        {}
+        if method.endswith("expert")
+        else {"learning_starts": 40, "net_arch": [32, 32], **({"n_agents": 2} if method == "sirl" else {})}
     )
     return spec(method, route, seed, steps, env_config=SHORT, hyper=hyper, eval_episodes=1, traffic="light", **kw)
 
@@ -117,9 +119,9 @@ def test_ray_backend_gives_the_local_backends_numbers(tmp_path):
 GRID_SCRIPT = """
 import sys
 from sirl.runner import run_grid, spec
-SHORT = {"time_limit_s": 6.0}
-specs = [spec("sac", "route00", s, 130, env_config=SHORT, hyper={"learning_starts": 40}, eval_episodes=1,
-              traffic="light") for s in range(4)]
+SHORT, HYPER = {"time_limit_s": 6.0}, {"learning_starts": 40, "net_arch": [32, 32]}
+specs = [spec("sac", "route00", s, 130, env_config=SHORT, hyper=HYPER, eval_episodes=1, traffic="light")
+         for s in range(4)]
 run_grid(specs, sys.argv[1], workers=1, progress=False, checkpoint_every=50)
 """
 
@@ -142,9 +144,10 @@ def test_a_killed_grid_resumes_with_only_the_missing_runs(tmp_path):
     results = [json.loads((root / k / "result.json").read_text()) for k in after]
     assert all(r["training_episodes"] == 2 for r in results)
     # the same numbers as a grid that was never interrupted (the run cut mid-way went on from its checkpoint)
-    specs = [spec("sac", "route00", s, 130, env_config=SHORT, hyper={"learning_starts": 40}, eval_episodes=1,
-                  traffic="light") for s in range(4)]  # fmt: skip
-    run_grid(specs, tmp_path / "whole", workers=2, progress=False)
+    hyper = {"learning_starts": 40, "net_arch": [32, 32]}
+    specs = [spec("sac", "route00", s, 130, env_config=SHORT, hyper=hyper, eval_episodes=1, traffic="light")
+             for s in range(4)]  # fmt: skip
+    run_grid(specs, tmp_path / "whole", workers=1, progress=False)  # in this process: no imports to pay again
     for a, b in zip(_numbers(specs, root), _numbers(specs, tmp_path / "whole"), strict=True):
         pd.testing.assert_frame_equal(a, b)
 

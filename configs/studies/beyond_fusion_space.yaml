@@ -25,4 +25,4 @@ runs:
     eval_routes: train
     eval_episodes: {param: eval_episodes}
 profiles:
-  smoke: {long_steps: 200, parameters: {eval_episodes: 1}}
+  smoke: {long_steps: 120, parameters: {eval_episodes: 1}}

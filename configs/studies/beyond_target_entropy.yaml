@@ -15,4 +15,5 @@ runs:
   - methods: [sparse-expert]
     routes: first
     eval_routes: train+generalise
-profiles: {}
+profiles:
+  smoke: {steps: 60}  # 120 steps per run in the test suite, as the profile's other smoke runs

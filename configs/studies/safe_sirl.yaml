@@ -51,5 +51,5 @@ runs:
     eval_routes: [test]
     eval_episodes: {param: eval_episodes}
 profiles:
-  smoke: {long_steps: 200, parameters: {eval_episodes: 1}}
+  smoke: {long_steps: 120, parameters: {eval_episodes: 1}}
   quick: {seeds: [0, 1, 2, 3, 4]}
