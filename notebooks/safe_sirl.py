@@ -91,23 +91,7 @@ others.round(3)
 # Each against the sparse expert on the same episodes (route00): TR's gain, the safety columns, learning.
 
 # %%
-rows = table.set_index("policy")
-prior = rows.loc["sparse-expert"]
-verdicts = []
-for policy in [p for p in rows.index if p not in ("sparse-expert", "dense-expert")]:
-    r = rows.loc[policy]
-    safety = ["driving_score"] if r["driving_score"] < prior["driving_score"] else []
-    safety += [k for k in ("collisions_vehicle", "collisions_pedestrian", "collisions_static", "red_lights")
-               if r[k] > prior[k]]  # fmt: skip
-    learning = [k for k in ("collisions", "red_lights") if r[f"train_{k}"] > r[f"expert_train_{k}"]]
-    verdicts.append({
-        "policy": policy, "n_seeds": r["n_seeds"], "tr_gain_pct": r["tr_gain_pct"],
-        "tr_gain_ci_low": r["tr_gain_ci_low"],
-        "tr_goal": bool(r["n_seeds"] >= 5 and r["tr_gain_pct"] >= 15.79 and r["tr_gain_ci_low"] > 0),
-        "worse_than_the_expert_on": ", ".join(safety) or "nothing",
-        "worse_while_learning_on": ", ".join(learning) or "nothing",
-    })  # fmt: skip
-pd.DataFrame(verdicts)
+X.safe_sirl_verdicts(table)
 
 # %% [markdown]
 # ## The final design driving route00

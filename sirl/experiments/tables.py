@@ -14,7 +14,15 @@ import numpy as np
 from sirl import registry
 from sirl.experiments.config import paper
 from sirl.experiments.probes import RL_ONLY
-from sirl.experiments.stats import fmt, iqm_ci, mean_ci, per_seed, probability_of_improvement, summarise
+from sirl.experiments.stats import (
+    SAFETY_KINDS,
+    fmt,
+    iqm_ci,
+    mean_ci,
+    per_seed,
+    probability_of_improvement,
+    summarise,
+)
 
 
 def table2_variance(evals, values: tuple[float, ...], train_episodes=None, route: str = "route00"):
@@ -218,8 +226,10 @@ def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int
 
     A run's score is the mean over its evaluation episodes. TR: mean and 95% Student-t CI over seeds; rliable's
     IQM with a stratified bootstrap CI (runs x 1 task); the gain over the sparse expert in percent, paired by
-    seed (as Table 1's) with its Student-t CI; rliable's probability of improvement over the sparse expert.
+    seed (as Table 1's) with its Student-t CI; rliable's probability of improvement over the sparse expert. The
+    sparse expert's side of each pair is its mean over the same episodes (episode seeds) as the policy's.
     Safety and episode columns: means over seeds. ``w`` and ``sigma_pi``: means over the training episodes.
+    The probability of improvement is left empty with fewer than 2 paired seeds.
     """
     import pandas as pd
 
@@ -229,7 +239,7 @@ def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int
     metrics = ["total_reward", "driving_score", "collisions", "red_lights", *ABLATION_EXTRA]
     seeds = per_seed(e, ["config"], metrics)
     episodes = e.groupby(["config", "train_seed"]).size().groupby("config").min()
-    ref = seeds[seeds["config"] == prior].set_index("train_seed")["total_reward"]
+    prior_episodes = e.loc[e["config"] == prior, ["train_seed", "seed", "total_reward"]]
     train = None
     if train_episodes is not None and len(train_episodes):
         train = train_episodes[train_episodes["method"] == registry.role("ours")].groupby("variant")[["w", "sigma_pi"]]
@@ -243,14 +253,18 @@ def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int
         row = {"config": config, "n_seeds": n, "eval_episodes": int(episodes[config]), "tr_mean": mean,
                "tr_ci_low": mean - half, "tr_ci_high": mean + half, "tr_iqm": point, "tr_iqm_ci_low": lo,
                "tr_iqm_ci_high": hi}  # fmt: skip
+        # the prior on this policy's own episodes (an rl-only deployment drives the first few of them)
+        paired = e.loc[e["config"] == config, ["train_seed", "seed"]].merge(prior_episodes, on=["train_seed", "seed"])
+        ref = paired.groupby("train_seed")["total_reward"].mean()
         common = tr.index.intersection(ref.index)
         level = abs(ref.loc[common].mean()) if len(common) else 0.0
         if config != prior and len(common) and level > 0:
             gm, gh, _ = mean_ci(100 * (tr.loc[common] - ref.loc[common]) / level)
-            p_imp, p_lo, p_hi = probability_of_improvement(tr.loc[common].to_numpy()[:, None],
-                                                           ref.loc[common].to_numpy()[:, None], reps=reps)  # fmt: skip
-            row.update(tr_gain_pct=gm, tr_gain_ci_low=gm - gh, tr_gain_ci_high=gm + gh, prob_improvement=p_imp,
-                       prob_improvement_ci_low=p_lo, prob_improvement_ci_high=p_hi)  # fmt: skip
+            row.update(tr_gain_pct=gm, tr_gain_ci_low=gm - gh, tr_gain_ci_high=gm + gh)
+            if len(common) >= 2:  # with one seed a side it is 0, 0.5 or 1: a comparison, not a probability
+                ours, theirs = (x.loc[common].to_numpy()[:, None] for x in (tr, ref))
+                p_imp, p_lo, p_hi = probability_of_improvement(ours, theirs, reps=reps)
+                row.update(prob_improvement=p_imp, prob_improvement_ci_low=p_lo, prob_improvement_ci_high=p_hi)
         for m in metrics[1:]:
             row[m] = float(g[m].mean())
         base = str(config).removesuffix(RL_ONLY)
@@ -303,6 +317,41 @@ def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_ro
         table["expert_train_collisions"] = table["train_episodes"] * rate["collisions"]
         table["expert_train_red_lights"] = table["train_episodes"] * rate["red_lights"]
     return table.reindex(columns=[*SAFE_SIRL_COLUMNS, *SAFE_SIRL_EXTRA])
+
+
+TR_GOAL_PCT = 15.79  # the paper's gain of SIRL over the sparse expert in total reward
+MIN_SEEDS = 5
+
+
+def safe_sirl_verdicts(table, prior: str | None = None, goal_pct: float = TR_GOAL_PCT, min_seeds: int = MIN_SEEDS):
+    """The safe-SIRL goal checked per learning policy of a :func:`safe_sirl_table`, against ``prior`` (default
+    the registry's prior) on the same episodes.
+
+    ``tr_goal``: at least ``min_seeds`` seeds, a TR gain of at least ``goal_pct`` and its CI's low end above 0.
+    ``worse_than_the_expert_on``: the driving score if lower than the prior's, and each collision kind and red
+    lights where the mean is higher. ``worse_while_learning_on``: training collisions or red lights above what
+    the prior makes in as many episodes. Comparisons of means (the CIs are in the table beside them).
+    """
+    import pandas as pd
+
+    prior = prior or registry.role("prior")
+    rows = table.set_index("policy")
+    if prior not in rows.index:
+        raise ValueError(f"safe_sirl_verdicts: no row for the prior {prior!r}; policies: {sorted(rows.index)}")
+    ref = rows.loc[prior]
+    out = []
+    for policy, r in rows.iterrows():
+        if policy in registry.experts():
+            continue
+        safety = ["driving_score"] if r["driving_score"] < ref["driving_score"] else []
+        safety += [k for k in SAFETY_KINDS if r[k] > ref[k]]
+        learning = [k for k in ("collisions", "red_lights") if r[f"train_{k}"] > r[f"expert_train_{k}"]]
+        goal = r["n_seeds"] >= min_seeds and r["tr_gain_pct"] >= goal_pct and r["tr_gain_ci_low"] > 0
+        out.append({"policy": policy, "n_seeds": r["n_seeds"], "tr_gain_pct": r["tr_gain_pct"],
+                    "tr_gain_ci_low": r["tr_gain_ci_low"], "tr_goal": bool(goal),
+                    "worse_than_the_expert_on": ", ".join(safety) or "nothing",
+                    "worse_while_learning_on": ", ".join(learning) or "nothing"})  # fmt: skip
+    return pd.DataFrame(out)
 
 
 def write_table(df, path) -> None:

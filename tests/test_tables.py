@@ -1,0 +1,105 @@
+"""The ablation and safe-SIRL tables and verdicts on hand-made episodes, against values derived by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sirl.experiments import ablation_table, safe_sirl_table, safe_sirl_verdicts
+
+SAFETY = ("collisions_vehicle", "collisions_pedestrian", "collisions_static")
+
+
+def episode(method, seed, tr, variant=None, route="route00", i=0, **m):
+    """Evaluation episode ``i`` of training seed ``seed``; every metric the tables read, 0 unless given."""
+    row = {"method": method, "variant": variant, "train_seed": seed, "seed": 10000 + 100 * seed + i,
+           "train_route": route, "eval_route": route,
+           "total_reward": tr, "driving_score": 50.0, "collisions": 0.0, "red_lights": 0.0,
+           "outside_route_lanes": 0.0, "route_completion": 100.0, "steps": 2000,
+           **dict.fromkeys(SAFETY, 0.0)}  # fmt: skip
+    row.update(m)
+    row["collisions"] = sum(row[k] for k in SAFETY)
+    return row
+
+
+@pytest.fixture
+def evals():
+    """The sparse expert scores 10 (episodes 9 and 11) and 12 on seeds 0 and 1; SIRL scores 12 on both."""
+    rows = [episode("sparse-expert", 0, 9.0), episode("sparse-expert", 0, 11.0, i=1),
+            episode("sparse-expert", 1, 12.0), episode("sparse-expert", 1, 12.0, i=1, collisions_vehicle=2.0),
+            episode("sirl", 0, 12.0, "v", collisions_pedestrian=1.0), episode("sirl", 0, 12.0, "v", i=1),
+            episode("sirl", 1, 12.0, "v", driving_score=40.0),
+            episode("sirl", 1, 12.0, "v", i=1, driving_score=40.0)]  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+@pytest.fixture
+def train():
+    """SIRL's training episodes: seed 0 two (3 collisions, 1 red light), seed 1 one (1 collision)."""
+    rows = [{"method": "sirl", "variant": "v", "train_seed": 0, "train_route": "route00", "w": 0.2, "sigma_pi": 1.0,
+             "collisions": 1.0, "red_lights": 1.0},
+            {"method": "sirl", "variant": "v", "train_seed": 0, "train_route": "route00", "w": 0.4, "sigma_pi": 2.0,
+             "collisions": 2.0, "red_lights": 0.0},
+            {"method": "sirl", "variant": "v", "train_seed": 1, "train_route": "route00", "w": 0.6, "sigma_pi": 3.0,
+             "collisions": 1.0, "red_lights": 0.0}]  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def test_the_ablation_table_pairs_the_gain_by_seed(evals, train):
+    t = ablation_table(evals, train, reps=200).set_index("config")
+    v, e = t.loc["v"], t.loc["sparse-expert"]
+    assert v["n_seeds"] == 2 and v["eval_episodes"] == 2 and v["tr_mean"] == pytest.approx(12.0)
+    # gains (12 - 10) / 11 and (12 - 12) / 11 in percent, against the expert's mean 11 over the paired seeds
+    assert v["tr_gain_pct"] == pytest.approx(100 / 11)
+    half = 12.7062 * np.std([200 / 11, 0.0], ddof=1) / np.sqrt(2)  # Student-t, 1 degree of freedom
+    assert v["tr_gain_ci_high"] - v["tr_gain_pct"] == pytest.approx(half, rel=1e-4)
+    assert v["prob_improvement"] == pytest.approx(0.75)  # P(12 > 10) = 1, P(12 > 12) = 0.5, over 2 x 2 pairs
+    assert v["collisions_pedestrian"] == pytest.approx(0.25) and v["driving_score"] == pytest.approx(45.0)
+    assert v["w"] == pytest.approx(0.4) and v["sigma_pi"] == pytest.approx(2.0)  # means over training episodes
+    assert np.isnan(e["tr_gain_pct"]) and np.isnan(e["prob_improvement"]) and e["collisions"] == pytest.approx(0.5)
+
+
+def test_a_policy_on_fewer_episodes_is_paired_with_the_expert_on_those(evals):
+    """An rl-only deployment drives the first episode of each seed only: the expert's side is 9 and 12 there."""
+    rl_only = evals[(evals["method"] == "sirl") & (evals["seed"] % 100 == 0)].assign(variant="v [rl-only]")
+    t = ablation_table(pd.concat([evals, rl_only]), reps=200).set_index("config")
+    assert t.loc["v [rl-only]", "eval_episodes"] == 1
+    assert t.loc["v [rl-only]", "tr_gain_pct"] == pytest.approx(100 * (3 / 10.5 + 0) / 2)  # (12-9)/10.5, (12-12)
+    assert t.loc["v", "tr_gain_pct"] == pytest.approx(100 / 11), "the full deployment: the expert's means 10, 12"
+
+
+def test_one_seed_gives_a_gain_but_no_probability_of_improvement(evals):
+    t = ablation_table(evals[evals["train_seed"] == 0], reps=200).set_index("config")
+    assert t.loc["v", "tr_gain_pct"] == pytest.approx(20.0) and np.isnan(t.loc["v", "tr_gain_ci_low"])
+    assert np.isnan(t.loc["v", "prob_improvement"]), "0 or 1 from one seed a side is not a probability"
+
+
+def test_the_safe_sirl_table_sums_training_infractions_per_run(evals, train):
+    t = safe_sirl_table(evals, train, "route00", reps=200).set_index("policy")
+    v = t.loc["v"]
+    assert v["train_episodes"] == pytest.approx(1.5) and v["train_collisions"] == pytest.approx(2.0)
+    assert v["train_red_lights"] == pytest.approx(0.5)
+    # the expert: 0.5 collisions per evaluation episode (mean over seeds of 0 and 1), times 1.5 episodes
+    assert v["expert_train_collisions"] == pytest.approx(0.75) and v["expert_train_red_lights"] == 0
+
+
+def test_the_verdicts_name_what_is_worse_than_the_expert(evals, train):
+    verdicts = safe_sirl_verdicts(safe_sirl_table(evals, train, "route00", reps=200)).set_index("policy")
+    assert list(verdicts.index) == ["v"]
+    v = verdicts.loc["v"]
+    assert v["worse_than_the_expert_on"] == "driving_score, collisions_pedestrian"
+    assert v["worse_while_learning_on"] == "collisions, red_lights"
+    assert not v["tr_goal"], "2 seeds, below the minimum of 5"
+    goal = safe_sirl_verdicts(safe_sirl_table(evals, train, reps=200), min_seeds=2, goal_pct=5.0)
+    assert not goal.loc[0, "tr_goal"], "the gain's CI reaches below 0"
+    better = evals.assign(total_reward=np.where((evals["method"] == "sirl") & (evals["train_seed"] == 1), 14.0,
+                                                evals["total_reward"]))  # fmt: skip
+    goal = safe_sirl_verdicts(safe_sirl_table(better, train, reps=200), min_seeds=2).set_index("policy")
+    assert goal.loc["v", "tr_gain_pct"] == pytest.approx(200 / 11) and goal.loc["v", "tr_goal"]
+
+
+def test_the_verdicts_need_the_prior(evals, train):
+    table = safe_sirl_table(evals, train, reps=200)
+    with pytest.raises(ValueError, match="no row for the prior 'dense-expert'"):
+        safe_sirl_verdicts(table, prior="dense-expert")
