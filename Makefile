@@ -63,7 +63,8 @@ experts-table: setup
 # (renamed into place when complete). Tables go to data/PROFILE/, figures to figures/PROFILE/, runs are
 # cached in runs/PROFILE/: a rerun, or a run after an interruption, computes only the missing runs.
 # BACKEND=ray (RAY_ADDRESS=host:port for a cluster) and WORKERS=n are passed on when set; COMPUTE=False (the
-# ablation's and the safe-SIRL notebooks) tabulates the runs already cached, without computing the others.
+# ablation's, the safe-SIRL and the fusion-space notebooks: the studies of `make beyond-grid`) tabulates the runs
+# already cached, without computing the others.
 NB_OUT = notebooks/executed/$(PROFILE)
 NB_PARAMS = -p profile $(PROFILE) $(if $(BACKEND),-p backend $(BACKEND)) $(if $(WORKERS),-p workers $(WORKERS)) \
 	$(if $(RAY_ADDRESS),-r ray_address $(RAY_ADDRESS)) $(if $(COMPUTE),-p compute $(COMPUTE))
