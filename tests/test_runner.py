@@ -16,15 +16,12 @@ import pytest
 from sirl.runner import RunSpec, eval_episodes, run_grid, spec, training_episodes
 
 SHORT = {"time_limit_s": 6.0}  # 60-step episodes
+SMALL = {"learning_starts": 40, "net_arch": [32, 32]}  # a learner's hyper-parameters in these tests
 
 
 def tiny(method: str, seed: int = 0, route: str = "route00", **kw) -> RunSpec:
     steps = 0 if method.endswith("expert") else 130
-    hyper = (
-        {}
-        if method.endswith("expert")
-        else {"learning_starts": 40, "net_arch": [32, 32], **({"n_agents": 2} if method == "sirl" else {})}
-    )
+    hyper = {} if method.endswith("expert") else {**SMALL, **({"n_agents": 2} if method == "sirl" else {})}
     return spec(method, route, seed, steps, env_config=SHORT, hyper=hyper, eval_episodes=1, traffic="light", **kw)
 
 
@@ -116,11 +113,10 @@ def test_ray_backend_gives_the_local_backends_numbers(tmp_path):
     pd.testing.assert_frame_equal(tr_l, tr_r)
 
 
-GRID_SCRIPT = """
+GRID_SCRIPT = f"""
 import sys
 from sirl.runner import run_grid, spec
-SHORT, HYPER = {"time_limit_s": 6.0}, {"learning_starts": 40, "net_arch": [32, 32]}
-specs = [spec("sac", "route00", s, 130, env_config=SHORT, hyper=HYPER, eval_episodes=1, traffic="light")
+specs = [spec("sac", "route00", s, 130, env_config={SHORT!r}, hyper={SMALL!r}, eval_episodes=1, traffic="light")
          for s in range(4)]
 run_grid(specs, sys.argv[1], workers=1, progress=False, checkpoint_every=50)
 """
@@ -144,8 +140,7 @@ def test_a_killed_grid_resumes_with_only_the_missing_runs(tmp_path):
     results = [json.loads((root / k / "result.json").read_text()) for k in after]
     assert all(r["training_episodes"] == 2 for r in results)
     # the same numbers as a grid that was never interrupted (the run cut mid-way went on from its checkpoint)
-    hyper = {"learning_starts": 40, "net_arch": [32, 32]}
-    specs = [spec("sac", "route00", s, 130, env_config=SHORT, hyper=hyper, eval_episodes=1, traffic="light")
+    specs = [spec("sac", "route00", s, 130, env_config=SHORT, hyper=SMALL, eval_episodes=1, traffic="light")
              for s in range(4)]  # fmt: skip
     run_grid(specs, tmp_path / "whole", workers=1, progress=False)  # in this process: no imports to pay again
     for a, b in zip(_numbers(specs, root), _numbers(specs, tmp_path / "whole"), strict=True):

@@ -319,15 +319,15 @@ def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_ro
     return table.reindex(columns=[*SAFE_SIRL_COLUMNS, *SAFE_SIRL_EXTRA])
 
 
-TR_GOAL_PCT = 15.79  # the paper's gain of SIRL over the sparse expert in total reward
 MIN_SEEDS = 5
 
 
-def safe_sirl_verdicts(table, prior: str | None = None, goal_pct: float = TR_GOAL_PCT, min_seeds: int = MIN_SEEDS):
+def safe_sirl_verdicts(table, prior: str | None = None, goal_pct: float | None = None, min_seeds: int = MIN_SEEDS):
     """The safe-SIRL goal checked per learning policy of a :func:`safe_sirl_table`, against ``prior`` (default
     the registry's prior) on the same episodes.
 
-    ``tr_goal``: at least ``min_seeds`` seeds, a TR gain of at least ``goal_pct`` and its CI's low end above 0.
+    ``tr_goal``: at least ``min_seeds`` seeds, a TR gain of at least ``goal_pct`` (default the paper's,
+    ``configs/paper.yaml``) and its CI's low end above 0.
     ``worse_than_the_expert_on``: the driving score if lower than the prior's, and each collision kind and red
     lights where the mean is higher. ``worse_while_learning_on``: training collisions or red lights above what
     the prior makes in as many episodes. Comparisons of means (the CIs are in the table beside them).
@@ -335,6 +335,7 @@ def safe_sirl_verdicts(table, prior: str | None = None, goal_pct: float = TR_GOA
     import pandas as pd
 
     prior = prior or registry.role("prior")
+    goal_pct = paper()["tr_gain_over_sparse_pct"] if goal_pct is None else goal_pct
     rows = table.set_index("policy")
     if prior not in rows.index:
         raise ValueError(f"safe_sirl_verdicts: no row for the prior {prior!r}; policies: {sorted(rows.index)}")
