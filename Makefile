@@ -7,6 +7,10 @@ STAMP := $(VENV)/.installed
 PROFILE ?= quick
 FIND_LINKS := $(if $(wildcard /opt/wheels),--find-links /opt/wheels,)
 export PYGAME_HIDE_SUPPORT_PROMPT := 1
+# The venv is installed without bytecode (uv's default); Python compiles each module the first time it is imported
+# and keeps the .pyc, but only if PYTHONDONTWRITEBYTECODE is not set (some machines set it), so it is unset here.
+# Otherwise every process would recompile torch (about 20 CPU-s).
+unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: setup test test-all lint format bench experts-table models quickstart reproduce readme lock clean lab \
 	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6 \
@@ -14,10 +18,12 @@ export PYGAME_HIDE_SUPPORT_PROMPT := 1
 
 setup: $(STAMP)
 
+# uv (pinned in environment.lock, installed by pip) installs the lock: about 20 s instead of pip's 5 minutes.
 $(STAMP): environment.lock pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet $(FIND_LINKS) -r environment.lock
-	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .
+	$(BIN)/pip install --quiet $(FIND_LINKS) "$$(grep '^uv==' environment.lock)"
+	$(BIN)/uv pip install --quiet --python $(BIN)/python $(FIND_LINKS) -r environment.lock
+	$(BIN)/uv pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
 	@touch $(STAMP)
 
 # pytest exits 5 when it collects no tests: that is a broken suite, so it fails loudly.

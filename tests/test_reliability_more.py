@@ -136,8 +136,11 @@ def test_2_a_failed_render_leaves_no_temporary_gif(tmp_path, monkeypatch, capsys
 
 # -- 3. Ctrl-C during a checkpoint save -------------------------------------------------------------
 SLOW_SAVE = """
-import pathlib, sys, time
+import pathlib, signal, sys, time
 import cloudpickle
+# Ctrl-C as at a terminal: a shell starts background jobs with SIGINT ignored, and Python keeps that (a test
+# run started with `&` would otherwise send signals that the child never sees).
+signal.signal(signal.SIGINT, signal.default_int_handler)
 dump = cloudpickle.dump
 def slow(*a, **k):  # the checkpoint's state.pkl: tell the test, then take a while
     pathlib.Path(sys.argv[1]).write_text("saving")
