@@ -52,3 +52,12 @@ rl_only = X.rl_only_evals(study.specs, study.runs, rl_only_episodes)
 both = X.deployments(evals, rl_only)
 table = study.save(X.ablation_table(both, train), "ablation_route00")
 table.round(3)
+
+# %% [markdown]
+# Episode by episode: each policy's TR less the sparse expert's on the same evaluation episode (the same training
+# seed and episode seed), pooled over seeds, with the standard error and the pairs won and lost; and the same
+# differences in collisions, red lights and driving score. A screen's measure of the noise: the claims rest on
+# the seeds (the table above).
+
+# %%
+study.save(X.paired_episodes(both), "ablation_route00_paired").round(3)

@@ -70,6 +70,14 @@ table = study.save(X.variant_table(evals, train), "beyond_fusion_space")
 X.show(table)
 
 # %% [markdown]
+# Episode by episode: each variant's TR less the sparse expert's on the same evaluation episode (the same training
+# seed and episode seed), pooled over seeds, with the standard error and the pairs won and lost, and the same
+# differences in collisions, red lights and driving score.
+
+# %%
+study.save(X.paired_episodes(evals), "beyond_fusion_space_paired").round(3)
+
+# %% [markdown]
 # The learning curve: each variant's training-episode TR (the stochastic composite policy; one line per seed)
 # against env steps, one panel per variant, beside the sparse expert's evaluation TR (dashed; grey: the range
 # of its per-seed means). The training episodes and the evaluation episodes have different traffic seeds.

@@ -152,6 +152,8 @@ def test_beyond_fusion_space(shared):
     _figure(shared, "beyond_fusion_space_curve.png")
     deploy = pd.read_csv(data / "beyond_fusion_space_deployments.csv")
     assert set(deploy["policy"]) == variants | {v + " [rl-only]" for v in variants} | {"sparse-expert"}
+    paired = pd.read_csv(data / "beyond_fusion_space_paired.csv")
+    assert set(paired["config"]) == variants and (paired["pairs"] == 2).all()  # 1 episode x 2 seeds each
 
 
 def test_ablation_route00(shared):
@@ -170,6 +172,9 @@ def test_ablation_route00(shared):
     assert sirl["prob_improvement"].between(0, 1).all()
     assert (t["tr_iqm_ci_low"] <= t["tr_iqm"] + 1e-9).all() and (t["tr_iqm"] <= t["tr_iqm_ci_high"] + 1e-9).all()
     assert t.loc[t["config"] == "sparse-expert", "tr_gain_pct"].isna().all()  # no gain over itself
+    paired = pd.read_csv(data / "ablation_route00_paired.csv").set_index("config")
+    assert set(paired.index) == {*picked, *(f"{v} [rl-only]" for v in picked), "dense-expert"}
+    assert (paired["pairs"] == 2).all() and (paired["better"] + paired["worse"] <= paired["pairs"]).all()
 
 
 def test_safe_sirl(shared):

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sirl.experiments import ablation_table, safe_sirl_table, safe_sirl_verdicts
+from sirl.experiments import ablation_table, paired_episodes, safe_sirl_table, safe_sirl_verdicts
 
 SAFETY = ("collisions_vehicle", "collisions_pedestrian", "collisions_static")
 
@@ -103,3 +103,24 @@ def test_the_verdicts_need_the_prior(evals, train):
     table = safe_sirl_table(evals, train, reps=200)
     with pytest.raises(ValueError, match="no row for the prior 'dense-expert'"):
         safe_sirl_verdicts(table, prior="dense-expert")
+
+
+def test_paired_episodes_pairs_each_episode_with_the_experts_same_episode(evals):
+    t = paired_episodes(evals)
+    assert t["config"].tolist() == ["v"], "the sparse expert is not paired with itself"
+    v = t.iloc[0]
+    # TR differences 12 - 9, 12 - 11, 12 - 12, 12 - 12 = 3, 1, 0, 0
+    d = np.array([3.0, 1.0, 0.0, 0.0])
+    assert v["n_seeds"] == 2 and v["pairs"] == 4 and v["tr_diff"] == pytest.approx(1.0)
+    assert v["tr_diff_sd"] == pytest.approx(d.std(ddof=1)) and v["tr_diff_se"] == pytest.approx(d.std(ddof=1) / 2)
+    assert (v["better"], v["worse"]) == (2, 0), "ties count as neither"
+    # collisions 1 - 0, 0 - 0, 0 - 0, 0 - 2; driving score 0, 0, -10, -10
+    assert v["collisions_diff"] == pytest.approx(-0.25) and v["driving_score_diff"] == pytest.approx(-5.0)
+
+
+def test_paired_episodes_pairs_by_episode_seed_not_by_row_order(evals):
+    shuffled = evals.iloc[::-1].reset_index(drop=True)
+    pd.testing.assert_frame_equal(paired_episodes(shuffled), paired_episodes(evals))
+    one = evals[~((evals["method"] == "sparse-expert") & (evals["train_seed"] == 1))]
+    t = paired_episodes(one).iloc[0]
+    assert t["pairs"] == 2 and t["n_seeds"] == 1 and t["tr_diff"] == pytest.approx(2.0)  # 3 and 1; seed 1 unpaired

@@ -31,6 +31,7 @@ from sirl.experiments.stats import fmt, mean_ci, per_seed, summarise, verdict
 from sirl.experiments.tables import (
     TABLE3_METRICS,
     ablation_table,
+    paired_episodes,
     safe_sirl_table,
     safe_sirl_verdicts,
     show,
@@ -50,7 +51,8 @@ from sirl.registry import CONFIGS
 __all__ = [
     "TABLE3_METRICS", "Profile", "Study", "StudyRun", "ablation_table", "action_distributions", "deployments",
     "ensemble_spread", "fmt",
-    "learning_curves", "load_study", "mean_ci", "paper", "per_seed", "profile", "profiles", "rl_only_evals",
+    "learning_curves", "load_study", "mean_ci", "paired_episodes", "paper", "per_seed", "profile", "profiles",
+    "rl_only_evals",
     "safe_sirl_table", "safe_sirl_verdicts", "show",
     "study", "study_specs", "summarise", "table1", "table2", "table2_variance", "table3", "table4",
     "target_entropy_table", "tr_gain_over_sparse", "variant_curves", "variant_table", "verdict", "wide", "write_table",

@@ -220,6 +220,13 @@ ABLATION_EXTRA = ("collisions_vehicle", "collisions_pedestrian", "collisions_sta
                   "route_completion", "steps")  # fmt: skip
 
 
+def _by_config(evals, route: str):
+    """The episodes on ``route``, named in ``config``: a learner's run by its variant, an expert's by its method."""
+    e = evals[evals["eval_route"] == route].copy()
+    e["config"] = np.where(e["method"].map(lambda m: registry.get(m).learns), e["variant"], e["method"])
+    return e
+
+
 def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int = 2000):
     """One row per policy (each SIRL variant, its ``[rl-only]`` deployment where present, the experts) on
     ``route``: :data:`ABLATION_COLUMNS` then :data:`ABLATION_EXTRA` and the probability of improvement's interval.
@@ -234,8 +241,7 @@ def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int
     import pandas as pd
 
     prior = registry.role("prior")
-    e = evals[evals["eval_route"] == route].copy()
-    e["config"] = np.where(e["method"].map(lambda m: registry.get(m).learns), e["variant"], e["method"])
+    e = _by_config(evals, route)
     metrics = ["total_reward", "driving_score", "collisions", "red_lights", *ABLATION_EXTRA]
     seeds = per_seed(e, ["config"], metrics)
     episodes = e.groupby(["config", "train_seed"]).size().groupby("config").min()
@@ -282,6 +288,45 @@ SAFE_SIRL_COLUMNS = (
 SAFE_SIRL_EXTRA = ("train_route", "eval_route", "tr_ci_low", "tr_ci_high", "prob_improvement", "collisions_vehicle",
                    "collisions_static", "route_completion", "steps", "w", "train_episodes",
                    "expert_train_collisions", "expert_train_red_lights")  # fmt: skip
+
+
+PAIRED_COLUMNS = (
+    "config", "n_seeds", "pairs", "tr_diff", "tr_diff_sd", "tr_diff_se", "better", "worse", "collisions_diff",
+    "red_lights_diff", "driving_score_diff",
+)  # fmt: skip
+
+
+def paired_episodes(evals, route: str = "route00"):
+    """Each policy against the sparse expert, episode by episode, on ``route``: :data:`PAIRED_COLUMNS`, one row per
+    policy (named as in :func:`ablation_table`) in the order of ``evals``, the sparse expert itself left out.
+
+    A pair is one evaluation episode of a policy's run and the sparse expert's episode of the same training seed and
+    episode seed (the same traffic, pedestrians and lights). ``tr_diff`` is the mean over the pairs of the policy's
+    TR less the expert's, with its sample standard deviation and standard error (sd / sqrt(pairs)); ``better`` and
+    ``worse`` count the pairs where the policy's TR is above and below. The pairs of all seeds are pooled, so the
+    standard error ignores the seed level: a screen's measure of the noise, where the claims rest on the seeds
+    (:func:`ablation_table`'s gain and its interval). ``*_diff``: the same mean difference for the safety metrics.
+    """
+    import pandas as pd
+
+    prior = registry.role("prior")
+    e = _by_config(evals, route)
+    metrics = ["total_reward", "collisions", "red_lights", "driving_score"]
+    expert = e.loc[e["config"] == prior, ["train_seed", "seed", *metrics]]
+    if expert.duplicated(["train_seed", "seed"]).any():
+        raise ValueError(f"the sparse expert drives an episode seed twice for one training seed on {route}")
+    rows = []
+    for config, g in e[e["config"] != prior].groupby("config", sort=False):
+        both = g.merge(expert, on=["train_seed", "seed"], suffixes=("", "_expert"), validate="one_to_one")
+        d = {m: both[m] - both[f"{m}_expert"] for m in metrics}
+        n, tr = len(both), d["total_reward"]
+        sd = float(tr.std(ddof=1)) if n > 1 else float("nan")
+        se = sd / np.sqrt(n) if n > 1 else float("nan")
+        rows.append({"config": config, "n_seeds": both["train_seed"].nunique(), "pairs": n,
+                     "tr_diff": float(tr.mean()) if n else float("nan"), "tr_diff_sd": sd, "tr_diff_se": se,
+                     "better": int((tr > 0).sum()), "worse": int((tr < 0).sum()),
+                     **{f"{m}_diff": float(d[m].mean()) if n else float("nan") for m in metrics[1:]}})  # fmt: skip
+    return pd.DataFrame(rows, columns=list(PAIRED_COLUMNS))
 
 
 def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_route: str | None = None,
