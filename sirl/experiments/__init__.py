@@ -4,6 +4,7 @@ One module a job:
 
 - :mod:`~sirl.experiments.config`: ``configs/`` loaded and validated (profiles, the paper's numbers, studies);
 - :mod:`~sirl.experiments.grids`: the runs of a study;
+- :mod:`~sirl.experiments.archive`: the finished runs' results kept in the repository (``data/PROFILE/runs/``);
 - :mod:`~sirl.experiments.stats`: means and Student-t intervals over seeds;
 - :mod:`~sirl.experiments.tables`, :mod:`~sirl.experiments.figures`: the paper's tables and figures, the studies';
 - :mod:`~sirl.experiments.probes`: the only part that loads models and drives the env beyond evaluation;
@@ -68,6 +69,7 @@ class StudyRun:
     runs: Path
     data: Path
     figures: Path
+    archive: Path  # the finished runs' results kept in the repository (:mod:`sirl.experiments.archive`)
 
     @property
     def profile(self) -> Profile:
@@ -85,23 +87,45 @@ class StudyRun:
         return self
 
     def cached(self) -> StudyRun:
-        """Keep only the runs already finished in :attr:`runs` (a partial grid, tabulated without computing)."""
+        """Keep only the runs finished in :attr:`runs` or archived (a partial grid, tabulated without computing);
+        the finished runs not archived yet are archived."""
         from sirl.runner import is_done
 
+        self.restore()
+        self.archive_runs()
         self.specs = [s for s in self.specs if is_done(s, self.runs)]
         return self
 
+    def restore(self) -> list[str]:
+        """Copy the archived runs this cache lacks into it (:func:`sirl.experiments.archive.restore`); returns
+        their names."""
+        from sirl.experiments import archive
+
+        return archive.restore(self.specs, self.runs, self.archive)
+
+    def archive_runs(self) -> list[str]:
+        """Keep the finished runs' results in :attr:`archive` (:func:`sirl.experiments.archive.save`); returns the
+        names archived now."""
+        from sirl.experiments import archive
+
+        return archive.save(self.specs, self.runs, self.archive)
+
     def run(self, backend: str = "local", workers: int | None = None, address: str | None = None,
             progress: bool | None = None) -> StudyRun:  # fmt: skip
-        """Compute every run that is not cached yet (:func:`sirl.runner.run_grid`). ``progress``: progress bars
-        (default: only in a terminal, so that executed notebooks keep no bars)."""
+        """Compute every run that is neither cached nor archived (:func:`sirl.runner.run_grid`), then archive the
+        finished ones (:meth:`archive_runs`, also when some runs fail). ``progress``: progress bars (default: only
+        in a terminal, so that executed notebooks keep no bars)."""
         import sys
 
         from sirl.runner import run_grid
 
         progress = sys.stderr.isatty() if progress is None else progress
-        run_grid(self.specs, self.runs, backend=backend, workers=workers, address=address, progress=progress,
-                 checkpoint_every=self.profile.checkpoint_every)  # fmt: skip
+        self.restore()
+        try:
+            run_grid(self.specs, self.runs, backend=backend, workers=workers, address=address, progress=progress,
+                     checkpoint_every=self.profile.checkpoint_every)  # fmt: skip
+        finally:
+            self.archive_runs()
         return self
 
     def evals(self):
@@ -154,4 +178,4 @@ def study(name: str, profile_name: str = "quick", runs_dir: str = "runs", data_d
                            for d in (runs_dir, data_dir, figures_dir))  # fmt: skip
     for f in (data, figures):
         f.mkdir(parents=True, exist_ok=True)
-    return StudyRun(s, study_specs(s, Path(configs)), runs, data, figures)
+    return StudyRun(s, study_specs(s, Path(configs)), runs, data, figures, data / "runs")

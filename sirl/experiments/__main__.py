@@ -1,10 +1,11 @@
-"""``python -m sirl.experiments STUDY... [--profile P] [--workers N]``: compute the runs of studies, seed-major."""
+"""``python -m sirl.experiments STUDY... [--profile P] [--workers N] [--archive-only]``: compute the runs of studies,
+seed-major, and archive the finished ones (:mod:`sirl.experiments.archive`)."""
 
 from __future__ import annotations
 
 import argparse
 
-from sirl.experiments import study
+from sirl.experiments import archive, study
 from sirl.experiments.grids import seed_major
 from sirl.runner import run_grid
 
@@ -17,12 +18,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="quick", help="the profile (configs/profiles.yaml)")
     ap.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
     ap.add_argument("--runs-dir", default="runs", help="the runs cache (relative: to the repository root)")
+    ap.add_argument("--data-dir", default="data", help="the tables' folder, with the runs' archive in PROFILE/runs/")
+    ap.add_argument("--archive-only", action="store_true",
+                    help="compute nothing: archive the finished runs (data/PROFILE/runs/) and stop")  # fmt: skip
     args = ap.parse_args(argv)
-    runs = [study(name, args.profile, args.runs_dir) for name in args.studies]
+    runs = [study(name, args.profile, args.runs_dir, args.data_dir) for name in args.studies]
     specs = seed_major(list(dict.fromkeys(s for r in runs for s in r.specs)))
-    print(f"{len(specs)} runs of {', '.join(args.studies)} ({args.profile}) in {runs[0].runs}", flush=True)
-    run_grid(specs, runs[0].runs, workers=args.workers, progress=False,
-             checkpoint_every=runs[0].profile.checkpoint_every)  # fmt: skip
+    restored = archive.restore(specs, runs[0].runs, runs[0].archive)
+    print(f"{len(specs)} runs of {', '.join(args.studies)} ({args.profile}) in {runs[0].runs}; "
+          f"{len(restored)} restored from {runs[0].archive}", flush=True)  # fmt: skip
+    try:
+        if not args.archive_only:
+            run_grid(specs, runs[0].runs, workers=args.workers, progress=False,
+                     checkpoint_every=runs[0].profile.checkpoint_every)  # fmt: skip
+    finally:
+        saved = archive.save(specs, runs[0].runs, runs[0].archive)
+        print(f"{len(saved)} runs archived in {runs[0].archive}", flush=True)
     return 0
 
 

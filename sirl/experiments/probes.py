@@ -76,7 +76,8 @@ def deployments(evals, rl_only):
 def rl_only_evals(specs, runs, episodes: int):
     """The learned part alone (``mode="rl-only"``: SIRL's ensemble, no prior) of each trained SIRL run in ``specs``,
     on the first ``episodes`` of the run's own evaluation episodes (same seeds). Cached per run in
-    ``eval_rl_only_{episodes}.csv`` beside its ``eval.csv``. Rows as :func:`sirl.runner.eval_episodes`'s."""
+    ``eval_rl_only_{episodes}.csv`` beside its ``eval.csv`` (and archived with it: a restored run without its
+    model still has them). Rows as :func:`sirl.runner.eval_episodes`'s."""
     from pathlib import Path
 
     from sirl.atomic import write_csv_atomic
@@ -88,8 +89,8 @@ def rl_only_evals(specs, runs, episodes: int):
     file, done = f"eval_rl_only_{episodes}.csv", []
     for s in specs:
         run_dir = Path(runs) / s.name()
-        if s.method != registry.role("ours") or not (run_dir / "model.zip").exists():
-            continue
+        if s.method != registry.role("ours") or not ((run_dir / file).exists() or (run_dir / "model.zip").exists()):
+            continue  # neither cached nor computable (a run restored from the archive keeps its cached file)
         if not (run_dir / file).exists():
             rows = evaluate(run_dir, s.route, episodes, s.eval_seed(), mode="rl-only")
             write_csv_atomic(run_dir / file, [{"eval_route": s.route, **r} for r in rows])

@@ -1,0 +1,70 @@
+"""The runs' results kept in the repository, so that a grid computed over several sessions survives the loss of
+its runs cache (a fresh machine, a fresh clone).
+
+The runs cache (``runs/PROFILE/NAME/``) holds each finished run's model, checkpoints and TensorBoard logs beside
+the small files the tables are made of. :func:`save` copies those small files (:data:`FILES`, gzipped) to
+``data/PROFILE/runs/NAME/``; :func:`restore` copies them back into a cache that lacks the run, which makes the run
+finished there (its ``result.json``) without its model. A run's name carries the hash of its spec and of the code
+behind it (:func:`sirl.spec.key_of`), so an archived run is only ever restored for the same configuration at the
+same run code. What needs the model (renders, :func:`~sirl.experiments.probes.ensemble_spread`, a new
+``rl_only_evals`` length) skips a restored run.
+"""
+
+from __future__ import annotations
+
+import gzip
+import shutil
+from pathlib import Path
+
+# what the tables read of a run (``result.json`` last: it marks the run finished)
+FILES = ("run.json", "eval.csv", "episodes.csv", "first_episode_actions.csv", "eval_rl_only_*.csv", "result.json")
+DONE = "result.json"
+
+
+def _files(run_dir: Path) -> list[Path]:
+    """The run's files of :data:`FILES` that exist, in that order."""
+    out = []
+    for pattern in FILES:
+        out += sorted(run_dir.glob(pattern)) if "*" in pattern else [run_dir / pattern]
+    return [f for f in out if f.is_file()]
+
+
+def save(specs, runs: str | Path, archive: str | Path) -> list[str]:
+    """Copy each finished run of ``specs`` in ``runs`` to ``archive/NAME/`` (every file of :data:`FILES` it has,
+    as ``FILE.gz``); a run already archived is left as it is. Returns the names of the runs archived now."""
+    runs, archive, saved = Path(runs), Path(archive), []
+    for s in specs:
+        src, dst = runs / s.name(), archive / s.name()
+        if not (src / DONE).is_file() or (dst / f"{DONE}.gz").is_file():
+            continue
+        tmp = dst.with_name(dst.name + ".partial")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        for f in _files(src):
+            with f.open("rb") as fin, gzip.GzipFile(tmp / f"{f.name}.gz", "wb", mtime=0) as fout:
+                shutil.copyfileobj(fin, fout)  # mtime 0: the same run gives the same bytes
+        shutil.rmtree(dst, ignore_errors=True)
+        tmp.rename(dst)
+        saved.append(s.name())
+    return saved
+
+
+def restore(specs, runs: str | Path, archive: str | Path) -> list[str]:
+    """Copy each run of ``specs`` that ``archive`` holds and ``runs`` has not finished into ``runs/NAME/``
+    (``result.json`` last, so an interrupted restore leaves the run unfinished). A file the cache already has is
+    kept. Returns the names of the runs restored."""
+    runs, archive, restored = Path(runs), Path(archive), []
+    for s in specs:
+        src, dst = archive / s.name(), runs / s.name()
+        if not (src / f"{DONE}.gz").is_file() or (dst / DONE).is_file():
+            continue
+        dst.mkdir(parents=True, exist_ok=True)
+        names = [f.name[: -len(".gz")] for f in sorted(src.glob("*.gz"))]
+        for name in sorted(names, key=lambda n: n == DONE):
+            if not (dst / name).exists():
+                tmp = dst / f".{name}.restoring"
+                with gzip.open(src / f"{name}.gz", "rb") as fin, tmp.open("wb") as fout:
+                    shutil.copyfileobj(fin, fout)
+                tmp.replace(dst / name)
+        restored.append(s.name())
+    return restored

@@ -1,0 +1,106 @@
+"""The runs' results kept in the repository: a grid's finished runs survive the loss of the runs cache, and the
+tables made from the restored runs are those of the originals."""
+
+from __future__ import annotations
+
+import gzip
+import json
+
+import pandas as pd
+import pytest
+
+from sirl.experiments import archive, probes
+from sirl.runner import eval_episodes, is_done, run_grid, spec, training_episodes
+
+SHORT = {"time_limit_s": 6.0}  # 60-step episodes
+SMALL = {"learning_starts": 40, "net_arch": [32, 32], "n_agents": 2}
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory):
+    """A finished SIRL run and a finished expert run in one cache, and a SIRL run that never started."""
+    root = tmp_path_factory.mktemp("runs")
+    done = [spec("sirl", "route00", 0, 130, env_config=SHORT, hyper=SMALL, eval_episodes=1, traffic="light"),
+            spec("sparse-expert", "route00", 0, env_config=SHORT, eval_episodes=1, traffic="light")]  # fmt: skip
+    run_grid(done, root, workers=1, progress=False)
+    probes.rl_only_evals(done, root, 1)  # the ensemble-alone episodes, cached beside eval.csv
+    never = spec("sirl", "route00", 1, 130, env_config=SHORT, hyper=SMALL, eval_episodes=1, traffic="light")
+    return root, done, never
+
+
+def test_save_keeps_the_small_files_of_finished_runs_only(grid, tmp_path):
+    root, done, never = grid
+    saved = archive.save([*done, never], root, tmp_path)
+    assert saved == [s.name() for s in done], "the run that never started is not archived"
+    files = sorted(f.name for f in (tmp_path / done[0].name()).iterdir())
+    assert files == sorted(f"{n}.gz" for n in ("run.json", "eval.csv", "episodes.csv", "first_episode_actions.csv",
+                                              "eval_rl_only_1.csv", "result.json"))  # fmt: skip
+    assert not (tmp_path / done[0].name() / "model.zip.gz").exists(), "no models, checkpoints or logs"
+    for f in (tmp_path / done[0].name()).iterdir():
+        assert gzip.decompress(f.read_bytes()) == (root / done[0].name() / f.name[:-3]).read_bytes(), f.name
+    again = {f: f.read_bytes() for f in tmp_path.rglob("*.gz")}
+    assert archive.save(done, root, tmp_path) == [], "an archived run is left as it is"
+    assert {f: f.read_bytes() for f in tmp_path.rglob("*.gz")} == again
+
+
+def test_save_gives_the_same_bytes_for_the_same_run(grid, tmp_path):
+    root, done, _ = grid
+    archive.save(done, root, tmp_path / "a")
+    archive.save(done, root, tmp_path / "b")
+    a = sorted((f.relative_to(tmp_path / "a"), f.read_bytes()) for f in (tmp_path / "a").rglob("*.gz"))
+    b = sorted((f.relative_to(tmp_path / "b"), f.read_bytes()) for f in (tmp_path / "b").rglob("*.gz"))
+    assert a == b and a, "gzip's time stamp is fixed, so re-archiving a run changes no committed byte"
+
+
+def test_a_lost_cache_is_restored_to_the_same_tables(grid, tmp_path):
+    root, done, never = grid
+    archive.save(done, root, tmp_path / "archive")
+    fresh = tmp_path / "fresh"
+    assert archive.restore([*done, never], fresh, tmp_path / "archive") == [s.name() for s in done]
+    assert all(is_done(s, fresh) for s in done) and not is_done(never, fresh)
+    pd.testing.assert_frame_equal(eval_episodes(done, fresh), eval_episodes(done, root))
+    pd.testing.assert_frame_equal(training_episodes(done, fresh), training_episodes(done, root))
+    assert not (fresh / done[0].name() / "model.zip").exists()
+    pd.testing.assert_frame_equal(probes.rl_only_evals(done, fresh, 1), probes.rl_only_evals(done, root, 1),
+                                  obj="the cached ensemble-alone episodes of a run without its model")  # fmt: skip
+    assert archive.restore(done, fresh, tmp_path / "archive") == [], "a finished run is not restored again"
+    # what runs next skips the restored runs: nothing is computed again
+    results = [json.loads((fresh / s.name() / "result.json").read_text()) for s in done]
+    assert run_grid(done, fresh, workers=1, progress=False) == results
+
+
+def test_restore_keeps_the_cache_files_and_writes_result_last(grid, tmp_path):
+    root, done, _ = grid
+    s = done[1]
+    archive.save([s], root, tmp_path / "archive")
+    run = tmp_path / "cache" / s.name()
+    run.mkdir(parents=True)
+    (run / "eval.csv").write_text("kept\n")  # a file the cache has wins
+    (tmp_path / "archive" / s.name() / "result.json.gz").unlink()  # an archive cut off before its last file
+    assert archive.restore([s], tmp_path / "cache", tmp_path / "archive") == []
+    assert not (run / "result.json").exists()
+    archive.save([s], root, tmp_path / "archive2")
+    assert archive.restore([s], tmp_path / "cache", tmp_path / "archive2") == [s.name()]
+    assert (run / "eval.csv").read_text() == "kept\n" and (run / "result.json").exists()
+    assert not list(run.glob(".*.restoring")), "no temporary file is left behind"
+
+
+def test_the_grid_command_restores_and_archives(tmp_path, capsys):
+    """``python -m sirl.experiments --archive-only``: archives what another process finished, restores it into a
+    lost cache, and computes nothing."""
+    from sirl import experiments as X
+    from sirl.experiments.__main__ import main
+
+    dirs = {"runs_dir": str(tmp_path / "runs"), "data_dir": str(tmp_path / "data")}
+    s = X.study("table1", "smoke", **dirs)
+    expert = next(sp for sp in s.specs if sp.method == "sparse-expert")
+    run_grid([expert], s.runs, workers=1, progress=False)
+    argv = ["table1", "--profile", "smoke", "--runs-dir", dirs["runs_dir"], "--data-dir", dirs["data_dir"]]
+    assert main([*argv, "--archive-only"]) == 0
+    assert sorted(p.name for p in s.archive.iterdir()) == [expert.name()]
+    assert "0 restored" in capsys.readouterr().out
+    (s.runs / expert.name() / "result.json").unlink()
+    assert main([*argv, "--archive-only"]) == 0
+    assert f"1 restored from {s.archive}" in capsys.readouterr().out and is_done(expert, s.runs)
+    assert sum(is_done(sp, s.runs) for sp in s.specs) == 1, "nothing else was computed"
+    assert X.study("table1", "smoke", **dirs).cached().specs == [expert]
