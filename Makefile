@@ -70,7 +70,7 @@ experts-table: setup
 # cached in runs/PROFILE/: a rerun, or a run after an interruption, computes only the missing runs.
 # BACKEND=ray (RAY_ADDRESS=host:port for a cluster) and WORKERS=n are passed on when set; COMPUTE=False (the
 # ablation's, the safe-SIRL and the fusion-space notebooks: the studies of `make beyond-grid`) tabulates the runs
-# already cached, without computing the others.
+# already cached or kept in data/PROFILE/runs/, without computing the others.
 NB_OUT = notebooks/executed/$(PROFILE)
 NB_PARAMS = -p profile $(PROFILE) $(if $(BACKEND),-p backend $(BACKEND)) $(if $(WORKERS),-p workers $(WORKERS)) \
 	$(if $(RAY_ADDRESS),-r ray_address $(RAY_ADDRESS)) $(if $(COMPUTE),-p compute $(COMPUTE))

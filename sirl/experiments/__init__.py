@@ -112,15 +112,15 @@ class StudyRun:
 
     def run(self, backend: str = "local", workers: int | None = None, address: str | None = None,
             progress: bool | None = None) -> StudyRun:  # fmt: skip
-        """Compute every run that is neither cached nor archived (:func:`sirl.runner.run_grid`), then archive the
-        finished ones (:meth:`archive_runs`, also when some runs fail). ``progress``: progress bars (default: only
-        in a terminal, so that executed notebooks keep no bars)."""
+        """Compute every run that is not cached (:func:`sirl.runner.run_grid`), then archive the finished ones
+        (:meth:`archive_runs`, also when some runs fail). The archive is not restored first: what computes
+        reproduces (:meth:`cached` and ``python -m sirl.experiments`` restore). ``progress``: progress bars
+        (default: only in a terminal, so that executed notebooks keep no bars)."""
         import sys
 
         from sirl.runner import run_grid
 
         progress = sys.stderr.isatty() if progress is None else progress
-        self.restore()
         try:
             run_grid(self.specs, self.runs, backend=backend, workers=workers, address=address, progress=progress,
                      checkpoint_every=self.profile.checkpoint_every)  # fmt: skip
