@@ -373,11 +373,13 @@ def test_a_partial_grid_is_tabulated_from_the_cached_runs_alone(tmp_path):
     assert run.cached().specs == [done]
 
 
-def test_the_grids_of_studies_run_once_each_and_seed_major(tmp_path, capsys):
+def test_the_grids_of_studies_run_once_each_and_seed_major(tmp_path, capsys, monkeypatch):
     from sirl.experiments.__main__ import main
     from sirl.experiments.grids import seed_major
 
-    a, s = (X.study(n, "smoke", str(tmp_path)) for n in ("ablation_route00", "safe_sirl"))
+    monkeypatch.chdir(tmp_path)  # the relative folders (the figures') there: nothing written into the repository
+    dirs = [str(tmp_path / d) for d in ("runs", "data", "figures")]
+    a, s = (X.study(n, "smoke", *dirs) for n in ("ablation_route00", "safe_sirl"))
     union = list(dict.fromkeys([*a.specs, *s.specs]))
     assert len(union) < len(a.specs) + len(s.specs), "the studies share runs (the experts, the paper's SIRL)"
     ordered = seed_major(union)
@@ -386,5 +388,5 @@ def test_the_grids_of_studies_run_once_each_and_seed_major(tmp_path, capsys):
     for x in union:  # all cached: nothing is computed
         (a.runs / x.name()).mkdir(parents=True, exist_ok=True)
         (a.runs / x.name() / "result.json").write_text("{}")
-    assert main(["ablation_route00", "safe_sirl", "--profile", "smoke", "--runs-dir", str(tmp_path)]) == 0
+    assert main(["ablation_route00", "safe_sirl", "--profile", "smoke", "--runs-dir", dirs[0]]) == 0
     assert capsys.readouterr().out.startswith(f"{len(union)} runs of ablation_route00, safe_sirl (smoke)")
