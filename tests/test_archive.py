@@ -85,16 +85,17 @@ def test_restore_keeps_the_cache_files_and_writes_result_last(grid, tmp_path):
     assert not list(run.glob(".*.restoring")), "no temporary file is left behind"
 
 
-def test_the_grid_command_restores_and_archives(tmp_path, capsys):
+def test_the_grid_command_restores_and_archives(tmp_path, capsys, monkeypatch):
     """``python -m sirl.experiments --archive-only``: archives what another process finished, restores it into a
     lost cache, and computes nothing."""
     from sirl import experiments as X
     from sirl.experiments.__main__ import main
 
-    dirs = {"runs_dir": str(tmp_path / "runs"), "data_dir": str(tmp_path / "data")}
+    dirs = {"runs_dir": str(tmp_path / "runs"), "data_dir": str(tmp_path / "data"), "figures_dir": str(tmp_path / "f")}
     s = X.study("table1", "smoke", **dirs)
     expert = next(sp for sp in s.specs if sp.method == "sparse-expert")
     run_grid([expert], s.runs, workers=1, progress=False)
+    monkeypatch.chdir(tmp_path)  # the grid command's figures folder (relative) there, not in the repository
     argv = ["table1", "--profile", "smoke", "--runs-dir", dirs["runs_dir"], "--data-dir", dirs["data_dir"]]
     assert main([*argv, "--archive-only"]) == 0
     assert sorted(p.name for p in s.archive.iterdir()) == [expert.name()]
