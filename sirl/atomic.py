@@ -25,6 +25,14 @@ def write_json_atomic(path: str | Path, obj: Any) -> None:
     tmp.replace(path)
 
 
+def write_bytes_atomic(path: str | Path, data: bytes) -> None:
+    """``data`` to ``path``."""
+    path = Path(path)
+    tmp = _tmp(path)
+    tmp.write_bytes(data)
+    tmp.replace(path)
+
+
 def write_csv_atomic(path: str | Path, rows: list[dict]) -> None:
     """All ``rows`` to ``path`` as CSV, columns in the order they first appear."""
     path = Path(path)

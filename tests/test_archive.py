@@ -82,7 +82,7 @@ def test_restore_keeps_the_cache_files_and_writes_result_last(grid, tmp_path):
     archive.save([s], root, tmp_path / "archive2")
     assert archive.restore([s], tmp_path / "cache", tmp_path / "archive2") == [s.name()]
     assert (run / "eval.csv").read_text() == "kept\n" and (run / "result.json").exists()
-    assert not list(run.glob(".*.restoring")), "no temporary file is left behind"
+    assert not list(run.glob(".*")), "no temporary file is left behind"
 
 
 def test_the_grid_command_restores_and_archives(tmp_path, capsys, monkeypatch):

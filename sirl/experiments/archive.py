@@ -16,6 +16,8 @@ import gzip
 import shutil
 from pathlib import Path
 
+from sirl.atomic import write_bytes_atomic
+
 # what the tables read of a run (``result.json`` last: it marks the run finished)
 FILES = ("run.json", "eval.csv", "episodes.csv", "first_episode_actions.csv", "eval_rl_only_*.csv", "result.json")
 DONE = "result.json"
@@ -62,9 +64,6 @@ def restore(specs, runs: str | Path, archive: str | Path) -> list[str]:
         names = [f.name[: -len(".gz")] for f in sorted(src.glob("*.gz"))]
         for name in sorted(names, key=lambda n: n == DONE):
             if not (dst / name).exists():
-                tmp = dst / f".{name}.restoring"
-                with gzip.open(src / f"{name}.gz", "rb") as fin, tmp.open("wb") as fout:
-                    shutil.copyfileobj(fin, fout)
-                tmp.replace(dst / name)
+                write_bytes_atomic(dst / name, gzip.decompress((src / f"{name}.gz").read_bytes()))
         restored.append(s.name())
     return restored
