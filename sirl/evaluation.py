@@ -21,8 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from sirl import registry
-from sirl import spec as run_spec
+from sirl import registry, runcode
 from sirl.atomic import write_json_atomic
 from sirl.episode import ExpertDriver, ModelDriver
 from sirl.episode import run_episode as drive_episode
@@ -45,7 +44,7 @@ class EpisodeSpec:
     def key(self) -> str:
         """Names the cached result: the spec and the code that drives an episode (the env, the experts, the loop)."""
         route = self.route if isinstance(self.route, str) else "custom"
-        return f"{self.driver}_{route}_{self.seed}_{run_spec.key_of(asdict(self), run_spec.EPISODE_CODE)[:10]}"
+        return f"{self.driver}_{route}_{self.seed}_{runcode.key_of(asdict(self), runcode.EPISODE_CODE)[:10]}"
 
 
 def run_episode(spec: EpisodeSpec) -> dict[str, Any]:

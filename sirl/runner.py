@@ -6,9 +6,9 @@ and then drives evaluation episodes; the experts only drive. Its results live in
 written last and atomically, ``result.json``. A run whose ``result.json`` exists is finished and is
 skipped, so a rerun of a grid computes only what is missing, and an interrupted grid resumes.
 
-The key hashes the spec and the source of the code that makes the numbers (:data:`sirl.spec.RUN_CODE`: the
-env, the experts, the agents, the fusion, training, evaluation and ``configs/methods.yaml``): change any of
-them and the run is computed afresh.
+The key hashes the spec and the version of the code that makes the numbers (:data:`sirl.runcode.RUN_CODE_VERSION`,
+bumped by hand when a change to the env, the experts, the agents, the fusion, training, evaluation or
+``configs/methods.yaml`` can change a run's numbers): bump it and every run is computed afresh.
 
 Backends, behind one switch (``backend=``): ``"local"`` (one process per core, the default) and
 ``"ray"`` (``ray.init(address=...)`` for a cluster, a local Ray instance otherwise). Every run seeds
@@ -28,7 +28,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from sirl import registry, threads
+from sirl import registry, runcode, threads
 from sirl import spec as run_spec
 from sirl.atomic import write_json_atomic
 from sirl.errors import InputError
@@ -77,7 +77,7 @@ class RunSpec:
     def key(self) -> str:
         d = asdict(self)
         d.pop("tags")
-        return run_spec.key_of(d)
+        return runcode.key_of(d)
 
     def name(self) -> str:
         """The run's directory name: readable, and unique by its key."""
@@ -186,7 +186,7 @@ def _drive_expert(s: RunSpec, config: dict) -> list[dict]:
 
 def _worker(args: tuple[RunSpec, str, int | None, int | None, str], n_threads: int | None = None) -> dict[str, Any]:
     *run, version = args
-    run_spec._HASHES[run_spec.RUN_CODE] = version  # the grid's code version, not this process's
+    runcode.use_version(version)  # the grid's code version, not this process's
     with threads.threads_env(n_threads):
         return execute(*run)
 
@@ -228,7 +228,7 @@ def run_grid(specs: Iterable[RunSpec], root: str | Path, backend: str = "local",
     todo = [s for s in specs if not is_done(s, root)]
     workers = workers or os.cpu_count() or 1
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="runs", unit="run", disable=not progress)
-    args = [(s, str(root.resolve()), None, checkpoint_every, run_spec.code_version()) for s in todo]
+    args = [(s, str(root.resolve()), None, checkpoint_every, runcode.code_version()) for s in todo]
     failed: list[str] = []
     if todo:
         if backend == "ray":

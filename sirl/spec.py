@@ -1,5 +1,6 @@
 """What one training run is: :class:`TrainSpec`, the object that travels from the command line or a study to
-:func:`sirl.training.train` and is written as ``run.json`` unchanged; and the hash of the code behind a run.
+:func:`sirl.training.train` and is written as ``run.json`` unchanged (the version of the code behind a run, part
+of its key, is :mod:`sirl.runcode`'s).
 
 A spec holds resolved values: the method's default sigma_psi and hyper-parameters (``configs/methods.yaml``,
 through :mod:`sirl.registry`) are filled in when it is made, so ``run.json`` says everything the run used, and
@@ -8,19 +9,15 @@ a run asked for with ``sigma_psi=None`` is the same run as one asked for with th
 
 from __future__ import annotations
 
-import hashlib
 import inspect
-import json
 import math
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 from sirl import registry
 from sirl.errors import InputError
 
 TRAFFIC_DEFAULT = "dense"  # the paper's tables: dense traffic
-ROOT = Path(__file__).parent
 
 
 class Pairs(tuple):
@@ -138,27 +135,3 @@ def check_sigma_psi(sigma_psi) -> None:
     )  # fmt: skip
     if not ok:
         raise InputError(f"sigma_psi: bad value {sigma_psi!r}; allowed: None (the method's default) or a number > 0")
-
-
-# The source that makes a run's numbers: the env, the experts, the agents and the fusion, the wrappers, training
-# and its callbacks, checkpoints, the episode loop, evaluation, the registry (and configs/methods.yaml) and the
-# runner. A change to any of them gives every run a new key, so it is computed afresh.
-RUN_CODE = ("envs/*.py", "experts/*.py", "agents/*.py", "fusion.py", "wrappers.py", "callbacks.py", "training.py",
-            "checkpoint.py", "episode.py", "evaluation.py", "registry.py", "spec.py", "runner.py",
-            "../configs/methods.yaml")  # fmt: skip
-EPISODE_CODE = ("envs/*.py", "experts/*.py", "wrappers.py", "episode.py")  # what an expert's episode depends on
-_HASHES: dict[tuple[str, ...], str] = {}
-
-
-def code_version(patterns: tuple[str, ...] = RUN_CODE) -> str:
-    """A hash of the files matching ``patterns`` (relative to the package), computed once per process."""
-    if patterns not in _HASHES:
-        files = sorted({f.resolve() for p in patterns for f in (ROOT.glob(p) if "*" in p else [ROOT / p])})
-        _HASHES[patterns] = hashlib.sha1(b"".join(f.read_bytes() for f in files)).hexdigest()[:12]
-    return _HASHES[patterns]
-
-
-def key_of(d: dict[str, Any], patterns: tuple[str, ...] = RUN_CODE) -> str:
-    """A short hash of ``d`` (JSON) and of the code behind it."""
-    blob = json.dumps(d, sort_keys=True, default=list) + code_version(patterns)
-    return hashlib.sha1(blob.encode()).hexdigest()[:12]
