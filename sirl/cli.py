@@ -117,6 +117,14 @@ def _net_arch(text: str) -> list[int]:
     return widths
 
 
+def _keys(text: str) -> list[str]:
+    """``--hazard-keys``: the prior's flags, comma-separated, e.g. ``hazard,swerve``."""
+    keys = [k.strip() for k in text.split(",")]
+    if not all(keys):
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: comma-separated keys, e.g. hazard,swerve")
+    return keys
+
+
 def _driver(text: str) -> str:
     if text in DRIVERS:
         return text
@@ -189,6 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="SIRL, beyond the paper: the prior's std where the sparse expert flags a hazard "
                    "(a pedestrian, a light, a leader, a crossing, an obstacle), sigma_psi elsewhere "
                    "(None: off)")  # fmt: skip
+    t.add_argument("--hazard-keys", type=_keys, default=None,
+                   help="SIRL, with --sigma-psi-hazard: the prior's flags that count as a hazard, e.g. hazard,swerve "
+                   "(swerve: where the sparse expert steers around an obstacle) (None: hazard)")  # fmt: skip
     t.add_argument("--training-reward", choices=["tr", "infraction"], default=None,
                    help="beyond the paper: the learner's reward, tr (the paper's) or infraction (less a "
                    "penalty per collision and red light, as the driving score weighs them; metrics "
@@ -245,6 +256,7 @@ def export_cmd(args) -> int:
 SIRL_FLAGS = (
     "n_agents",
     "sigma_psi_hazard",
+    "hazard_keys",
     "fusion_space",
     "rl_uncertainty",
     "bc_weight",

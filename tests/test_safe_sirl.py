@@ -40,6 +40,29 @@ def test_the_sparse_expert_flags_a_red_light_ahead_and_not_the_empty_road():
     assert expert.dense.reason == "light" and out["hazard"] is True
 
 
+def test_the_sparse_expert_flags_a_swerve_around_an_obstacle_where_its_speed_is_no_hazard():
+    """A blocking obstacle on an empty road: the expert passes it at its own speed (no speed hazard), and its
+    prior says ``swerve`` while it steers around it, not before nor after."""
+    env = make_env(3, route="route00", traffic="none", pedestrians=False, obstacles=1)
+    assert env.obstacles.blocking.sum() == 1
+    s_obs = float(env.route.polyline.project_many(np.c_[env.obstacles.x, env.obstacles.y], 0, 1e4)[0][0])
+    expert = SparseExpert(env, n_samples=1, seed=0)
+    trace = []
+    for _ in range(1500):
+        p = expert()
+        trace.append((env.route_s, p["swerve"], p["hazard"], abs(env.lateral)))
+        env.step(p["mean"])
+        if env.route_s > s_obs + 40:
+            break
+    s, swerve, hazard, lateral = map(np.array, zip(*trace, strict=True))
+    assert not swerve[s < s_obs - 30].any() and not swerve[s > s_obs + 30].any(), "only near the obstacle"
+    alongside = np.abs(s - s_obs) < 4.0  # the ego beside the obstacle
+    assert alongside.sum() >= 5 and swerve[alongside].all() and (lateral[alongside] > 0.5).all()
+    assert swerve[(s > s_obs - 15) & (s < s_obs)].all(), "and from where it starts to steer out"
+    assert not hazard[alongside].all(), "the speed hazard alone misses (part of) the pass"
+    assert env.m["collisions_static"] == 0, "and it passes it without touching it"
+
+
 def _sirl(sigma_psi_hazard, **kw):
     from sirl.agents import SIRL
     from sirl.training import make_env as make_town
@@ -64,6 +87,25 @@ def test_sigma_psi_hazard_sets_the_priors_std_at_hazards_only():
     assert std.tolist() == [[0.1, 0.1], [0.1, 0.1]], "off (the paper's): sigma_psi everywhere"
     with pytest.raises(ValueError, match=r"sigma_psi_hazard needs info\['prior'\]\['hazard'\]"):
         model._prior_tensors([{"mean": mean, "std": np.ones(2), "fresh": True}], 1)
+
+
+def test_hazard_keys_choose_the_priors_flags_that_count():
+    model = _sirl(0.001, hazard_keys=["hazard", "swerve"])
+    mean = np.array([0.0, 0.5])
+    flags = [(False, False), (True, False), (False, True), (True, True)]
+    priors = [{"mean": mean, "std": np.full(2, 0.01), "fresh": True, "hazard": h, "swerve": s} for h, s in flags]
+    _, std = model._prior_tensors(priors, 4)
+    assert std.numpy()[:, 0].tolist() == [0.1, 0.001, 0.001, 0.001], "any flag of the keys makes it tight"
+    _, std = _sirl(0.001)._prior_tensors(priors, 4)
+    assert std.numpy()[:, 0].tolist() == [0.1, 0.001, 0.1, 0.001], "the default: 'hazard' alone, swerve ignored"
+    with pytest.raises(ValueError, match=r"needs info\['prior'\]\['swerve'\]"):
+        model._prior_tensors([{"mean": mean, "std": np.ones(2), "fresh": True, "hazard": False}], 1)
+
+
+@pytest.mark.parametrize("bad", [[], "hazard", [1], ("hazard", None)])
+def test_bad_hazard_keys_are_named(bad):
+    with pytest.raises(ValueError, match=r"hazard_keys: bad value"):
+        _sirl(0.001, hazard_keys=bad)
 
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), True, "0.01"])
@@ -121,8 +163,9 @@ def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
 
     out = tmp_path / "run"
     args = ["train", "--steps", "120", "--out", str(out), "--traffic", "none", "--no-progress",
-            "--sigma-psi-hazard", "0.001", "--training-reward", "infraction",
+            "--sigma-psi-hazard", "0.001", "--hazard-keys", "hazard,swerve", "--training-reward", "infraction",
             "--env-config", '{"time_limit_s": 4}']  # fmt: skip
     assert main(args) == 0
     spec = json.loads((out / "run.json").read_text())
     assert spec["hyper"]["sigma_psi_hazard"] == 0.001 and spec["env_config"]["training_reward"] == "infraction"
+    assert spec["hyper"]["hazard_keys"] == ["hazard", "swerve"]

@@ -8,7 +8,13 @@
 #     the expert knows best, in training and deployment alike; elsewhere w stays about 0.4 (sigma_psi 0.1).
 #   infraction reward: the learner's reward less what the CARLA driving score's factor would take from a
 #     completed route's +20 (a pedestrian 10, a vehicle 8, a static object 7, a red light 6); TR stays the env's.
-# The final design has both; its ablations drop one at a time (the base drops both). The paper's SIRL and the
+#   swerve flag: the hazard prior also where the sparse expert steers around an obstacle (hazard_keys: hazard and
+#     swerve). A pass at the expert's own speed is no speed hazard, so with the hazard flag alone the learners
+#     steer half of it (w about 0.4), and the deviation penalty teaches them the centre line: the first final
+#     design (both mechanisms above, seeds 0-1) hit static objects 8x as often as the sparse expert (1.05 against
+#     0.13 per episode). Added after that evaluation, before any run with it; its seeds 2-4 are episodes no
+#     design decision has seen.
+# The final design has all three; its ablations drop one at a time (the base drops all). The paper's SIRL and the
 # experts drive the same evaluation episodes. The final design also on route01-03, and on the unseen test route.
 # The paper's SIRL, the base and the experts on route00 are the ablation's runs (ablation_route00.yaml).
 description: "Beyond the paper: a SIRL better than its prior and no less safe"
@@ -33,9 +39,18 @@ runs:
     budget: long_steps
     eval_routes: train+generalise   # route00 and the unseen test route
     eval_episodes: {param: eval_episodes}
+    variants:
+      "final - swerve flag": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
+                              sigma_psi_hazard: 0.001, env_config: {training_reward: infraction}}
+  - methods: [sirl]
+    routes: first
+    budget: long_steps
+    eval_routes: train+generalise
+    eval_episodes: {param: eval_episodes}
     variants: &final
       "safe sirl (final)": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
-                            sigma_psi_hazard: 0.001, env_config: {training_reward: infraction}}
+                            sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
+                            env_config: {training_reward: infraction}}
   - methods: [sirl]
     routes: rest                    # the profile's other training routes (quick: route01-03)
     budget: long_steps

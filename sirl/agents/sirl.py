@@ -43,6 +43,9 @@ Options beyond the default (each documented in the README):
   a crossing or an obstacle, :data:`sirl.experts.sparse.HAZARDS`), in the unit of ``sigma_psi``, and
   ``sigma_psi`` elsewhere: a prior whose confidence depends on the state, tight where the expert knows best
   (with a tight ``sigma_psi_hazard`` phi is the prior there, in training and deployment alike).
+  ``hazard_keys`` (default ``("hazard",)``) names the prior's flags that count: ``("hazard", "swerve")`` adds
+  where the sparse expert steers around an obstacle (``info["prior"]["swerve"]``), which slows it down only
+  where it squeezes past, so that ``hazard`` alone leaves most of a pass to the learners.
 - ``rl_uncertainty``: ``"total"`` (default, the mixture's variance) or ``"epistemic"`` (only the spread of
   the learners' means, so that agreeing learners steer).
 - ``bc_weight``: adds TD3+BC's behaviour-cloning term (Fujimoto and Gu, 2021) to each learner's actor loss,
@@ -142,6 +145,7 @@ class SIRL(OffPolicyAlgorithm):
         (default: a pre-tanh std) or ``"action"`` (normalised action units); see the module.
     :param sigma_psi_hazard: beyond the paper (None: off): the prior's std where it flags a hazard (see the
         module), ``sigma_psi`` elsewhere.
+    :param hazard_keys: the prior's boolean keys that flag a hazard for ``sigma_psi_hazard`` (any of them true).
     :param n_agents: SAC learners in the ensemble (the paper: 3).
     :param use_prior: ``False`` trains the ensemble alone (the behaviour policy is then the mixture).
     :param fusion_space: where the Gaussians are fused, one of :data:`FUSION_SPACES` (see the module).
@@ -159,6 +163,7 @@ class SIRL(OffPolicyAlgorithm):
     def __init__(self, policy: str | type[SIRLPolicy], env, sigma_psi: float | None = SIGMA_PSI_DEFAULT,
                  n_agents: int = 3, use_prior: bool = True, fusion_space: str = "pretanh",
                  sigma_psi_space: str = "pretanh", sigma_psi_hazard: float | None = None,
+                 hazard_keys: tuple[str, ...] | list[str] = ("hazard",),
                  rl_uncertainty: str = "total", bc_weight: float = 0.0, precision: str = "fp32",
                  learning_rate: float = 1e-3,
                  buffer_size: int = 1_000_000, learning_starts: int = 100, batch_size: int = 100,
@@ -178,6 +183,9 @@ class SIRL(OffPolicyAlgorithm):
             or not (np.isfinite(sigma_psi_hazard) and sigma_psi_hazard > 0)
         ):
             raise ValueError(f"sigma_psi_hazard: bad value {sigma_psi_hazard!r}; allowed: a number > 0 or None (off)")
+        if not (isinstance(hazard_keys, tuple | list) and hazard_keys and all(isinstance(k, str) for k in hazard_keys)):
+            raise ValueError(f"hazard_keys: bad value {hazard_keys!r}; allowed: a non-empty list of the prior's keys "
+                             "(the sparse expert's: 'hazard', 'swerve')")  # fmt: skip
         if isinstance(n_agents, bool) or not (isinstance(n_agents, int) and n_agents >= 1):
             raise ValueError(f"n_agents: bad value {n_agents!r}; allowed: an integer >= 1")
         _check_fusion_space(fusion_space)
@@ -206,6 +214,7 @@ class SIRL(OffPolicyAlgorithm):
         self.fusion_space, self.rl_uncertainty, self.bc_weight = fusion_space, rl_uncertainty, float(bc_weight)
         self.sigma_psi_space, self.precision = sigma_psi_space, precision
         self.sigma_psi_hazard = None if sigma_psi_hazard is None else float(sigma_psi_hazard)
+        self.hazard_keys = tuple(hazard_keys)
         check_precision(precision, str(self.device))  # bf16 only where the device multiplies it natively
         self.target_entropy = target_entropy
         self._last_prior: list[dict | None] | None = None
@@ -251,10 +260,12 @@ class SIRL(OffPolicyAlgorithm):
             # the prior's own std, or sigma_psi where the prior gives one (sigma_psi_hazard at a hazard)
             sigma = self.sigma_psi
             if getattr(self, "sigma_psi_hazard", None) is not None:
-                if "hazard" not in p:
-                    raise ValueError("sigma_psi_hazard needs info['prior']['hazard'] (as sirl.experts.SparseExpert "
-                                     f"reports it); this prior gives only {sorted(p)}")  # fmt: skip
-                sigma = self.sigma_psi_hazard if p["hazard"] else sigma
+                keys = getattr(self, "hazard_keys", ("hazard",))  # models saved before hazard_keys: 'hazard'
+                missing = [k for k in keys if k not in p]
+                if missing:
+                    raise ValueError(f"sigma_psi_hazard needs info['prior'][{missing[0]!r}] (as sirl.experts."
+                                     f"SparseExpert reports it); this prior gives only {sorted(p)}")  # fmt: skip
+                sigma = self.sigma_psi_hazard if any(p[k] for k in keys) else sigma
             std[i] = given if sigma is None else np.where(np.isinf(given), np.inf, sigma)
             if self.fusion_space == "pretanh" and self.sigma_psi_space == "action":
                 std[i] = action_std_to_pretanh(scaled, std[i])  # an action-space std, carried into pre-tanh

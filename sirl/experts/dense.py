@@ -41,6 +41,7 @@ class DenseExpert:
         self.reason = ""  # what limited the speed at the last plan (for debugging and tests)
         self.reasons = np.array([], dtype=object)  # the same for each sample of the last plan
         self.slowdown = np.array([])  # how far [m/s^2] the reason held the acceleration below the road's own
+        self.swerve = np.array([], dtype=bool)  # per sample of the last plan: steering around an obstacle
 
     def act(self) -> np.ndarray:
         return self.plan(Perception.from_env(self.env))
@@ -104,7 +105,9 @@ class DenseExpert:
         offset, gap_obstacle, squeeze = self._obstacle_plan(z0, sc)
         # 2. steering: pure pursuit to the (offset) centre line
         th = at_h[:, 0]
-        target = at_xy[:, 0] + offset((s0 + look)[:, None])[:, 0, None] * np.stack([-np.sin(th), np.cos(th)], 1)
+        shift = offset((s0 + look)[:, None])[:, 0]  # [m] the centre line's sideways shift at the pursuit target
+        self.swerve = shift != 0.0
+        target = at_xy[:, 0] + shift[:, None] * np.stack([-np.sin(th), np.cos(th)], 1)
         lon, lat = to_local(target[:, 0] - ego_xy[:, 0], target[:, 1] - ego_xy[:, 1], ego_h)
         delta = np.arctan2(2.0 * ego.wheelbase * lat, np.maximum(lon * lon + lat * lat, 1e-6))
         steer = np.clip(delta / ego.max_steer, -1.0, 1.0)

@@ -79,6 +79,7 @@ class SparseExpert:
         self.sample_std = np.zeros(2, dtype=np.float32)
         self.fresh = False
         self.hazard = False
+        self.swerve = False
         self._odometer = 0.0
         self._last_xy: np.ndarray | None = None
         self._next_query = 0.0
@@ -94,7 +95,10 @@ class SparseExpert:
 
     def query(self) -> tuple[np.ndarray, np.ndarray]:
         """Monte Carlo estimate of the dense expert's action: ``(mean, sample std)``. Sets :attr:`hazard`:
-        whether any sample's speed was limited by one of :data:`HAZARDS` (not by the road alone)."""
+        whether any sample's speed was limited by one of :data:`HAZARDS` (not by the road alone); and
+        :attr:`swerve`: whether any sample steers around an obstacle (its centre line shifted sideways at the
+        pursuit target: passing it, or holding the shift while it waits), which slows it down only where it
+        squeezes past."""
         z = Perception.from_env(self.env)
         if self.n_samples == 1 or self.noise_scale == 0.0:
             a = self.dense.plan(z)
@@ -103,6 +107,7 @@ class SparseExpert:
             std = self.env.unwrapped.weather.position_noise
             out = monte_carlo_action(self.dense.plan_batch(z.noisy(self.rng, std, self.noise_scale, k=self.n_samples)))
         self.hazard = is_hazard(self.dense.reasons, self.dense.slowdown)
+        self.swerve = bool(np.any(self.dense.swerve))
         return out
 
     def update(self) -> bool:
@@ -127,14 +132,14 @@ class SparseExpert:
         return self.fresh
 
     def __call__(self) -> dict[str, Any]:
-        """The prior at the env's current state: ``{"mean", "std", "fresh", "sample_std", "hazard"}``
-        (``hazard``: the last query's, see :meth:`query`; held between queries as the command is)."""
+        """The prior at the env's current state: ``{"mean", "std", "fresh", "sample_std", "hazard", "swerve"}``
+        (``hazard``, ``swerve``: the last query's, see :meth:`query`; held between queries as the command is)."""
         fresh = self.update()
         std = np.full(2, self.sigma, dtype=np.float32)
         if self.mode == "gap" and not fresh:
             std = np.full(2, np.inf, dtype=np.float32)
         return {"mean": self.mean.copy(), "std": std, "fresh": fresh, "sample_std": self.sample_std.copy(),
-                "hazard": self.hazard}  # fmt: skip
+                "hazard": self.hazard, "swerve": self.swerve}  # fmt: skip
 
     def act(self) -> np.ndarray:
         """Drive: the held (or fresh) command."""
