@@ -63,6 +63,19 @@ def test_the_sparse_expert_flags_a_swerve_around_an_obstacle_where_its_speed_is_
     assert env.m["collisions_static"] == 0, "and it passes it without touching it"
 
 
+def test_an_expert_pickled_before_the_swerve_flag_resumes_without_it():
+    """A checkpoint holds the env's prior as pickled: one written before the flag existed resumes, its swerve
+    off until its next query."""
+    import pickle
+
+    expert = SparseExpert(make_env(0, route="route00", **QUIET), n_samples=1, seed=0)
+    assert expert()["fresh"], "the first call queries"
+    del expert.__dict__["swerve"]  # as unpickled from such a checkpoint
+    old = pickle.loads(pickle.dumps(expert))
+    out = old()  # between queries: the held flags
+    assert not out["fresh"] and out["swerve"] is False and out["hazard"] is False
+
+
 def _sirl(sigma_psi_hazard, **kw):
     from sirl.agents import SIRL
     from sirl.training import make_env as make_town

@@ -52,6 +52,7 @@ class SparseExpert:
     """
 
     MODES = ("hold", "gap")
+    swerve = False  # also for an expert restored from a checkpoint written before the flag existed
 
     def __init__(self, env: gym.Env, interval_m: float = 5.0, mode: str = "hold", n_samples: int = 8,
                  sigma: float = 0.01, noise_scale: float = 1.0, standstill_requery_s: float = 1.0,
