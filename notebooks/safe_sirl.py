@@ -16,19 +16,22 @@
 #
 # The one SIRL that beat the sparse expert's total reward here (action-space fusion, TD3+BC's cloning term,
 # target entropy -6, sigma_psi 0.1: the *base*) won by driving faster and colliding more; TR counts neither
-# collisions nor red lights. Two mechanisms beyond the paper, each a documented option, fixed before any run
+# collisions nor red lights. Three mechanisms beyond the paper, each a documented option, fixed before any run
 # (`configs/studies/safe_sirl.yaml` says why each value):
 #
 # - **hazard prior** (`sigma_psi_hazard`): the prior's std is tight (0.001) where the sparse expert flags a
 #   hazard (its speed held down by a pedestrian, a light, a leader, a crossing or an obstacle), so phi is the
 #   prior there, in training and deployment alike; elsewhere sigma_psi (0.1) lets the learners drive;
 # - **infraction reward** (`training_reward: infraction`): the learner's reward less what the CARLA driving
-#   score would take from a completed route for each collision and red light; TR stays the env's.
+#   score would take from a completed route for each collision and red light; TR stays the env's;
+# - **swerve flag** (`hazard_keys: [hazard, swerve]`): the hazard prior also where the expert steers around an
+#   obstacle, which a pass at its own speed does not flag as a speed hazard.
 #
-# The final design has both; its ablations drop one (the base drops both). **The claims checked**: a TR gain over
-# the sparse expert of at least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes
-# (driving score at least the expert's, collisions of each kind and red lights at most its); and safe while
-# learning (the training episodes' collisions and red lights at most what the expert makes in as many).
+# The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
+# with the infraction reward alone; the base. **The claims checked**: a TR gain over the sparse expert of at least
+# the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving score at least the
+# expert's, collisions of each kind and red lights at most its); and safe while learning (the training
+# episodes' collisions and red lights at most what the expert makes in as many).
 
 # %% tags=["parameters"]
 profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
@@ -41,6 +44,7 @@ ray_address = None  # a Ray cluster's address; None: a local Ray instance
 variants = None  # labels of the study's variants to run (a subset: a screen); None: all
 compute = True  # False: tabulate only the runs already cached (a partial grid; rl-only episodes are still driven)
 gif_seconds = 60  # length of the final design's GIF on route00 [simulated s]
+heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 
 # %%
 import pandas as pd
@@ -68,6 +72,22 @@ evals, train = study.evals(), study.training()
 # %%
 table = study.save(X.safe_sirl_table(evals, train, "route00"), "safe_sirl")
 table.round(3)
+
+# %% [markdown]
+# ## Held out: the seeds no design decision has seen
+# The swerve flag was added to the final design after the evaluation of seeds 0 and 1 of its first version
+# (now the ablation "final - swerve flag") showed 8x the sparse expert's static collisions. The same table over
+# `heldout_seeds` alone, whose evaluation episodes (their seeds follow the run's) no decision has seen.
+
+# %%
+held = evals["train_seed"].isin(heldout_seeds)
+if held.any():
+    held_train = train[train["train_seed"].isin(heldout_seeds)] if len(train) else train
+    heldout = study.save(X.safe_sirl_table(evals[held], held_train, "route00"), "safe_sirl_heldout")
+    display = heldout.round(3)
+else:
+    display = "no run of the held-out seeds is done yet"
+display
 
 # %% [markdown]
 # ## The final design on the other training routes and on the unseen test route

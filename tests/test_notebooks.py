@@ -182,13 +182,19 @@ def test_safe_sirl(shared):
     from sirl.experiments.tables import SAFE_SIRL_COLUMNS
 
     final = "safe sirl (final)"
-    data = execute("safe_sirl", shared, variants=[final], gif_seconds=2)
+    data = execute("safe_sirl", shared, variants=[final], gif_seconds=2, heldout_seeds=[1])
     t = pd.read_csv(data / "safe_sirl.csv")
     assert list(t.columns[: len(SAFE_SIRL_COLUMNS)]) == list(SAFE_SIRL_COLUMNS)
     assert set(t["policy"]) == {final, "sparse-expert", "dense-expert"} and (t["n_seeds"] == 2).all()
     row = t.set_index("policy").loc[final]
     assert row["train_episodes"] >= 2 and row["train_collisions"] >= 0 and np.isfinite(row["tr_gain_pct"])
     assert row["expert_train_collisions"] >= 0 and np.isfinite(row["expert_train_red_lights"])
+    held = pd.read_csv(data / "safe_sirl_heldout.csv").set_index("policy")  # seed 1 alone
+    from sirl.experiments import study
+
+    e = study("safe_sirl", "smoke", shared / "runs", shared / "data", shared / "figures").cached().evals()
+    ours = e[(e["variant"] == final) & (e["train_seed"] == 1) & (e["eval_route"] == "route00")]
+    assert (held["n_seeds"] == 1).all() and held.loc[final, "tr_mean"] == pytest.approx(ours["total_reward"].mean())
     routes = pd.read_csv(data / "safe_sirl_routes.csv")
     assert set(zip(routes["train_route"], routes["eval_route"], strict=True)) == {("route01", "route01"),
                                                                                ("route00", "test")}  # fmt: skip

@@ -1,7 +1,7 @@
 # Beyond the paper: a SIRL better than its prior and no less safe, each configuration fixed here before any run.
 # The base is the one variant that beat the sparse expert's TR (action-space fusion, TD3+BC's cloning term with
 # its published alpha 2.5 = bc_weight 0.4, target entropy -6, sigma_psi 0.1): it won by driving faster and
-# colliding more, which TR does not count. Two mechanisms, each an option beyond the paper:
+# colliding more, which TR does not count. Three mechanisms, each an option beyond the paper:
 #   hazard prior: sigma_psi_hazard 0.001, the prior's action-space std where the sparse expert flags a hazard
 #     (its speed held down by a pedestrian, a light, a leader, a crossing or an obstacle; sirl.experts.sparse).
 #     Against the learners' action-space std of about 0.1 that makes w about 1e-4 there: phi is the prior where
@@ -14,8 +14,9 @@
 #     design (both mechanisms above, seeds 0-1) hit static objects 8x as often as the sparse expert (1.05 against
 #     0.13 per episode). Added after that evaluation, before any run with it; its seeds 2-4 are episodes no
 #     design decision has seen.
-# The final design has all three; its ablations drop one at a time (the base drops all). The paper's SIRL and the
-# experts drive the same evaluation episodes. The final design also on route01-03, and on the unseen test route.
+# The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
+# with the infraction reward alone; the base. The paper's SIRL and the experts drive the same evaluation episodes.
+# The final design also on route01-03, and on the unseen test route.
 # The paper's SIRL, the base and the experts on route00 are the ablation's runs (ablation_route00.yaml).
 description: "Beyond the paper: a SIRL better than its prior and no less safe"
 notebook: safe_sirl
