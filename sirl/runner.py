@@ -241,8 +241,13 @@ def run_grid(specs: Iterable[RunSpec], root: str | Path, backend: str = "local",
     return [json.loads((root / s.name() / "result.json").read_text()) for s in specs]
 
 
-def _failure(s: RunSpec, e: BaseException) -> str:
-    return f"{s.name()}: {type(e).__name__}: {e}"
+def _fail(failed: list[str], s: RunSpec, e: BaseException) -> None:
+    """Note a failed run, and say so on stderr at once: a grid of hours that is cut short before its end (where
+    :class:`GridError` lists the failures) would otherwise never say why a run did not finish."""
+    import sys
+
+    failed.append(f"{s.name()}: {type(e).__name__}: {e}")
+    print(f"sirl: run failed, the grid goes on: {failed[-1]}", file=sys.stderr, flush=True)
 
 
 def _run_local(args: Sequence[tuple], workers: int, progress: bool, bar, failed: list[str]) -> None:
@@ -253,7 +258,7 @@ def _run_local(args: Sequence[tuple], workers: int, progress: bool, bar, failed:
             try:
                 _worker((s, root, 1 if progress else None, every, version), _threads_for(1))
             except Exception as e:
-                failed.append(_failure(s, e))
+                _fail(failed, s, e)
             bar.update()
         return
     free = list(range(1, workers + 1))
@@ -272,7 +277,7 @@ def _run_local(args: Sequence[tuple], workers: int, progress: bool, bar, failed:
                 pos, s = running.pop(f)
                 free.append(pos)
                 if f.exception() is not None:
-                    failed.append(_failure(s, f.exception()))
+                    _fail(failed, s, f.exception())
                 bar.update()
 
 
@@ -296,7 +301,7 @@ def _run_ray(args: Sequence[tuple], workers: int, address: str | None, bar, fail
                 try:
                     ray.get(ref)
                 except Exception as e:
-                    failed.append(_failure(spec_of[ref], e))
+                    _fail(failed, spec_of[ref], e)
             bar.update(len(finished))
     finally:
         if started:

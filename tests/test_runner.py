@@ -147,13 +147,15 @@ def test_a_killed_grid_resumes_with_only_the_missing_runs(tmp_path):
         pd.testing.assert_frame_equal(a, b)
 
 
-def test_a_failed_run_is_named_and_the_others_finish(tmp_path):
+def test_a_failed_run_is_named_and_the_others_finish(tmp_path, capsys):
     from sirl.runner import GridError
 
     good = tiny("dense-expert")
     broken = spec("sparse-expert", "route00", 0, env_config={**SHORT, "weather": "snow"}, eval_episodes=1)
     with pytest.raises(GridError, match=r"1 of 2 runs failed.*sparse-expert_route00_s0.*weather"):
         run_grid([broken, good], tmp_path, workers=1, progress=False)
+    err = capsys.readouterr().err  # said when it failed, not only at the grid's end
+    assert f"run failed, the grid goes on: {broken.name()}" in err and "weather" in err
     assert (tmp_path / good.name() / "result.json").exists()
     assert not (tmp_path / broken.name() / "result.json").exists()
 
