@@ -118,9 +118,10 @@ safe-sirl: setup
 beyond-grid: setup
 	$(BIN)/python -m sirl.experiments ablation_route00 safe_sirl beyond_fusion_space --profile $(PROFILE) $(if $(WORKERS),--workers $(WORKERS))
 
-# The README's generated blocks (results, claims, experts table) from data/quick and data/experts.
+# The generated blocks of the README (results, claims, experts table) and of the study pages (the ablation, the
+# safe-SIRL tables) from data/quick and data/experts.
 readme: setup
-	$(BIN)/python -m sirl.experiments.report README.md
+	$(BIN)/python -m sirl.experiments.report README.md docs/results.md docs/beyond/safe-sirl.md
 
 # The main job: every table and figure of the paper in PROFILE (default quick), then the quickstart tour.
 reproduce: setup

@@ -305,6 +305,39 @@ def test_the_readmes_generated_blocks_match_data(tmp_path):
     assert report.stale(readme.replace("| SIRL (ours) |", "| SIRL (old) |", 1), made) == ["results"]
 
 
+DOCS_WITH_BLOCKS = {
+    "docs/results.md": {"ablation"},
+    "docs/beyond/safe-sirl.md": {"safe_sirl", "safe_sirl_heldout", "safe_sirl_routes"},
+}
+
+
+@pytest.mark.parametrize("page", sorted(DOCS_WITH_BLOCKS))
+def test_the_docs_generated_tables_match_data(page):
+    """The study pages' tables are the ones data/ makes (`make readme` rewrites them too)."""
+    from sirl.experiments import report
+
+    root = Path(__file__).parents[1]
+    text = (root / page).read_text()
+    made = report.blocks(root / "data/quick", root / "data/experts")
+    assert {m.group(2) for m in report.BLOCK.finditer(text)} == DOCS_WITH_BLOCKS[page]
+    assert report.stale(text, made) == [], "run `make readme`"
+
+
+def test_the_study_tables_format_by_hand(tmp_path, capsys):
+    from sirl.experiments import report
+
+    assert [report._num(x) for x in (1.234, float("nan"), None, 1.4e-4, 0.0)] == ["1.23", "-", "-", "1.4e-04", "0.00"]
+    assert report._num(7.58, 1, signed=True) == "+7.6"
+    row = {"tr_gain_pct": 7.58, "tr_gain_ci_low": 1.77, "tr_gain_ci_high": 13.39}
+    assert report._gain(row) == "+7.6 [1.8, 13.4]"
+    assert report._gain({**row, "tr_gain_ci_low": float("nan")}) == "+7.6", "one seed: no interval"
+    assert "is not made yet" in report.safe_sirl_block(tmp_path, "safe_sirl_heldout")
+    page = tmp_path / "page.md"
+    page.write_text("<!-- BEGIN generated: tables -->\n<!-- END generated: tables -->\n")
+    assert report.main([str(page), "--data", "data/quick"]) == 1, "an unknown block"
+    assert "generated blocks ['tables']; allowed:" in capsys.readouterr().err
+
+
 def test_table2_reads_the_papers_values_as_variances_too():
     s = X.load_study("table2", "quick")
     sigmas = sorted({x.sigma_psi for x in X.study_specs(s)})

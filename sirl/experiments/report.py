@@ -1,13 +1,15 @@
-"""The README's generated blocks, made from ``data/`` so that they cannot drift from the CSVs.
+"""The generated blocks of the README and the docs, made from ``data/`` so that they cannot drift from the CSVs.
 
 Each block sits between ``<!-- BEGIN generated: NAME -->`` and ``<!-- END generated: NAME -->``:
 
 - ``results``: Table 1 of a profile (``data/PROFILE/table1_driving_performance.csv``), ours beside the paper's;
 - ``claims``: the paper's claims against that profile's tables (:func:`sirl.experiments.claims.claims`);
-- ``experts``: the experts table (``data/experts/summary.csv``).
+- ``experts``: the experts table (``data/experts/summary.csv``);
+- ``ablation``: the ablation on route00 (``ablation_route00.csv``);
+- ``safe_sirl``, ``safe_sirl_heldout``, ``safe_sirl_routes``: the safe-SIRL study (``safe_sirl*.csv``).
 
-``python -m sirl.experiments.report README.md`` rewrites them (``make readme``); ``--check`` exits 1 if any is
-stale, naming it.
+``python -m sirl.experiments.report README.md docs/...`` rewrites them (``make readme``); ``--check`` exits 1 if
+any is stale, naming it. A file holds any of the blocks; the README all of the first three.
 """
 
 from __future__ import annotations
@@ -92,9 +94,80 @@ def experts_block(experts_dir: str | Path) -> str:
     return experts_table(pd.read_csv(Path(experts_dir) / "summary.csv"))
 
 
+def _num(x, digits: int = 2, signed: bool = False) -> str:
+    """``x`` with ``digits`` decimals (``-`` where missing); small magnitudes (a fusion weight) in e-notation."""
+    if x is None or not np.isfinite(x):
+        return "-"
+    if 0 < abs(x) < 10**-digits:
+        return f"{x:.1e}"
+    return f"{x:+.{digits}f}" if signed else f"{x:.{digits}f}"
+
+
+def _gain(r) -> str:
+    """TR's gain over the sparse expert with its 95% CI, where there is one."""
+    low, high = r["tr_gain_ci_low"], r["tr_gain_ci_high"]
+    ci = "" if not np.isfinite(low) else f" [{_num(low, 1)}, {_num(high, 1)}]"
+    return _num(r["tr_gain_pct"], 1, signed=True) + ci
+
+
+def _policy(name: str) -> str:
+    return registry.labels().get(name, name) if name in registry.experts() else name
+
+
+def safe_sirl_block(data_dir: str | Path, name: str = "safe_sirl") -> str:
+    """A safe-SIRL table (``data_dir/NAME.csv``): per policy its seeds, TR, the gain over the sparse expert,
+    the safety columns and the training episodes' collisions and red lights beside the expert's in as many."""
+    import pandas as pd
+
+    path = Path(data_dir) / f"{name}.csv"
+    if not path.exists():
+        return f"(`{Path(*path.parts[-3:]).as_posix()}` is not made yet)"
+    rows = []
+    for _, r in pd.read_csv(path).iterrows():
+        n, c, red = r["train_episodes"], r["train_collisions"], r["train_red_lights"]
+        train = "-" if not np.isfinite(c) else f"{c:.1f} in {n:.0f} ({r['expert_train_collisions']:.1f})"
+        reds = "-" if not np.isfinite(red) else f"{red:.1f} ({r['expert_train_red_lights']:.1f})"
+        route = f"{r['train_route']}, {r['eval_route']}"
+        rows.append({"policy": _policy(r["policy"]), "route (trained, driven)": route,
+                     "seeds": int(r["n_seeds"]), "TR": _num(r["tr_mean"]), "TR gain over sparse % [95% CI]": _gain(r),
+                     "P(better)": _num(r["prob_improvement"]), "driving score": _num(r["driving_score"], 1),
+                     "collisions": _num(r["collisions"]), "vehicles": _num(r["collisions_vehicle"]),
+                     "pedestrians": _num(r["collisions_pedestrian"]), "static": _num(r["collisions_static"]),
+                     "red lights": _num(r["red_lights"]), "steps": _num(r["steps"], 0), "w": _num(r["w"]),
+                     "training collisions (the expert in as many)": train,
+                     "training red lights (the expert)": reds})  # fmt: skip
+    return markdown_table(rows)
+
+
+def ablation_block(data_dir: str | Path) -> str:
+    """The ablation table (``data_dir/ablation_route00.csv``): per configuration and deployment its seeds, TR,
+    the gain over the sparse expert, rliable's IQM and probability of improvement, safety, w and sigma_pi."""
+    import pandas as pd
+
+    path = Path(data_dir) / "ablation_route00.csv"
+    rows = []
+    for _, r in pd.read_csv(path).iterrows():
+        iqm = _num(r["tr_iqm"]) + ("" if not np.isfinite(r["tr_iqm_ci_low"]) else
+                                   f" [{_num(r['tr_iqm_ci_low'])}, {_num(r['tr_iqm_ci_high'])}]")  # fmt: skip
+        rows.append({"configuration": _policy(r["config"]), "seeds": int(r["n_seeds"]), "TR": _num(r["tr_mean"]),
+                     "TR gain over sparse % [95% CI]": _gain(r), "TR IQM [95% CI]": iqm,
+                     "P(better)": _num(r["prob_improvement"]), "driving score": _num(r["driving_score"], 1),
+                     "collisions": _num(r["collisions"]), "pedestrians": _num(r["collisions_pedestrian"]),
+                     "static": _num(r["collisions_static"]), "red lights": _num(r["red_lights"]),
+                     "RC %": _num(r["route_completion"], 1), "steps": _num(r["steps"], 0), "w": _num(r["w"]),
+                     "sigma_pi": _num(r["sigma_pi"])})  # fmt: skip
+    return markdown_table(rows)
+
+
 def blocks(data_dir: str | Path = "data/quick", experts_dir: str | Path = "data/experts") -> dict[str, str]:
     """Every generated block's text."""
-    return {"results": results_block(data_dir), "claims": claims_block(data_dir), "experts": experts_block(experts_dir)}
+    return {"results": results_block(data_dir), "claims": claims_block(data_dir), "experts": experts_block(experts_dir),
+            "ablation": ablation_block(data_dir), "safe_sirl": safe_sirl_block(data_dir),
+            "safe_sirl_heldout": safe_sirl_block(data_dir, "safe_sirl_heldout"),
+            "safe_sirl_routes": safe_sirl_block(data_dir, "safe_sirl_routes")}  # fmt: skip
+
+
+README_BLOCKS = ("results", "claims", "experts")
 
 
 def render(text: str, made: dict[str, str]) -> str:
@@ -115,26 +188,29 @@ def stale(text: str, made: dict[str, str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m sirl.experiments.report", description=__doc__.splitlines()[0])
-    p.add_argument("readme", nargs="?", default="README.md")
+    p.add_argument("files", nargs="*", default=["README.md"], help="files with generated blocks (default: README.md)")
     p.add_argument("--data", default="data/quick", help="the profile's tables (default: data/quick)")
     p.add_argument("--experts", default="data/experts", help="the experts table (default: data/experts)")
     p.add_argument("--check", action="store_true", help="exit 1 if a block is stale; write nothing")
     args = p.parse_args(argv)
-    path = Path(args.readme)
-    text, made = path.read_text(), blocks(args.data, args.experts)
-    found = {m.group(2) for m in BLOCK.finditer(text)}
-    if found != set(made):
-        print(f"{path}: generated blocks {sorted(found)}; expected {sorted(made)}", file=sys.stderr)
-        return 1
-    if args.check:
-        old = stale(text, made)
-        if old:
-            print(f"{path}: stale generated blocks {old}: run `make readme`", file=sys.stderr)
-            return 1
-        return 0
-    path.write_text(render(text, made))
-    print(f"wrote {path}: blocks {sorted(made)}")
-    return 0
+    made, rc = blocks(args.data, args.experts), 0
+    for path in map(Path, args.files):
+        text = path.read_text()
+        found = {m.group(2) for m in BLOCK.finditer(text)}
+        expected = set(README_BLOCKS) if path.name == "README.md" else found & set(made)
+        if not found or found - set(made) or not expected <= found:
+            print(f"{path}: generated blocks {sorted(found)}; allowed: {sorted(made)}"
+                  + (f", the README's all of {list(README_BLOCKS)}" if path.name == "README.md" else ""),
+                  file=sys.stderr)  # fmt: skip
+            rc = 1
+        elif args.check:
+            if old := stale(text, made):
+                print(f"{path}: stale generated blocks {old}: run `make readme`", file=sys.stderr)
+                rc = 1
+        else:
+            path.write_text(render(text, made))
+            print(f"wrote {path}: blocks {sorted(found)}")
+    return rc
 
 
 if __name__ == "__main__":
