@@ -182,3 +182,36 @@ def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
     spec = json.loads((out / "run.json").read_text())
     assert spec["hyper"]["sigma_psi_hazard"] == 0.001 and spec["env_config"]["training_reward"] == "infraction"
     assert spec["hyper"]["hazard_keys"] == ["hazard", "swerve"]
+
+
+def test_collision_window_by_hand():
+    from sirl.experiments.probes import collision_window
+
+    steps = [(0.1 * k, k % 2 == 0, k >= 6, k - 5.0) for k in range(1, 11)]  # policy steps 1..10 of 0.1 s
+    hit = {"time_s": 0.8, "where": "front", "ego_speed": 2.0, "blocking": True}
+    got = collision_window(hit, steps, 0.1, before_s=0.4)  # the 4 steps before it: 5, 6, 7, 8
+    assert got["w"] == pytest.approx(0.65) and got["hazard_share"] == 0.5 and got["swerve_share"] == 0.75
+    assert (got["lateral_min"], got["lateral_max"], got["blocking"], got["where"]) == (0.0, 3.0, True, "front")
+    empty = collision_window({**hit, "time_s": 0.0}, steps, 0.1, before_s=0.4)
+    assert np.isnan(empty["w"]) and np.isnan(empty["lateral_max"]), "a hit at the reset has no window"
+
+
+def test_collision_context_drives_the_runs_own_evaluation_episode(tmp_path):
+    """The probe's episode is the evaluation's: as many collisions of each kind as the run's evaluation there."""
+    from sirl.evaluation import evaluate
+    from sirl.experiments import collision_context
+    from sirl.spec import train_spec
+    from sirl.training import train
+
+    env = {"time_limit_s": 30.0, "obstacles": 3, "pedestrians": False}  # seed 10003: a car hit, on an Intel Xeon
+    hyper = {"learning_starts": 40, "net_arch": [16, 16], "n_agents": 2}
+    train(train_spec("sirl", "route00", 0, 120, 0.1, "light", env, hyper), tmp_path / "sirl")
+    seeds = [10_002, 10_003]
+    evals = evaluate(tmp_path / "sirl", None, len(seeds), seeds[0])
+    for kind in ("static", "vehicle", "pedestrian"):
+        rows = collision_context(tmp_path / "sirl", seeds, kind=kind, before_s=2.0)
+        assert len(rows) == sum(e[f"collisions_{kind}"] for e in evals), kind
+        assert rows.empty or (rows["w"].between(0, 1).all() and rows["seed"].isin(seeds).all())
+    train(train_spec("sac", "route00", 0, 60, None, "none", env, {"net_arch": [16, 16]}), tmp_path / "sac")
+    with pytest.raises(ValueError, match=r"run_dir: bad value .*\(sac\); allowed: a run of a composite method"):
+        collision_context(tmp_path / "sac", [0])

@@ -27,7 +27,7 @@ from pathlib import Path
 from sirl.experiments.config import Profile, Study, load_study, paper, profile, profiles
 from sirl.experiments.figures import action_distributions, learning_curves, variant_curves
 from sirl.experiments.grids import study_specs
-from sirl.experiments.probes import deployments, ensemble_spread, rl_only_evals
+from sirl.experiments.probes import collision_context, deployments, ensemble_spread, rl_only_evals
 from sirl.experiments.stats import fmt, mean_ci, per_seed, summarise, verdict
 from sirl.experiments.tables import (
     TABLE3_METRICS,
@@ -50,7 +50,8 @@ from sirl.experiments.tables import (
 from sirl.registry import CONFIGS
 
 __all__ = [
-    "TABLE3_METRICS", "Profile", "Study", "StudyRun", "ablation_table", "action_distributions", "deployments",
+    "TABLE3_METRICS", "Profile", "Study", "StudyRun", "ablation_table", "action_distributions", "collision_context",
+    "deployments",
     "ensemble_spread", "fmt",
     "learning_curves", "load_study", "mean_ci", "paired_episodes", "paper", "per_seed", "profile", "profiles",
     "rl_only_evals",

@@ -96,3 +96,56 @@ def rl_only_evals(specs, runs, episodes: int):
             write_csv_atomic(run_dir / file, [{"eval_route": s.route, **r} for r in rows])
         done.append(s)
     return run_table(done, runs, file)
+
+
+def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.0):
+    """Who was driving when a trained SIRL run collided: the run's composite policy (deterministic, as evaluated)
+    drives the env episodes ``seeds`` (the seeds of its ``eval.csv``) on its training route, and each collision
+    of ``kind`` (``static``, ``vehicle``, ``pedestrian``) is a row: the episode's seed, the hit (time, where on
+    the ego, the ego's speed, whether a static object blocked the lane) and, over the ``before_s`` seconds
+    before it, the RL policy's mean fusion weight ``w``, the share of steps the prior flagged a hazard or a
+    swerve, and the ego's lateral offset from the route's centre line (min, max)."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    from sirl.episode import ModelDriver, run_episode
+    from sirl.training import load, make_env
+
+    model, spec = load(Path(run_dir))
+    if registry.get(spec.method).acts != "composite":
+        raise ValueError(f"run_dir: bad value {str(run_dir)!r} ({spec.method}); allowed: a run of a composite method")
+    driver = ModelDriver(model, spec.method, "fused", deterministic=True)
+    weight = driver.fusion_weight
+    env = make_env(seed=int(seeds[0]), **spec.env_args())
+    rows = []
+    for seed in seeds:
+        steps = []
+
+        def record(k, obs, info, done, steps=steps):
+            if k > 0:
+                p, u = info["prior"], env.unwrapped
+                steps.append((weight(obs, info), bool(p.get("hazard")), bool(p.get("swerve")), float(u.lateral)))
+
+        run_episode(env, driver, int(seed), on_step=record)
+        period = 1.0 / env.unwrapped.config["policy_frequency"]
+        for hit in env.unwrapped.collision_log:
+            if hit["kind"] == kind:
+                rows.append({"seed": int(seed), **collision_window(hit, steps, period, before_s)})
+    env.close()
+    return pd.DataFrame(rows)
+
+
+def collision_window(hit: dict, steps: list[tuple], period: float, before_s: float) -> dict:
+    """One collision of the env's ``collision_log`` with the ``before_s`` seconds of ``steps`` before it (one
+    ``(w, hazard, swerve, lateral)`` per policy step of ``period`` seconds, the first after the reset): the
+    window's mean w, shares of hazard and swerve steps, and min and max lateral offset."""
+    end = min(len(steps), round(hit["time_s"] / period))
+    window = np.array(steps[max(0, end - round(before_s / period)) : end], dtype=float).reshape(-1, 4)
+
+    def of(f, j: int) -> float:
+        return float(f(window[:, j])) if len(window) else float("nan")
+
+    return {"time_s": hit["time_s"], "where": hit["where"], "ego_speed": hit["ego_speed"],
+            "blocking": hit.get("blocking"), "w": of(np.mean, 0), "hazard_share": of(np.mean, 1),
+            "swerve_share": of(np.mean, 2), "lateral_min": of(np.min, 3), "lateral_max": of(np.max, 3)}  # fmt: skip
