@@ -107,7 +107,7 @@ ablation: setup
 	$(call notebook,ablation_route00)
 
 # Beyond the paper (not part of reproduce): a SIRL better than its prior and no less safe, its ablations, and the
-# final design on route01-03 and test (quick: 40 runs of 30k steps, 10 of them the ablation's, 5 seeds, 20
+# final design on route01-03 and test (quick: 45 runs of 30k steps, 10 of them the ablation's, 5 seeds, 20
 # evaluation episodes; hours on 2 cores). data/PROFILE/safe_sirl.csv and safe_sirl_routes.csv.
 safe-sirl: setup
 	$(call notebook,safe_sirl)
