@@ -24,6 +24,7 @@ its files' hash (:data:`EPISODE_CODE`): expert episodes are cheap to drive again
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 ROOT = Path(__file__).parent
@@ -64,7 +65,5 @@ def use_version(version: str, patterns: tuple[str, ...] = RUN_CODE) -> None:
 
 def key_of(d: dict, patterns: tuple[str, ...] = RUN_CODE) -> str:
     """A short hash of ``d`` (JSON) and of the version of the code behind it."""
-    import json
-
     blob = json.dumps(d, sort_keys=True, default=list) + code_version(patterns)
     return hashlib.sha1(blob.encode()).hexdigest()[:12]

@@ -118,6 +118,7 @@ def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.
     driver = ModelDriver(model, spec.method, "fused", deterministic=True)
     weight = driver.fusion_weight
     env = make_env(seed=int(seeds[0]), **spec.env_args())
+    period = 1.0 / env.unwrapped.config["policy_frequency"]
     rows = []
     for seed in seeds:
         steps = []
@@ -128,7 +129,6 @@ def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.
                 steps.append((weight(obs, info), bool(p.get("hazard")), bool(p.get("swerve")), float(u.lateral)))
 
         run_episode(env, driver, int(seed), on_step=record)
-        period = 1.0 / env.unwrapped.config["policy_frequency"]
         for hit in env.unwrapped.collision_log:
             if hit["kind"] == kind:
                 rows.append({"seed": int(seed), **collision_window(hit, steps, period, before_s)})

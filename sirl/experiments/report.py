@@ -103,11 +103,14 @@ def _num(x, digits: int = 2, signed: bool = False) -> str:
     return f"{x:+.{digits}f}" if signed else f"{x:.{digits}f}"
 
 
+def _ci(low, high, digits: int) -> str:
+    """`` [low, high]``, or nothing where there is no interval (one seed)."""
+    return "" if not np.isfinite(low) else f" [{_num(low, digits)}, {_num(high, digits)}]"
+
+
 def _gain(r) -> str:
     """TR's gain over the sparse expert with its 95% CI, where there is one."""
-    low, high = r["tr_gain_ci_low"], r["tr_gain_ci_high"]
-    ci = "" if not np.isfinite(low) else f" [{_num(low, 1)}, {_num(high, 1)}]"
-    return _num(r["tr_gain_pct"], 1, signed=True) + ci
+    return _num(r["tr_gain_pct"], 1, signed=True) + _ci(r["tr_gain_ci_low"], r["tr_gain_ci_high"], 1)
 
 
 def _policy(name: str) -> str:
@@ -147,8 +150,7 @@ def ablation_block(data_dir: str | Path) -> str:
     path = Path(data_dir) / "ablation_route00.csv"
     rows = []
     for _, r in pd.read_csv(path).iterrows():
-        iqm = _num(r["tr_iqm"]) + ("" if not np.isfinite(r["tr_iqm_ci_low"]) else
-                                   f" [{_num(r['tr_iqm_ci_low'])}, {_num(r['tr_iqm_ci_high'])}]")  # fmt: skip
+        iqm = _num(r["tr_iqm"]) + _ci(r["tr_iqm_ci_low"], r["tr_iqm_ci_high"], 2)
         rows.append({"configuration": _policy(r["config"]), "seeds": int(r["n_seeds"]), "TR": _num(r["tr_mean"]),
                      "TR gain over sparse % [95% CI]": _gain(r), "TR IQM [95% CI]": iqm,
                      "P(better)": _num(r["prob_improvement"]), "driving score": _num(r["driving_score"], 1),
@@ -197,8 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     for path in map(Path, args.files):
         text = path.read_text()
         found = {m.group(2) for m in BLOCK.finditer(text)}
-        expected = set(README_BLOCKS) if path.name == "README.md" else found & set(made)
-        if not found or found - set(made) or not expected <= found:
+        missing = set(README_BLOCKS) - found if path.name == "README.md" else set()
+        if not found or found - set(made) or missing:
             print(f"{path}: generated blocks {sorted(found)}; allowed: {sorted(made)}"
                   + (f", the README's all of {list(README_BLOCKS)}" if path.name == "README.md" else ""),
                   file=sys.stderr)  # fmt: skip
