@@ -10,8 +10,12 @@
 #   (f) TD3+BC's cloning term alone (its published alpha 2.5 = bc_weight 0.4)
 #   (g) epistemic-only uncertainty alone (the spread of the learners' means)
 #   (i) sigma_psi in normalised action units (carried into pre-tanh space by tanh's derivative)
-# and, for reference, the four-change variant of the study beyond the paper. Not here yet: (h) the best
-# combination, which is chosen from the screen.
+#   (h) the combination, fixed from the seed-0 screen (2026-12-20) before any of its runs, by mechanism, not by
+#       ranking fused TR: (f) + (g). (f) is the only change whose ensemble drives route00 alone (RC 100% rl-only);
+#       (g) is the only one that gives the learners a say (w 0.03) by their agreement rather than by a wider prior,
+#       and a wider prior, (b) or (i), cost TR or safety. (a) and (e) leave w below 4e-3, (d) acts on nothing at
+#       w 1.5e-4, and (c) removes the prior between query points.
+# and, for reference, the four-change variant of the study beyond the paper.
 description: "Ablation on route00: the paper's SIRL and one change at a time"
 notebook: ablation_route00
 parameters:
@@ -33,6 +37,7 @@ runs:
       "(f) TD3+BC term": {bc_weight: 0.4}
       "(g) epistemic uncertainty": {rl_uncertainty: epistemic}
       "(i) sigma_psi in action units": {sigma_psi_space: action}
+      "(h) TD3+BC term + epistemic uncertainty": {bc_weight: 0.4, rl_uncertainty: epistemic}
       "four changes (reference)": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1}
   - methods: [sparse-expert, dense-expert]
     routes: first
