@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gzip
 import json
+import shutil
 
 import pandas as pd
 import pytest
@@ -41,6 +42,24 @@ def test_save_keeps_the_small_files_of_finished_runs_only(grid, tmp_path):
     again = {f: f.read_bytes() for f in tmp_path.rglob("*.gz")}
     assert archive.save(done, root, tmp_path) == [], "an archived run is left as it is"
     assert {f: f.read_bytes() for f in tmp_path.rglob("*.gz")} == again
+
+
+def test_save_adds_the_ensemble_episodes_driven_after_the_run_was_archived(grid, tmp_path):
+    root, done, _ = grid
+    cache = tmp_path / "cache"
+    shutil.copytree(root / done[0].name(), cache / done[0].name())
+    archive.save(done[:1], cache, tmp_path / "archive")
+    kept = {f.name: f.read_bytes() for f in (tmp_path / "archive" / done[0].name()).iterdir()}
+    probes.rl_only_evals(done[:1], cache, 2)  # a longer rl-only evaluation, driven later from the model
+    assert archive.save(done[:1], cache, tmp_path / "archive") == [done[0].name()]
+    now = {f.name: f.read_bytes() for f in (tmp_path / "archive" / done[0].name()).iterdir()}
+    assert set(now) - set(kept) == {"eval_rl_only_2.csv.gz"}
+    assert {k: now[k] for k in kept} == kept, "the files archived before are left as they were"
+    assert gzip.decompress(now["eval_rl_only_2.csv.gz"]) == (cache / done[0].name() / "eval_rl_only_2.csv").read_bytes()
+    fresh = tmp_path / "fresh"
+    archive.restore(done[:1], fresh, tmp_path / "archive")
+    pd.testing.assert_frame_equal(probes.rl_only_evals(done[:1], fresh, 2), probes.rl_only_evals(done[:1], cache, 2))
+    assert archive.save(done[:1], cache, tmp_path / "archive") == [], "nothing new: nothing added"
 
 
 def test_save_gives_the_same_bytes_for_the_same_run(grid, tmp_path):

@@ -13,6 +13,7 @@ same run code. What needs the model (renders, :func:`~sirl.experiments.probes.en
 from __future__ import annotations
 
 import gzip
+import io
 import shutil
 from pathlib import Path
 
@@ -31,20 +32,35 @@ def _files(run_dir: Path) -> list[Path]:
     return [f for f in out if f.is_file()]
 
 
+def _gzip(f: Path) -> bytes:
+    """``f`` as the bytes of ``FILE.gz``, with time stamp 0: the same run gives the same bytes."""
+    buf = io.BytesIO()
+    with gzip.GzipFile(f"{f.name}.gz", "wb", fileobj=buf, mtime=0) as out:
+        out.write(f.read_bytes())
+    return buf.getvalue()
+
+
 def save(specs, runs: str | Path, archive: str | Path) -> list[str]:
     """Copy each finished run of ``specs`` in ``runs`` to ``archive/NAME/`` (every file of :data:`FILES` it has,
-    as ``FILE.gz``); a run already archived is left as it is. Returns the names of the runs archived now."""
+    as ``FILE.gz``). Of a run already archived, only the files the archive lacks are added (the ensemble-alone
+    episodes driven after the run was archived); the archived ones are left as they are. Returns the names of the
+    runs archived or added to now."""
     runs, archive, saved = Path(runs), Path(archive), []
     for s in specs:
         src, dst = runs / s.name(), archive / s.name()
-        if not (src / DONE).is_file() or (dst / f"{DONE}.gz").is_file():
+        if not (src / DONE).is_file():
+            continue
+        if (dst / f"{DONE}.gz").is_file():
+            new = [f for f in _files(src) if not (dst / f"{f.name}.gz").is_file()]
+            for f in new:
+                write_bytes_atomic(dst / f"{f.name}.gz", _gzip(f))
+            saved += [s.name()] if new else []
             continue
         tmp = dst.with_name(dst.name + ".partial")
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
         for f in _files(src):
-            with f.open("rb") as fin, gzip.GzipFile(tmp / f"{f.name}.gz", "wb", mtime=0) as fout:
-                shutil.copyfileobj(fin, fout)  # mtime 0: the same run gives the same bytes
+            (tmp / f"{f.name}.gz").write_bytes(_gzip(f))
         shutil.rmtree(dst, ignore_errors=True)
         tmp.rename(dst)
         saved.append(s.name())
