@@ -7,7 +7,8 @@ version set by hand, not the files themselves:
 
 - **bump** :data:`RUN_CODE_VERSION` when a change to the run code can change what an existing run computes (an
   episode, a number): every run is then computed afresh, and the archive of finished runs
-  (:mod:`sirl.experiments.archive`) is no longer restored;
+  (:mod:`sirl.experiments.archive`) is no longer restored; remake ``tests/fixtures/checkpoint_env.pkl.gz``
+  (``tests/test_checkpoint_compat.py`` says how);
 - **keep** it for a change that cannot (an option that is off by default, a refactor, a faster path with the
   same numbers, a docstring): the cache and the archive stay valid.
 
