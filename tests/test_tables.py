@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
 
 from sirl.experiments import ablation_table, paired_episodes, safe_sirl_table, safe_sirl_verdicts
+from sirl.experiments.stats import penalised_steps
 
 SAFETY = ("collisions_vehicle", "collisions_pedestrian", "collisions_static")
 
@@ -82,6 +85,35 @@ def test_the_safe_sirl_table_sums_training_infractions_per_run(evals, train):
     assert v["train_red_lights"] == pytest.approx(0.5)
     # the expert: 0.5 collisions per evaluation episode (mean over seeds of 0 and 1), times 1.5 episodes
     assert v["expert_train_collisions"] == pytest.approx(0.75) and v["expert_train_red_lights"] == 0
+
+
+def test_penalised_steps_are_recovered_from_tr_and_completion():
+    # completed: 20 - 0.01 x 794 = 12.06; not completed (no bonus): -0.01 x 405 = -4.05
+    assert penalised_steps(12.06, 100.0) == pytest.approx(794)
+    assert penalised_steps(-4.05, 95.2) == pytest.approx(405)
+    got = penalised_steps(np.array([20.0, 0.0, 15.0]), np.array([100.0, 100.0, 99.99]))
+    np.testing.assert_allclose(got, [0.0, 2000.0, -1500.0])  # the last is no env episode: RC < 100, TR > 0
+    assert penalised_steps(10.0, 100.0, completion_bonus=30.0, deviation_penalty=0.1) == pytest.approx(200)
+    with pytest.raises(ValueError, match="deviation_penalty: bad value 0"):
+        penalised_steps(10.0, 100.0, deviation_penalty=0)
+
+
+def test_penalised_steps_match_the_steps_the_env_counted_in_the_committed_expert_episodes():
+    """The experts' evaluation files record the env's own count of steps beyond (0.3 m, 0.1 rad)."""
+    files = sorted(Path(__file__).parents[1].glob("data/quick/runs/sparse-expert_*/eval.csv.gz"))
+    assert files, "the committed sparse-expert runs are in data/quick/runs"
+    e = pd.concat([pd.read_csv(f) for f in files])
+    assert (e["route_completion"] >= 100).any() and (e["route_completion"] < 100).any(), "both kinds of episode"
+    np.testing.assert_allclose(penalised_steps(e["total_reward"], e["route_completion"]),
+                               e["deviating_steps_0.3m_0.1rad"], atol=1e-6)  # fmt: skip
+
+
+def test_the_safe_sirl_table_says_where_tr_comes_from(evals, train):
+    t = safe_sirl_table(evals, train, "route00", reps=200).set_index("policy")
+    # the expert: seed 0 (20 - 9) and (20 - 11) / 0.01 -> 1000, seed 1 (20 - 12) / 0.01 -> 800; SIRL 800 on both
+    assert t.loc["sparse-expert", "penalised_steps"] == pytest.approx(900)
+    assert t.loc["v", "penalised_steps"] == pytest.approx(800)
+    assert t.loc["v", "penalised_share"] == pytest.approx(800 / 2000)
 
 
 def test_the_verdicts_name_what_is_worse_than_the_expert(evals, train):

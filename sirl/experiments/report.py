@@ -117,9 +117,16 @@ def _policy(name: str) -> str:
     return registry.labels().get(name, name) if name in registry.experts() else name
 
 
+def _penalised(r) -> str:
+    """An episode's penalised steps and their share of its steps (a table made before they were: '-')."""
+    steps, share = r.get("penalised_steps", np.nan), r.get("penalised_share", np.nan)
+    return "-" if not np.isfinite(steps) else f"{steps:.0f} ({100 * share:.1f}%)"
+
+
 def safe_sirl_block(data_dir: str | Path, name: str = "safe_sirl") -> str:
     """A safe-SIRL table (``data_dir/NAME.csv``): per policy its seeds, TR, the gain over the sparse expert,
-    the safety columns and the training episodes' collisions and red lights beside the expert's in as many."""
+    the safety columns, the penalised steps per episode (where TR goes) and the training episodes' collisions and
+    red lights beside the expert's in as many."""
     import pandas as pd
 
     path = Path(data_dir) / f"{name}.csv"
@@ -136,7 +143,8 @@ def safe_sirl_block(data_dir: str | Path, name: str = "safe_sirl") -> str:
                      "P(better)": _num(r["prob_improvement"]), "driving score": _num(r["driving_score"], 1),
                      "collisions": _num(r["collisions"]), "vehicles": _num(r["collisions_vehicle"]),
                      "pedestrians": _num(r["collisions_pedestrian"]), "static": _num(r["collisions_static"]),
-                     "red lights": _num(r["red_lights"]), "steps": _num(r["steps"], 0), "w": _num(r["w"]),
+                     "red lights": _num(r["red_lights"]), "steps": _num(r["steps"], 0),
+                     "penalised steps (share)": _penalised(r), "w": _num(r["w"]),
                      "training collisions (the expert in as many)": train,
                      "training red lights (the expert)": reds})  # fmt: skip
     return markdown_table(rows)
@@ -144,7 +152,8 @@ def safe_sirl_block(data_dir: str | Path, name: str = "safe_sirl") -> str:
 
 def ablation_block(data_dir: str | Path) -> str:
     """The ablation table (``data_dir/ablation_route00.csv``): per configuration and deployment its seeds, TR,
-    the gain over the sparse expert, rliable's IQM and probability of improvement, safety, w and sigma_pi."""
+    the gain over the sparse expert, rliable's IQM and probability of improvement, safety, the penalised steps,
+    w and sigma_pi."""
     import pandas as pd
 
     path = Path(data_dir) / "ablation_route00.csv"
@@ -156,7 +165,8 @@ def ablation_block(data_dir: str | Path) -> str:
                      "P(better)": _num(r["prob_improvement"]), "driving score": _num(r["driving_score"], 1),
                      "collisions": _num(r["collisions"]), "pedestrians": _num(r["collisions_pedestrian"]),
                      "static": _num(r["collisions_static"]), "red lights": _num(r["red_lights"]),
-                     "RC %": _num(r["route_completion"], 1), "steps": _num(r["steps"], 0), "w": _num(r["w"]),
+                     "RC %": _num(r["route_completion"], 1), "steps": _num(r["steps"], 0),
+                     "penalised steps (share)": _penalised(r), "w": _num(r["w"]),
                      "sigma_pi": _num(r["sigma_pi"])})  # fmt: skip
     return markdown_table(rows)
 

@@ -75,6 +75,27 @@ def verdict(ours_mean: float, ours_ci: float, threshold: float, higher: bool = T
 SAFETY_KINDS = ("collisions_vehicle", "collisions_pedestrian", "collisions_static", "red_lights")
 
 
+def penalised_steps(total_reward, route_completion, completion_bonus: float | None = None,
+                    deviation_penalty: float | None = None):  # fmt: skip
+    """The steps the env's reward penalised in an episode (its pose off the route's desired pose), recovered from
+    the episode's TR and route completion: ``(completion_bonus * [RC = 100] - TR) / deviation_penalty``.
+
+    TR is ``-deviation_penalty`` per penalised step plus ``completion_bonus`` on arriving, and the env's RC is
+    100 exactly when it pays the bonus (``sirl.envs.town_env``), so this is exact for an episode driven with the
+    env's reward. ``completion_bonus`` and ``deviation_penalty`` default to the env's default config. Scalars or
+    arrays (element-wise).
+    """
+    from sirl.envs.config import default_config
+
+    c = default_config()
+    bonus = c["completion_bonus"] if completion_bonus is None else completion_bonus
+    penalty = c["deviation_penalty"] if deviation_penalty is None else deviation_penalty
+    if not penalty > 0:
+        raise ValueError(f"deviation_penalty: bad value {penalty!r}; allowed: a number > 0")
+    completed = np.asarray(route_completion, dtype=float) >= 100.0
+    return (bonus * completed - np.asarray(total_reward, dtype=float)) / penalty
+
+
 def iqm(scores) -> float:
     """rliable's interquartile mean of a (runs x tasks) score matrix: the 25% trimmed mean over all scores."""
     from rliable import metrics

@@ -19,6 +19,7 @@ from sirl.experiments.stats import (
     fmt,
     iqm_ci,
     mean_ci,
+    penalised_steps,
     per_seed,
     probability_of_improvement,
     summarise,
@@ -217,7 +218,7 @@ ABLATION_COLUMNS = (
     "collisions", "red_lights", "w", "sigma_pi",
 )  # fmt: skip
 ABLATION_EXTRA = ("collisions_vehicle", "collisions_pedestrian", "collisions_static", "outside_route_lanes",
-                  "route_completion", "steps")  # fmt: skip
+                  "route_completion", "steps", "penalised_steps", "penalised_share")  # fmt: skip
 
 
 def _by_config(evals, route: str):
@@ -237,12 +238,20 @@ def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int
     sparse expert's side of each pair is its mean over the same episodes (episode seeds) as the policy's.
     Safety and episode columns: means over seeds. ``w`` and ``sigma_pi``: means over the training episodes.
     The probability of improvement is left empty with fewer than 2 paired seeds.
+
+    Where TR comes from: ``penalised_steps``, an episode's steps off the desired pose
+    (:func:`sirl.experiments.stats.penalised_steps`; mean over seeds), and ``penalised_share``, that over
+    ``steps``. A policy gains TR by fewer penalised steps per step driven (steering closer to the route) or by
+    fewer steps (driving faster).
     """
     import pandas as pd
 
     prior = registry.role("prior")
     e = _by_config(evals, route)
-    metrics = ["total_reward", "driving_score", "collisions", "red_lights", *ABLATION_EXTRA]
+    e["penalised_steps"] = penalised_steps(e["total_reward"], e["route_completion"])
+    derived = ("penalised_share",)  # ratios of the per-seed means, made below
+    metrics = ["total_reward", "driving_score", "collisions", "red_lights",
+               *(m for m in ABLATION_EXTRA if m not in derived)]  # fmt: skip
     seeds = per_seed(e, ["config"], metrics)
     episodes = e.groupby(["config", "train_seed"]).size().groupby("config").min()
     prior_episodes = e.loc[e["config"] == prior, ["train_seed", "seed", "total_reward"]]
@@ -273,6 +282,7 @@ def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int
                 row.update(prob_improvement=p_imp, prob_improvement_ci_low=p_lo, prob_improvement_ci_high=p_hi)
         for m in metrics[1:]:
             row[m] = float(g[m].mean())
+        row["penalised_share"] = row["penalised_steps"] / row["steps"]
         base = str(config).removesuffix(RL_ONLY)
         if train is not None and base in train.index:
             row["w"], row["sigma_pi"] = (float(train.loc[base, k]) for k in ("w", "sigma_pi"))
@@ -287,7 +297,8 @@ SAFE_SIRL_COLUMNS = (
 )  # fmt: skip
 SAFE_SIRL_EXTRA = ("train_route", "eval_route", "tr_ci_low", "tr_ci_high", "prob_improvement", "collisions_vehicle",
                    "collisions_static", "route_completion", "steps", "w", "train_episodes",
-                   "expert_train_collisions", "expert_train_red_lights")  # fmt: skip
+                   "expert_train_collisions", "expert_train_red_lights", "penalised_steps",
+                   "penalised_share")  # fmt: skip
 
 
 PAIRED_COLUMNS = (
