@@ -114,6 +114,18 @@ others.round(3)
 X.safe_sirl_verdicts(table)
 
 # %% [markdown]
+# The same for the final design on the other routes. A partial grid may have the sparse expert at more seeds than
+# the design on a route: its safety columns are then its mean over all of them (the seeds column says).
+
+
+# %%
+def verdicts(t):  # one route's table: its learning policies against the sparse expert there
+    return X.safe_sirl_verdicts(t).assign(train_route=t["train_route"].iloc[0], eval_route=t["eval_route"].iloc[0])
+
+
+pd.concat([verdicts(t) for t in routes], ignore_index=True) if routes else "no run on another route is done yet"
+
+# %% [markdown]
 # ## The final design driving route00
 
 # %%

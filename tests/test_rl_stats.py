@@ -67,6 +67,10 @@ def test_paired_safety_verdicts():
     assert stats.paired_safety(lower_score, ref)["verdict"] == "less safe"
     with pytest.raises(ValueError, match="seeds differ"):
         stats.paired_safety(ref.iloc[:2], ref)
+    # the same rates in another float order (0.1 + 0.2 + 0.3 over 3 > 0.2 by 4e-17) are equal, not worse on average
+    tie = _units(collisions_pedestrian=[(0.1 + 0.2 + 0.3) / 3] * 2, driving_score=[60.0, 60])
+    assert stats.paired_safety(tie, _units(collisions_pedestrian=[0.2, 0.2], driving_score=[60.0, 60]))[
+        "verdict"] == "no less safe"  # fmt: skip
 
 
 def test_claims_report_safety_beside_tr(tmp_path):

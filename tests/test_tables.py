@@ -131,6 +131,19 @@ def test_the_verdicts_name_what_is_worse_than_the_expert(evals, train):
     assert goal.loc["v", "tr_gain_pct"] == pytest.approx(200 / 11) and goal.loc["v", "tr_goal"]
 
 
+def test_equal_means_in_other_float_order_are_no_worse(evals, train):
+    """0.1 + 0.2 + 0.3 over 3 is 0.20000000000000004, one pedestrian in 5 episodes 0.2: the same rate."""
+    table = safe_sirl_table(evals, train, reps=200)
+    table.loc[table["policy"] == "v", "collisions_pedestrian"] = (0.1 + 0.2 + 0.3) / 3
+    table.loc[table["policy"] == "sparse-expert", "collisions_pedestrian"] = 1 / 5
+    assert (0.1 + 0.2 + 0.3) / 3 > 1 / 5, "the float order this test is about"
+    v = safe_sirl_verdicts(table).set_index("policy").loc["v"]
+    assert v["worse_than_the_expert_on"] == "driving_score"
+    table.loc[table["policy"] == "v", "collisions_pedestrian"] = 0.21  # a real difference still counts
+    v = safe_sirl_verdicts(table).set_index("policy").loc["v"]
+    assert v["worse_than_the_expert_on"] == "driving_score, collisions_pedestrian"
+
+
 def test_the_verdicts_need_the_prior(evals, train):
     table = safe_sirl_table(evals, train, reps=200)
     with pytest.raises(ValueError, match="no row for the prior 'dense-expert'"):

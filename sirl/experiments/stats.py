@@ -73,6 +73,7 @@ def verdict(ours_mean: float, ours_ci: float, threshold: float, higher: bool = T
 # resamples as rliable.library.StratifiedBootstrap(task_bootstrap=False) does, with percentile intervals.
 
 SAFETY_KINDS = ("collisions_vehicle", "collisions_pedestrian", "collisions_static", "red_lights")
+TIE = 1e-9  # means this close are equal: the same counts averaged in another order differ in their last bits
 
 
 def penalised_steps(total_reward, route_completion, completion_bonus: float | None = None,
@@ -153,7 +154,8 @@ def paired_safety(ours, ref, confidence: float = 0.95) -> dict:
 
     Per kind (and for the driving score) the paired difference ours - ref over seeds, its mean and Student-t CI.
     The verdict: ``"less safe"`` where some kind's CI lies wholly above 0 or the driving score's wholly below;
-    ``"no less safe"`` where every kind's mean difference is <= 0 and the driving score's >= 0;
+    ``"no less safe"`` where every kind's mean difference is <= 0 and the driving score's >= 0 (within
+    :data:`TIE`);
     ``"inconclusive"`` otherwise. Returns ``{"verdict", "text", "diff": {kind: (mean, half)}}``.
     """
     ours, ref = ours.sort_index(), ref.sort_index()
@@ -164,9 +166,9 @@ def paired_safety(ours, ref, confidence: float = 0.95) -> dict:
         mean, half, _ = mean_ci(ours[kind] - ref[kind], confidence)
         diff[kind] = (mean, half)
         sign = -1 if kind == "driving_score" else 1  # more infractions are worse, a lower driving score is
-        if np.isfinite(half) and sign * mean - half > 0:
+        if np.isfinite(half) and sign * mean - half > TIE:
             less = True
-        if sign * mean > 0:
+        if sign * mean > TIE:
             worse_mean = True
     verdict_ = "less safe" if less else "no less safe" if not worse_mean else "inconclusive"
     names = {"collisions_vehicle": "vehicles", "collisions_pedestrian": "pedestrians", "collisions_static": "static",

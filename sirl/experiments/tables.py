@@ -16,6 +16,7 @@ from sirl.experiments.config import paper
 from sirl.experiments.probes import RL_ONLY
 from sirl.experiments.stats import (
     SAFETY_KINDS,
+    TIE,
     fmt,
     iqm_ci,
     mean_ci,
@@ -386,7 +387,8 @@ def safe_sirl_verdicts(table, prior: str | None = None, goal_pct: float | None =
     ``configs/paper.yaml``) and its CI's low end above 0.
     ``worse_than_the_expert_on``: the driving score if lower than the prior's, and each collision kind and red
     lights where the mean is higher. ``worse_while_learning_on``: training collisions or red lights above what
-    the prior makes in as many episodes. Comparisons of means (the CIs are in the table beside them).
+    the prior makes in as many episodes. Comparisons of means (the CIs are in the table beside them), with means
+    within :data:`TIE` of each other equal.
     """
     import pandas as pd
 
@@ -400,9 +402,9 @@ def safe_sirl_verdicts(table, prior: str | None = None, goal_pct: float | None =
     for policy, r in rows.iterrows():
         if policy in registry.experts():
             continue
-        safety = ["driving_score"] if r["driving_score"] < ref["driving_score"] else []
-        safety += [k for k in SAFETY_KINDS if r[k] > ref[k]]
-        learning = [k for k in ("collisions", "red_lights") if r[f"train_{k}"] > r[f"expert_train_{k}"]]
+        safety = ["driving_score"] if r["driving_score"] < ref["driving_score"] - TIE else []
+        safety += [k for k in SAFETY_KINDS if r[k] > ref[k] + TIE]
+        learning = [k for k in ("collisions", "red_lights") if r[f"train_{k}"] > r[f"expert_train_{k}"] + TIE]
         goal = r["n_seeds"] >= min_seeds and r["tr_gain_pct"] >= goal_pct and r["tr_gain_ci_low"] > 0
         out.append({"policy": policy, "n_seeds": r["n_seeds"], "tr_gain_pct": r["tr_gain_pct"],
                     "tr_gain_ci_low": r["tr_gain_ci_low"], "tr_goal": bool(goal),
