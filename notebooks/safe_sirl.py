@@ -91,6 +91,7 @@ display
 
 # %% [markdown]
 # ## The final design on the other training routes and on the unseen test route
+# Each route's rows over the seeds the final design has run there (a partial grid may have more of the experts).
 
 
 # %%
@@ -99,8 +100,13 @@ def has(train_route, eval_route):  # the final design's runs there, finished (a 
     return bool((e.get("variant") == final).any())
 
 
+def same_seeds(train_route, eval_route):  # the episodes there of the seeds the final design has run: the same ones
+    e = evals[(evals["train_route"] == train_route) & (evals["eval_route"] == eval_route)]
+    return evals[evals["train_seed"].isin(e.loc[e["variant"] == final, "train_seed"])]
+
+
 pairs = [(r, r) for r in study.profile.routes[1:]] + [("route00", "test")]
-routes = [X.safe_sirl_table(evals, train, r, e) for r, e in pairs if has(r, e)]
+routes = [X.safe_sirl_table(same_seeds(r, e), train, r, e) for r, e in pairs if has(r, e)]
 keep = [final, "sparse-expert", "dense-expert"]
 others = pd.concat([t[t["policy"].isin(keep)] for t in routes], ignore_index=True) if routes else pd.DataFrame()
 others = study.save(others.reindex(columns=table.columns), "safe_sirl_routes")
@@ -114,8 +120,8 @@ others.round(3)
 X.safe_sirl_verdicts(table)
 
 # %% [markdown]
-# The same for the final design on the other routes. A partial grid may have the sparse expert at more seeds than
-# the design on a route: its safety columns are then its mean over all of them (the seeds column says).
+# The same for the final design on the other routes (each table above has the seeds the final design has run
+# there, so the sparse expert's row is over the same episodes).
 
 
 # %%
