@@ -95,18 +95,15 @@ display
 
 
 # %%
-def has(train_route, eval_route):  # the final design's runs there, finished (a partial grid may lack them)
+def final_seeds(train_route, eval_route):  # the seeds the final design has finished there (a partial grid: some)
     e = evals[(evals["train_route"] == train_route) & (evals["eval_route"] == eval_route)]
-    return bool((e.get("variant") == final).any())
-
-
-def same_seeds(train_route, eval_route):  # the episodes there of the seeds the final design has run: the same ones
-    e = evals[(evals["train_route"] == train_route) & (evals["eval_route"] == eval_route)]
-    return evals[evals["train_seed"].isin(e.loc[e["variant"] == final, "train_seed"])]
+    return e.loc[e["variant"] == final, "train_seed"].unique()
 
 
 pairs = [(r, r) for r in study.profile.routes[1:]] + [("route00", "test")]
-routes = [X.safe_sirl_table(same_seeds(r, e), train, r, e) for r, e in pairs if has(r, e)]
+# each route's episodes of those seeds only, so that the sparse expert's row is over the same episodes
+routes = [X.safe_sirl_table(evals[evals["train_seed"].isin(final_seeds(r, e))], train, r, e)
+          for r, e in pairs if len(final_seeds(r, e))]  # fmt: skip
 keep = [final, "sparse-expert", "dense-expert"]
 others = pd.concat([t[t["policy"].isin(keep)] for t in routes], ignore_index=True) if routes else pd.DataFrame()
 others = study.save(others.reindex(columns=table.columns), "safe_sirl_routes")

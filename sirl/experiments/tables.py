@@ -250,9 +250,8 @@ def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int
     prior = registry.role("prior")
     e = _by_config(evals, route)
     e["penalised_steps"] = penalised_steps(e["total_reward"], e["route_completion"])
-    derived = ("penalised_share",)  # ratios of the per-seed means, made below
-    metrics = ["total_reward", "driving_score", "collisions", "red_lights",
-               *(m for m in ABLATION_EXTRA if m not in derived)]  # fmt: skip
+    per_episode = [m for m in ABLATION_EXTRA if m != "penalised_share"]  # the share: a ratio of means, below
+    metrics = ["total_reward", "driving_score", "collisions", "red_lights", *per_episode]
     seeds = per_seed(e, ["config"], metrics)
     episodes = e.groupby(["config", "train_seed"]).size().groupby("config").min()
     prior_episodes = e.loc[e["config"] == prior, ["train_seed", "seed", "total_reward"]]
