@@ -45,6 +45,8 @@ variants = None  # labels of the study's variants to run (a subset: a screen); N
 compute = True  # False: tabulate only the runs already cached (a partial grid; rl-only episodes are still driven)
 gif_seconds = 60  # length of the final design's GIF on route00 [simulated s]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
+probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
+probe_policies = ["safe sirl (final)", "base (four changes)"]  # learning policies split, beside the sparse expert
 
 # %%
 import pandas as pd
@@ -127,6 +129,22 @@ def verdicts(t):  # one route's table: its learning policies against the sparse 
 
 
 pd.concat([verdicts(t) for t in routes], ignore_index=True) if routes else "no run on another route is done yet"
+
+# %% [markdown]
+# ## Where the penalised steps fall
+# TR is 20 on completion less 0.01 per step off the desired pose. The final design holds phi at the prior where
+# the prior flags a hazard or a swerve, so its learners steer only the other steps. The first `probe_episodes`
+# evaluation episodes of each run (the tables' episodes) are driven again, step by step: the share of steps
+# flagged, of the penalised steps those on flagged steps and at a standstill, the penalised rate per flagged and
+# unflagged step, w on the unflagged ones, and `ceiling_gain_pct`: what the episodes would gain without one
+# penalised unflagged step (the most that better steering where the learners have a say could bring). Runs whose
+# models are gone (restored from the archive) are left out unless their split was cached before.
+
+# %%
+probed = [s for s in study.specs if not s.learns or dict(s.tags).get("variant") in probe_policies]
+where = X.penalised_where_runs(probed, study.runs, probe_episodes)
+split = study.save(X.penalised_split_table(where), "safe_sirl_penalised")
+split.round(3)
 
 # %% [markdown]
 # ## The final design driving route00

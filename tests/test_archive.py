@@ -25,6 +25,7 @@ def grid(tmp_path_factory):
             spec("sparse-expert", "route00", 0, env_config=SHORT, eval_episodes=1, traffic="light")]  # fmt: skip
     run_grid(done, root, workers=1, progress=False)
     probes.rl_only_evals(done, root, 1)  # the ensemble-alone episodes, cached beside eval.csv
+    probes.penalised_where_runs(done, root, 1)  # where the penalised steps fall, cached beside eval.csv
     never = spec("sirl", "route00", 1, 130, env_config=SHORT, hyper=SMALL, eval_episodes=1, traffic="light")
     return root, done, never
 
@@ -34,8 +35,9 @@ def test_save_keeps_the_small_files_of_finished_runs_only(grid, tmp_path):
     saved = archive.save([*done, never], root, tmp_path)
     assert saved == [s.name() for s in done], "the run that never started is not archived"
     files = sorted(f.name for f in (tmp_path / done[0].name()).iterdir())
-    assert files == sorted(f"{n}.gz" for n in ("run.json", "eval.csv", "episodes.csv", "first_episode_actions.csv",
-                                              "eval_rl_only_1.csv", "result.json"))  # fmt: skip
+    small = ("run.json", "eval.csv", "episodes.csv", "first_episode_actions.csv", "eval_rl_only_1.csv",
+             "penalised_where_1.csv", "result.json")  # fmt: skip
+    assert files == sorted(f"{n}.gz" for n in small)
     assert not (tmp_path / done[0].name() / "model.zip.gz").exists(), "no models, checkpoints or logs"
     for f in (tmp_path / done[0].name()).iterdir():
         assert gzip.decompress(f.read_bytes()) == (root / done[0].name() / f.name[:-3]).read_bytes(), f.name
@@ -62,6 +64,21 @@ def test_save_adds_the_ensemble_episodes_driven_after_the_run_was_archived(grid,
     assert archive.save(done[:1], cache, tmp_path / "archive") == [], "nothing new: nothing added"
 
 
+def test_penalised_where_runs_drive_the_runs_own_evaluation_episodes(grid):
+    """The probe's episodes are each run's evaluation episodes (the sparse expert's driven by its prior's held
+    command): the same TR and steps as its eval.csv; a run that never started is skipped."""
+    root, done, never = grid
+    where = probes.penalised_where_runs([*done, never], root, 1)
+    evals = eval_episodes(done, root)
+    assert sorted(where["method"]) == ["sirl", "sparse-expert"]
+    merged = where.merge(evals, on=["method", "seed"], suffixes=("", "_eval"))
+    assert len(merged) == 2
+    assert merged["total_reward"].tolist() == pytest.approx(merged["total_reward_eval"].tolist())
+    assert merged["steps"].tolist() == merged["steps_eval"].tolist()
+    with pytest.raises(ValueError, match=r"episodes: bad value 0; allowed: an integer >= 1"):
+        probes.penalised_where_runs(done, root, 0)
+
+
 def test_save_gives_the_same_bytes_for_the_same_run(grid, tmp_path):
     root, done, _ = grid
     archive.save(done, root, tmp_path / "a")
@@ -82,6 +99,8 @@ def test_a_lost_cache_is_restored_to_the_same_tables(grid, tmp_path):
     assert not (fresh / done[0].name() / "model.zip").exists()
     pd.testing.assert_frame_equal(probes.rl_only_evals(done, fresh, 1), probes.rl_only_evals(done, root, 1),
                                   obj="the cached ensemble-alone episodes of a run without its model")  # fmt: skip
+    where = probes.penalised_where_runs
+    pd.testing.assert_frame_equal(where(done, fresh, 1), where(done, root, 1), obj="the cached penalised-step split")
     assert archive.restore(done, fresh, tmp_path / "archive") == [], "a finished run is not restored again"
     # what runs next skips the restored runs: nothing is computed again
     results = [json.loads((fresh / s.name() / "result.json").read_text()) for s in done]

@@ -307,7 +307,7 @@ def test_the_readmes_generated_blocks_match_data(tmp_path):
 
 DOCS_WITH_BLOCKS = {
     "docs/results.md": {"ablation"},
-    "docs/beyond/safe-sirl.md": {"safe_sirl", "safe_sirl_heldout", "safe_sirl_routes"},
+    "docs/beyond/safe-sirl.md": {"safe_sirl", "safe_sirl_heldout", "safe_sirl_routes", "safe_sirl_penalised"},
 }
 
 
@@ -332,6 +332,15 @@ def test_the_study_tables_format_by_hand(tmp_path, capsys):
     assert report._gain(row) == "+7.6 [1.8, 13.4]"
     assert report._gain({**row, "tr_gain_ci_low": float("nan")}) == "+7.6", "one seed: no interval"
     assert "is not made yet" in report.safe_sirl_block(tmp_path, "safe_sirl_heldout")
+    assert "is not made yet" in report.penalised_block(tmp_path)
+    pd.DataFrame([{"policy": "sparse-expert", "train_route": "route00", "n_seeds": 5, "episodes": 15, "tr_mean": 13.917,
+                   "steps": 2431.5, "penalised": 608.3, "flagged_share": 0.6104, "penalised_flagged_share": 0.534,
+                   "penalised_stopped_share": 0.2183, "penalised_rate_flagged": 0.2191,
+                   "penalised_rate_unflagged": 0.2991, "w_unflagged": float("nan"), "ceiling_tr": 16.754,
+                   "ceiling_gain_pct": 20.382}]).to_csv(tmp_path / "safe_sirl_penalised.csv", index=False)  # fmt: skip
+    row = report.penalised_block(tmp_path).splitlines()[-1]
+    assert row == ("| Sparse expert | route00 | 5 x 3 | 13.92 | 2432 | 608 | 61.0% | 53.4% | 21.8% | 0.219 | 0.299 | - "
+                   "| 16.75 (+20.4%) |")  # fmt: skip
     page = tmp_path / "page.md"
     page.write_text("<!-- BEGIN generated: tables -->\n<!-- END generated: tables -->\n")
     assert report.main([str(page), "--data", "data/quick"]) == 1, "an unknown block"

@@ -199,4 +199,14 @@ def test_safe_sirl(shared):
     assert set(zip(routes["train_route"], routes["eval_route"], strict=True)) == {("route01", "route01"),
                                                                                ("route00", "test")}  # fmt: skip
     assert set(routes["policy"]) == {final, "sparse-expert", "dense-expert"}
+    split = pd.read_csv(data / "safe_sirl_penalised.csv").set_index(["policy", "train_route"])
+    assert set(split.index) == {(p, r) for p in (final, "sparse-expert") for r in ("route00", "route01")}
+    from sirl.runner import EVAL_SEED
+
+    first = e[(e["seed"] == EVAL_SEED + 100 * e["train_seed"]) & (e["eval_route"] == e["train_route"])]
+    first = first.assign(policy=first["variant"].fillna(first["method"])).groupby(["policy", "train_route"])
+    tr = first["total_reward"].mean()  # the probe drives each run's first evaluation episode (smoke: its only one)
+    assert split["tr_mean"].to_dict() == pytest.approx(tr.reindex(split.index).to_dict())
+    for column in ("flagged_share", "penalised_flagged_share", "penalised_rate_unflagged"):
+        _in_range(split.reset_index(), column, 0.0, 1.0)
     _figure(shared, "safe_sirl_route00.gif")

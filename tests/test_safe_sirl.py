@@ -196,10 +196,26 @@ def test_collision_window_by_hand():
     assert np.isnan(empty["w"]) and np.isnan(empty["lateral_max"]), "a hit at the reset has no window"
 
 
-def test_collision_context_drives_the_runs_own_evaluation_episode(tmp_path):
-    """The probe's episode is the evaluation's: as many collisions of each kind as the run's evaluation there."""
+def test_penalised_split_counts_by_hand():
+    from sirl.experiments import penalised_split
+
+    nan = float("nan")
+    steps = [(True, True, 0.0, nan), (True, False, 3.0, nan), (False, True, 0.2, 0.5), (False, True, 5.0, 0.3),
+             (False, False, 5.0, 0.1)]  # fmt: skip
+    got = penalised_split(steps, stopped_mps=0.5)
+    assert {k: got[k] for k in ("steps", "flagged", "penalised", "penalised_flagged", "penalised_stopped")} == {
+        "steps": 5, "flagged": 2, "penalised": 3, "penalised_flagged": 1, "penalised_stopped": 2}  # fmt: skip
+    assert got["w_unflagged"] == pytest.approx(0.3)
+    assert np.isnan(penalised_split([(False, True, 1.0, nan)])["w_unflagged"]), "an expert's steps have no w"
+    assert penalised_split([])["steps"] == 0
+
+
+def test_probes_drive_the_runs_own_evaluation_episodes(tmp_path):
+    """The probes' episodes are the evaluation's: as many collisions of each kind as the run's evaluation there,
+    and as many penalised steps as its TR charges."""
     from sirl.evaluation import evaluate
-    from sirl.experiments import collision_context
+    from sirl.experiments import collision_context, penalised_where
+    from sirl.experiments.stats import penalised_steps
     from sirl.spec import train_spec
     from sirl.training import train
 
@@ -212,6 +228,18 @@ def test_collision_context_drives_the_runs_own_evaluation_episode(tmp_path):
         rows = collision_context(tmp_path / "sirl", seeds, kind=kind, before_s=2.0)
         assert len(rows) == sum(e[f"collisions_{kind}"] for e in evals), kind
         assert rows.empty or (rows["w"].between(0, 1).all() and rows["seed"].isin(seeds).all())
+    where = penalised_where(seeds, run_dir=tmp_path / "sirl")
+    assert where["total_reward"].tolist() == pytest.approx([e["total_reward"] for e in evals])
+    assert where["steps"].tolist() == [e["steps"] for e in evals]
+    assert where["w_unflagged"].between(0, 1).all()
+    expert = penalised_where(seeds, env_args={"route": "route00", **env})  # the sparse expert's held command
+    for table in (where, expert):
+        charged = penalised_steps(table["total_reward"], table["route_completion"])
+        assert table["penalised"].tolist() == pytest.approx(list(charged)), "TR charges 0.01 per penalised step"
+        assert (table["penalised_flagged"] <= table[["penalised", "flagged"]].min(axis=1)).all()
+        assert (table["penalised_stopped"] <= table["penalised"]).all() and (table["flagged"] <= table["steps"]).all()
+    assert expert["w_unflagged"].isna().all() and (expert["flagged"] > 0).any(), "the expert's prior flags hazards"
     train(train_spec("sac", "route00", 0, 60, None, "none", env, {"net_arch": [16, 16]}), tmp_path / "sac")
-    with pytest.raises(ValueError, match=r"run_dir: bad value .*\(sac\); allowed: a run of a composite method"):
-        collision_context(tmp_path / "sac", [0])
+    for probe in (lambda: collision_context(tmp_path / "sac", [0]), lambda: penalised_where([0], tmp_path / "sac")):
+        with pytest.raises(ValueError, match=r"run_dir: bad value .*\(sac\); allowed: a run of a composite method"):
+            probe()

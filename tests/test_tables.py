@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sirl.experiments import ablation_table, paired_episodes, safe_sirl_table, safe_sirl_verdicts
-from sirl.experiments.stats import penalised_steps
+from sirl.experiments import ablation_table, paired_episodes, penalised_split_table, safe_sirl_table, safe_sirl_verdicts
+from sirl.experiments.stats import penalised_steps, total_reward_of
 
 SAFETY = ("collisions_vehicle", "collisions_pedestrian", "collisions_static")
 
@@ -96,6 +96,50 @@ def test_penalised_steps_are_recovered_from_tr_and_completion():
     assert penalised_steps(10.0, 100.0, completion_bonus=30.0, deviation_penalty=0.1) == pytest.approx(200)
     with pytest.raises(ValueError, match="deviation_penalty: bad value 0"):
         penalised_steps(10.0, 100.0, deviation_penalty=0)
+
+
+def test_total_reward_of_is_the_inverse_of_penalised_steps():
+    assert total_reward_of(794, 100.0) == pytest.approx(12.06)
+    assert total_reward_of(405, 95.2) == pytest.approx(-4.05)
+    tr, rc = np.array([12.06, -4.05, 20.0]), np.array([100.0, 95.2, 100.0])
+    np.testing.assert_allclose(total_reward_of(penalised_steps(tr, rc), rc), tr)
+    assert total_reward_of(200, 100.0, completion_bonus=30.0, deviation_penalty=0.1) == pytest.approx(10.0)
+    with pytest.raises(ValueError, match="deviation_penalty: bad value -1"):
+        total_reward_of(1, 100.0, deviation_penalty=-1)
+
+
+def test_the_penalised_split_table_by_hand():
+    """Two expert episodes and one SIRL episode split by the prior's flag; shares of sums, ceilings of means."""
+
+    def row(method, variant, seed, tr, rc, steps, flagged, pen, pen_flagged, pen_stopped, w):
+        return {"method": method, "variant": variant, "train_seed": seed, "train_route": "route00",
+                "eval_route": "route00", "total_reward": tr, "route_completion": rc, "steps": steps,
+                "flagged": flagged, "penalised": pen, "penalised_flagged": pen_flagged,
+                "penalised_stopped": pen_stopped, "w_unflagged": w}  # fmt: skip
+
+    where = pd.DataFrame([
+        row("sparse-expert", None, 0, 12.0, 100.0, 2000, 1200, 800, 500, 200, float("nan")),  # 20 - 8
+        row("sparse-expert", None, 1, 14.0, 100.0, 1000, 400, 600, 300, 100, float("nan")),  # 20 - 6
+        row("sirl", "v", 0, -3.0, 90.0, 1000, 500, 300, 100, 0, 0.4),  # no bonus: -0.01 x 300
+    ])  # fmt: skip
+    t = penalised_split_table(where).set_index("policy")
+    e = t.loc["sparse-expert"]
+    assert (e["n_seeds"], e["episodes"], e["tr_mean"], e["steps"], e["penalised"]) == (2, 2, 13.0, 1500.0, 700.0)
+    assert e["flagged_share"] == pytest.approx(1600 / 3000)
+    assert e["penalised_flagged_share"] == pytest.approx(800 / 1400)
+    assert e["penalised_stopped_share"] == pytest.approx(300 / 1400)
+    assert e["penalised_rate_flagged"] == pytest.approx(800 / 1600)
+    assert e["penalised_rate_unflagged"] == pytest.approx(600 / 1400)
+    # without a penalised unflagged step: 20 - 5 and 20 - 3, a mean of 16 against 13
+    assert e["ceiling_tr"] == pytest.approx(16.0) and e["ceiling_gain_pct"] == pytest.approx(100 * 3 / 13)
+    assert np.isnan(e["w_unflagged"])
+    v = t.loc["v"]
+    assert v["ceiling_tr"] == pytest.approx(-1.0) and v["w_unflagged"] == pytest.approx(0.4)
+    assert penalised_split_table(where.iloc[:0]).empty
+    alone = penalised_split_table(where.iloc[:2].drop(columns="variant"))  # the experts' runs alone: no variant
+    pd.testing.assert_series_equal(alone.set_index("policy").loc["sparse-expert"], e)
+    clean = penalised_split_table(where.assign(total_reward=0.0, penalised=0, penalised_flagged=0, penalised_stopped=0))
+    assert clean[["penalised_flagged_share", "ceiling_gain_pct"]].isna().all().all(), "no penalised step: no share"
 
 
 def test_penalised_steps_match_the_steps_the_env_counted_in_the_committed_expert_episodes():

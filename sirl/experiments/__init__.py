@@ -27,12 +27,21 @@ from pathlib import Path
 from sirl.experiments.config import Profile, Study, load_study, paper, profile, profiles
 from sirl.experiments.figures import action_distributions, learning_curves, variant_curves
 from sirl.experiments.grids import study_specs
-from sirl.experiments.probes import collision_context, deployments, ensemble_spread, rl_only_evals
+from sirl.experiments.probes import (
+    collision_context,
+    deployments,
+    ensemble_spread,
+    penalised_split,
+    penalised_where,
+    penalised_where_runs,
+    rl_only_evals,
+)
 from sirl.experiments.stats import fmt, mean_ci, per_seed, summarise, verdict
 from sirl.experiments.tables import (
     TABLE3_METRICS,
     ablation_table,
     paired_episodes,
+    penalised_split_table,
     safe_sirl_table,
     safe_sirl_verdicts,
     show,
@@ -53,7 +62,9 @@ __all__ = [
     "TABLE3_METRICS", "Profile", "Study", "StudyRun", "ablation_table", "action_distributions", "collision_context",
     "deployments",
     "ensemble_spread", "fmt",
-    "learning_curves", "load_study", "mean_ci", "paired_episodes", "paper", "per_seed", "profile", "profiles",
+    "learning_curves", "load_study", "mean_ci", "paired_episodes", "paper", "penalised_split",
+    "penalised_split_table", "penalised_where", "penalised_where_runs",
+    "per_seed", "profile", "profiles",
     "rl_only_evals",
     "safe_sirl_table", "safe_sirl_verdicts", "show",
     "study", "study_specs", "summarise", "table1", "table2", "table2_variance", "table3", "table4",

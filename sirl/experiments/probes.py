@@ -78,24 +78,77 @@ def rl_only_evals(specs, runs, episodes: int):
     on the first ``episodes`` of the run's own evaluation episodes (same seeds). Cached per run in
     ``eval_rl_only_{episodes}.csv`` beside its ``eval.csv`` (and archived with it: a restored run without its
     model still has them). Rows as :func:`sirl.runner.eval_episodes`'s."""
+    from sirl.evaluation import evaluate
+
+    def drive(s, run_dir):
+        rows = evaluate(run_dir, s.route, episodes, s.eval_seed(), mode="rl-only")
+        return [{"eval_route": s.route, **r} for r in rows]
+
+    _check_episodes(episodes)
+    ours = [s for s in specs if s.method == registry.role("ours")]
+    return _cached_per_run(ours, runs, f"eval_rl_only_{episodes}.csv", drive)
+
+
+def _check_episodes(episodes) -> None:
+    if isinstance(episodes, bool) or not (isinstance(episodes, int) and episodes >= 1):
+        raise ValueError(f"episodes: bad value {episodes!r}; allowed: an integer >= 1")
+
+
+def _cached_per_run(specs, runs, file: str, drive):
+    """The CSV ``file`` of each run of ``specs`` (:func:`sirl.runner.run_table`), computed by ``drive(spec,
+    run_dir)`` (its rows) where a finished run lacks it: a learning run only where its model is there (a run
+    restored from the archive keeps the files computed before, :data:`sirl.experiments.archive.FILES`)."""
     from pathlib import Path
 
     from sirl.atomic import write_csv_atomic
-    from sirl.evaluation import evaluate
     from sirl.runner import run_table
 
-    if isinstance(episodes, bool) or not (isinstance(episodes, int) and episodes >= 1):
-        raise ValueError(f"episodes: bad value {episodes!r}; allowed: an integer >= 1")
-    file, done = f"eval_rl_only_{episodes}.csv", []
+    done = []
     for s in specs:
         run_dir = Path(runs) / s.name()
-        if s.method != registry.role("ours") or not ((run_dir / file).exists() or (run_dir / "model.zip").exists()):
-            continue  # neither cached nor computable (a run restored from the archive keeps its cached file)
         if not (run_dir / file).exists():
-            rows = evaluate(run_dir, s.route, episodes, s.eval_seed(), mode="rl-only")
-            write_csv_atomic(run_dir / file, [{"eval_route": s.route, **r} for r in rows])
+            if not (run_dir / "result.json").exists() or (s.learns and not (run_dir / "model.zip").exists()):
+                continue  # neither cached nor computable
+            write_csv_atomic(run_dir / file, drive(s, run_dir))
         done.append(s)
     return run_table(done, runs, file)
+
+
+def penalised_where_runs(specs, runs, episodes: int, keys: tuple[str, ...] = ("hazard", "swerve")):
+    """:func:`penalised_where` on the first ``episodes`` (at most the run's own number) of each run's evaluation
+    episodes on its training route (the same seeds, so its TR and penalised steps are those of the run's
+    ``eval.csv``), for the trained SIRL runs of ``specs`` and the sparse expert's (its prior's held command, which
+    drives as the expert does) that were evaluated on their training route. Cached per run in
+    ``penalised_where_{episodes}.csv`` beside ``eval.csv`` and archived with it. Rows as :func:`penalised_where`'s,
+    with ``eval_route``, the spec's columns in front."""
+    from sirl.spec import thaw
+
+    def drive(s, run_dir):
+        seeds = range(s.eval_seed(), s.eval_seed() + min(episodes, s.eval_episodes))
+        if s.learns:
+            rows = penalised_where(seeds, run_dir=run_dir, keys=keys)
+        else:
+            env_args = {"route": s.route, "traffic": s.traffic, **thaw(s.env_config)}
+            rows = penalised_where(seeds, env_args=env_args, keys=keys)
+        return [{"eval_route": s.route, **r} for r in rows.to_dict("records")]
+
+    _check_episodes(episodes)
+    probed = [s for s in specs if s.method in (registry.role("ours"), registry.role("prior")) and s.route in s.routes]
+    return _cached_per_run(probed, runs, f"penalised_where_{episodes}.csv", drive)
+
+
+def composite_driver(run_dir):
+    """``(driver, spec)``: the trained run in ``run_dir`` deployed as evaluated (its composite policy,
+    deterministic), and its spec; ``ValueError`` for a run of a method without a composite policy."""
+    from pathlib import Path
+
+    from sirl.episode import ModelDriver
+    from sirl.training import load
+
+    model, spec = load(Path(run_dir))
+    if registry.get(spec.method).acts != "composite":
+        raise ValueError(f"run_dir: bad value {str(run_dir)!r} ({spec.method}); allowed: a run of a composite method")
+    return ModelDriver(model, spec.method, "fused", deterministic=True), spec
 
 
 def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.0):
@@ -105,17 +158,12 @@ def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.
     the ego, the ego's speed, whether a static object blocked the lane) and, over the ``before_s`` seconds
     before it, the RL policy's mean fusion weight ``w``, the share of steps the prior flagged a hazard or a
     swerve, and the ego's lateral offset from the route's centre line (min, max)."""
-    from pathlib import Path
-
     import pandas as pd
 
-    from sirl.episode import ModelDriver, run_episode
-    from sirl.training import load, make_env
+    from sirl.episode import run_episode
+    from sirl.training import make_env
 
-    model, spec = load(Path(run_dir))
-    if registry.get(spec.method).acts != "composite":
-        raise ValueError(f"run_dir: bad value {str(run_dir)!r} ({spec.method}); allowed: a run of a composite method")
-    driver = ModelDriver(model, spec.method, "fused", deterministic=True)
+    driver, spec = composite_driver(run_dir)
     weight = driver.fusion_weight
     env = make_env(seed=int(seeds[0]), **spec.env_args())
     period = 1.0 / env.unwrapped.config["policy_frequency"]
@@ -149,3 +197,59 @@ def collision_window(hit: dict, steps: list[tuple], period: float, before_s: flo
     return {"time_s": hit["time_s"], "where": hit["where"], "ego_speed": hit["ego_speed"],
             "blocking": hit.get("blocking"), "w": of(np.mean, 0), "hazard_share": of(np.mean, 1),
             "swerve_share": of(np.mean, 2), "lateral_min": of(np.min, 3), "lateral_max": of(np.max, 3)}  # fmt: skip
+
+
+def penalised_where(seeds, run_dir=None, env_args: dict | None = None, keys: tuple[str, ...] = ("hazard", "swerve"),
+                    stopped_mps: float = 0.5):  # fmt: skip
+    """Where the penalised steps of an episode fall (the steps off the desired pose, 0.01 of TR each): on the steps
+    where the prior flags a hazard (any of ``keys`` of ``info["prior"]`` at the step's decision), where a SIRL
+    with ``sigma_psi_hazard`` holds phi at the prior, or elsewhere, where the learners have a say. One row per env
+    episode seed of ``seeds``: :func:`penalised_split`'s counts and the episode's TR, RC and steps.
+
+    ``run_dir`` None: the sparse expert's prior drives the env of ``env_args`` (:func:`sirl.training.make_env`'s
+    arguments; route00 by default) by its held command (:class:`sirl.episode.PriorDriver`); else the trained
+    composite run in ``run_dir`` drives its training env deterministically, as evaluated, and each row also has
+    the mean fusion weight ``w`` on the unflagged steps (``w_unflagged``)."""
+    import pandas as pd
+
+    from sirl.episode import PriorDriver, run_episode
+    from sirl.training import make_env
+
+    weight = None
+    if run_dir is None:
+        driver, env_args = PriorDriver(), {"route": "route00"} if env_args is None else env_args
+    else:
+        driver, spec = composite_driver(run_dir)
+        weight, env_args = driver.fusion_weight, spec.env_args()
+    env = make_env(seed=int(seeds[0]), **env_args)
+    rows = []
+    for seed in seeds:
+        steps, decision = [], {}
+
+        def record(k, obs, info, done, steps=steps, decision=decision):
+            if k > 0:  # the flag (and w) the policy saw when it chose this step's action; the pose it led to
+                steps.append((decision["flag"], bool(info["deviates"]), float(env.unwrapped.ego[3]), decision["w"]))
+            p = info["prior"]
+            decision["flag"] = any(bool(p.get(key)) for key in keys)
+            decision["w"] = weight(obs, info) if weight is not None and not decision["flag"] else float("nan")
+
+        ep = run_episode(env, driver, int(seed), on_step=record)
+        m = ep.metrics
+        rows.append({"seed": int(seed), "total_reward": m["total_reward"], "route_completion": m["route_completion"],
+                     **penalised_split(steps, stopped_mps)})  # fmt: skip
+    env.close()
+    return pd.DataFrame(rows)
+
+
+def penalised_split(steps: list[tuple], stopped_mps: float = 0.5) -> dict:
+    """An episode's steps ``(flagged, deviates, speed, w)``, one per policy step, counted: ``steps``, ``flagged``,
+    ``penalised``, ``penalised_flagged`` (off the desired pose on a flagged step), ``penalised_stopped`` (off it
+    at a speed below ``stopped_mps``, e.g. waiting at a light where it began off the line) and ``w_unflagged``
+    (the mean of w over the unflagged steps; NaN without one)."""
+    a = np.array(steps, dtype=float).reshape(-1, 4)
+    flag, dev, speed, w = a[:, 0] > 0, a[:, 1] > 0, a[:, 2], a[:, 3]
+    free = w[~flag & ~np.isnan(w)]
+    return {"steps": len(a), "flagged": int(flag.sum()), "penalised": int(dev.sum()),
+            "penalised_flagged": int((dev & flag).sum()),
+            "penalised_stopped": int((dev & (speed < stopped_mps)).sum()),
+            "w_unflagged": float(free.mean()) if len(free) else float("nan")}  # fmt: skip

@@ -6,7 +6,8 @@ Each block sits between ``<!-- BEGIN generated: NAME -->`` and ``<!-- END genera
 - ``claims``: the paper's claims against that profile's tables (:func:`sirl.experiments.claims.claims`);
 - ``experts``: the experts table (``data/experts/summary.csv``);
 - ``ablation``: the ablation on route00 (``ablation_route00.csv``);
-- ``safe_sirl``, ``safe_sirl_heldout``, ``safe_sirl_routes``: the safe-SIRL study (``safe_sirl*.csv``).
+- ``safe_sirl``, ``safe_sirl_heldout``, ``safe_sirl_routes``: the safe-SIRL study (``safe_sirl*.csv``);
+- ``safe_sirl_penalised``: where its penalised steps fall (``safe_sirl_penalised.csv``).
 
 ``python -m sirl.experiments.report README.md docs/...`` rewrites them (``make readme``); ``--check`` exits 1 if
 any is stale, naming it. A file holds any of the blocks; the README all of the first three.
@@ -150,6 +151,36 @@ def safe_sirl_block(data_dir: str | Path, name: str = "safe_sirl") -> str:
     return markdown_table(rows)
 
 
+def _share(x) -> str:
+    return "-" if x is None or not np.isfinite(x) else f"{100 * x:.1f}%"
+
+
+def penalised_block(data_dir: str | Path) -> str:
+    """Where the safe-SIRL study's penalised steps fall (``data_dir/safe_sirl_penalised.csv``): per policy and
+    route its runs and episodes, TR, the penalised steps, the flagged steps' share, the penalised steps' shares on
+    flagged steps and at a standstill, the penalised rates per flagged and unflagged step, w there, and the TR
+    ceiling without a penalised unflagged step."""
+    import pandas as pd
+
+    path = Path(data_dir) / "safe_sirl_penalised.csv"
+    if not path.exists():
+        return f"(`{Path(*path.parts[-3:]).as_posix()}` is not made yet)"
+    rows = []
+    for _, r in pd.read_csv(path).iterrows():
+        ceiling = f"{_num(r['ceiling_tr'])} ({_num(r['ceiling_gain_pct'], 1, signed=True)}%)"
+        rows.append({"policy": _policy(r["policy"]), "route": r["train_route"],
+                     "seeds x episodes": f"{r['n_seeds']:.0f} x {r['episodes'] / r['n_seeds']:.0f}",
+                     "TR": _num(r["tr_mean"]), "steps": _num(r["steps"], 0), "penalised": _num(r["penalised"], 0),
+                     "flagged steps": _share(r["flagged_share"]),
+                     "penalised on flagged": _share(r["penalised_flagged_share"]),
+                     "penalised at a standstill": _share(r["penalised_stopped_share"]),
+                     "penalised rate, flagged": _num(r["penalised_rate_flagged"], 3),
+                     "penalised rate, unflagged": _num(r["penalised_rate_unflagged"], 3),
+                     "w, unflagged": _num(r["w_unflagged"]),
+                     "TR without a penalised unflagged step (gain)": ceiling})  # fmt: skip
+    return markdown_table(rows)
+
+
 def ablation_block(data_dir: str | Path) -> str:
     """The ablation table (``data_dir/ablation_route00.csv``): per configuration and deployment its seeds, TR,
     the gain over the sparse expert, rliable's IQM and probability of improvement, safety, the penalised steps,
@@ -176,7 +207,8 @@ def blocks(data_dir: str | Path = "data/quick", experts_dir: str | Path = "data/
     return {"results": results_block(data_dir), "claims": claims_block(data_dir), "experts": experts_block(experts_dir),
             "ablation": ablation_block(data_dir), "safe_sirl": safe_sirl_block(data_dir),
             "safe_sirl_heldout": safe_sirl_block(data_dir, "safe_sirl_heldout"),
-            "safe_sirl_routes": safe_sirl_block(data_dir, "safe_sirl_routes")}  # fmt: skip
+            "safe_sirl_routes": safe_sirl_block(data_dir, "safe_sirl_routes"),
+            "safe_sirl_penalised": penalised_block(data_dir)}  # fmt: skip
 
 
 README_BLOCKS = ("results", "claims", "experts")

@@ -76,6 +76,28 @@ SAFETY_KINDS = ("collisions_vehicle", "collisions_pedestrian", "collisions_stati
 TIE = 1e-9  # means this close are equal: the same counts averaged in another order differ in their last bits
 
 
+def _reward_terms(completion_bonus: float | None, deviation_penalty: float | None) -> tuple[float, float]:
+    """The env's completion bonus and deviation penalty (its default config's, unless given)."""
+    from sirl.envs.config import default_config
+
+    c = default_config()
+    bonus = c["completion_bonus"] if completion_bonus is None else completion_bonus
+    penalty = c["deviation_penalty"] if deviation_penalty is None else deviation_penalty
+    if not penalty > 0:
+        raise ValueError(f"deviation_penalty: bad value {penalty!r}; allowed: a number > 0")
+    return bonus, penalty
+
+
+def total_reward_of(penalised, route_completion, completion_bonus: float | None = None,
+                    deviation_penalty: float | None = None):  # fmt: skip
+    """The env's TR of an episode with ``penalised`` steps off the desired pose and route completion
+    ``route_completion``: ``completion_bonus * [RC = 100] - deviation_penalty * penalised``, the inverse of
+    :func:`penalised_steps`. Scalars or arrays (element-wise)."""
+    bonus, penalty = _reward_terms(completion_bonus, deviation_penalty)
+    completed = np.asarray(route_completion, dtype=float) >= 100.0
+    return bonus * completed - penalty * np.asarray(penalised, dtype=float)
+
+
 def penalised_steps(total_reward, route_completion, completion_bonus: float | None = None,
                     deviation_penalty: float | None = None):  # fmt: skip
     """The steps the env's reward penalised in an episode (its pose off the route's desired pose), recovered from
@@ -86,13 +108,7 @@ def penalised_steps(total_reward, route_completion, completion_bonus: float | No
     env's reward. ``completion_bonus`` and ``deviation_penalty`` default to the env's default config. Scalars or
     arrays (element-wise).
     """
-    from sirl.envs.config import default_config
-
-    c = default_config()
-    bonus = c["completion_bonus"] if completion_bonus is None else completion_bonus
-    penalty = c["deviation_penalty"] if deviation_penalty is None else deviation_penalty
-    if not penalty > 0:
-        raise ValueError(f"deviation_penalty: bad value {penalty!r}; allowed: a number > 0")
+    bonus, penalty = _reward_terms(completion_bonus, deviation_penalty)
     completed = np.asarray(route_completion, dtype=float) >= 100.0
     return (bonus * completed - np.asarray(total_reward, dtype=float)) / penalty
 

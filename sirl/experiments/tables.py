@@ -375,6 +375,56 @@ def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_ro
     return table.reindex(columns=[*SAFE_SIRL_COLUMNS, *SAFE_SIRL_EXTRA])
 
 
+PENALISED_SPLIT_COLUMNS = ("policy", "train_route", "n_seeds", "episodes", "tr_mean", "steps", "penalised",
+                           "flagged_share", "penalised_flagged_share", "penalised_stopped_share",
+                           "penalised_rate_flagged", "penalised_rate_unflagged", "w_unflagged", "ceiling_tr",
+                           "ceiling_gain_pct")  # fmt: skip
+
+
+def penalised_split_table(where):
+    """Where each policy's penalised steps fall, from :func:`sirl.experiments.penalised_where_runs`' rows (each on
+    its training route): one row per policy (a learning run's variant, an expert's method) and training route.
+
+    ``n_seeds`` runs and their ``episodes``; means per episode of ``tr_mean``, ``steps`` and ``penalised`` (steps
+    off the desired pose); over all its episodes' steps, ``flagged_share`` (the steps the prior flags a hazard:
+    where a SIRL with ``sigma_psi_hazard`` holds phi at the prior), ``penalised_flagged_share`` and
+    ``penalised_stopped_share`` (of the penalised steps, those on flagged steps and those at a standstill), and the
+    penalised rates per flagged and per unflagged step; ``w_unflagged``, the mean over episodes of the fusion
+    weight on the unflagged steps. ``ceiling_tr``: the mean TR of the same episodes without a penalised unflagged
+    step (:func:`sirl.experiments.stats.total_reward_of`), the most that steering better on the unflagged steps
+    alone could bring on those states; ``ceiling_gain_pct``: that over ``tr_mean``, in %.
+    """
+    import pandas as pd
+
+    from sirl.experiments.stats import total_reward_of
+
+    if where.empty:
+        return pd.DataFrame(columns=list(PENALISED_SPLIT_COLUMNS))
+    where = where if "variant" in where else where.assign(variant=None)  # the experts alone have no variant
+    w = pd.concat([_by_config(where, r) for r in where["eval_route"].unique()]).rename(columns={"config": "policy"})
+    w["ceiling_tr"] = total_reward_of(w["penalised_flagged"], w["route_completion"])
+    rows = []
+    for (policy, route), g in w.groupby(["policy", "train_route"], sort=False):
+        sums = g[["steps", "flagged", "penalised", "penalised_flagged", "penalised_stopped"]].sum()
+        unflagged = sums["steps"] - sums["flagged"]
+        tr, ceiling = float(g["total_reward"].mean()), float(g["ceiling_tr"].mean())
+        rows.append({"policy": policy, "train_route": route, "n_seeds": g["train_seed"].nunique(),
+                     "episodes": len(g), "tr_mean": tr, "steps": float(g["steps"].mean()),
+                     "penalised": float(g["penalised"].mean()), "flagged_share": _ratio(sums["flagged"], sums["steps"]),
+                     "penalised_flagged_share": _ratio(sums["penalised_flagged"], sums["penalised"]),
+                     "penalised_stopped_share": _ratio(sums["penalised_stopped"], sums["penalised"]),
+                     "penalised_rate_flagged": _ratio(sums["penalised_flagged"], sums["flagged"]),
+                     "penalised_rate_unflagged": _ratio(sums["penalised"] - sums["penalised_flagged"], unflagged),
+                     "w_unflagged": float(g["w_unflagged"].mean()), "ceiling_tr": ceiling,
+                     "ceiling_gain_pct": 100.0 * (_ratio(ceiling, tr) - 1.0)})  # fmt: skip
+    return pd.DataFrame(rows, columns=list(PENALISED_SPLIT_COLUMNS))
+
+
+def _ratio(a, b) -> float:
+    """``a / b``, NaN where ``b`` is 0 (a share of nothing)."""
+    return float(a) / float(b) if b else float("nan")
+
+
 MIN_SEEDS = 5
 
 
