@@ -225,7 +225,8 @@ ABLATION_EXTRA = ("collisions_vehicle", "collisions_pedestrian", "collisions_sta
 def _by_config(evals, route: str):
     """The episodes on ``route``, named in ``config``: a learner's run by its variant, an expert's by its method."""
     e = evals[evals["eval_route"] == route].copy()
-    e["config"] = np.where(e["method"].map(lambda m: registry.get(m).learns), e["variant"], e["method"])
+    variant = e["variant"] if "variant" in e else e["method"]  # the experts' runs alone have no variant column
+    e["config"] = np.where(e["method"].map(lambda m: registry.get(m).learns), variant, e["method"])
     return e
 
 
@@ -400,7 +401,6 @@ def penalised_split_table(where):
 
     if where.empty:
         return pd.DataFrame(columns=list(PENALISED_SPLIT_COLUMNS))
-    where = where if "variant" in where else where.assign(variant=None)  # the experts alone have no variant
     w = pd.concat([_by_config(where, r) for r in where["eval_route"].unique()]).rename(columns={"config": "policy"})
     w["ceiling_tr"] = total_reward_of(w["penalised_flagged"], w["route_completion"])
     rows = []
