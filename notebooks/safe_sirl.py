@@ -47,6 +47,15 @@ gif_seconds = 60  # length of the final design's GIF on route00 [simulated s]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
 probe_policies = ["safe sirl (final)", "base (four changes)"]  # learning policies split, beside the sparse expert
+contrasts = [  # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)
+    ["hazard prior, on the base", "base + hazard prior", "base (four changes)"],
+    ["hazard prior, beside the infraction reward", "final - swerve flag", "base + infraction reward"],
+    ["infraction reward, on the base", "base + infraction reward", "base (four changes)"],
+    ["infraction reward, beside the hazard prior", "final - swerve flag", "base + hazard prior"],
+    ["swerve flag, beside the other two", "safe sirl (final)", "final - swerve flag"],
+    ["all three, on the base", "safe sirl (final)", "base (four changes)"],
+    ["the base's four changes, on the paper's SIRL", "base (four changes)", "paper"],
+]
 
 # %%
 import pandas as pd
@@ -56,6 +65,7 @@ from sirl.cli import main as sirl_cli
 from sirl.plots import shown
 
 study = X.study("safe_sirl", profile, runs_dir, data_dir, figures_dir)
+policies = {dict(s.tags).get("variant") or s.method for s in study.specs}  # every policy of the study
 study.only(variants)
 final = "safe sirl (final)"
 print(study)
@@ -129,6 +139,18 @@ def verdicts(t):  # one route's table: its learning policies against the sparse 
 
 
 pd.concat([verdicts(t) for t in routes], ignore_index=True) if routes else "no run on another route is done yet"
+
+# %% [markdown]
+# ## What each mechanism brings
+# Each of `contrasts` is two policies that differ in one mechanism alone, on route00: with it less without it, per
+# seed on the evaluation episodes both drive, then the mean and Student-t CI over seeds. TR's difference is in
+# points of the gain over the sparse expert (the final design's gain is the base's plus "all three"); safety:
+# the difference per episode; training: in each run's sums over its training episodes. A contrast with a side not
+# run yet has no seeds.
+
+# %%
+effects = study.save(X.mechanism_effects(evals, contrasts, train, "route00", policies), "safe_sirl_mechanisms")
+effects.round(3)
 
 # %% [markdown]
 # ## Where the penalised steps fall

@@ -307,7 +307,13 @@ def test_the_readmes_generated_blocks_match_data(tmp_path):
 
 DOCS_WITH_BLOCKS = {
     "docs/results.md": {"ablation"},
-    "docs/beyond/safe-sirl.md": {"safe_sirl", "safe_sirl_heldout", "safe_sirl_routes", "safe_sirl_penalised"},
+    "docs/beyond/safe-sirl.md": {
+        "safe_sirl",
+        "safe_sirl_heldout",
+        "safe_sirl_routes",
+        "safe_sirl_penalised",
+        "safe_sirl_mechanisms",
+    },
 }
 
 
@@ -333,6 +339,7 @@ def test_the_study_tables_format_by_hand(tmp_path, capsys):
     assert report._gain({**row, "tr_gain_ci_low": float("nan")}) == "+7.6", "one seed: no interval"
     assert "is not made yet" in report.safe_sirl_block(tmp_path, "safe_sirl_heldout")
     assert "is not made yet" in report.penalised_block(tmp_path)
+    assert "is not made yet" in report.mechanisms_block(tmp_path)
     pd.DataFrame([{"policy": "sparse-expert", "train_route": "route00", "n_seeds": 5, "episodes": 15, "tr_mean": 13.917,
                    "steps": 2431.5, "penalised": 608.3, "flagged_share": 0.6104, "penalised_flagged_share": 0.534,
                    "penalised_stopped_share": 0.2183, "penalised_rate_flagged": 0.2191,
@@ -341,6 +348,35 @@ def test_the_study_tables_format_by_hand(tmp_path, capsys):
     row = report.penalised_block(tmp_path).splitlines()[-1]
     assert row == ("| Sparse expert | route00 | 5 x 3 | 13.92 | 2432 | 608 | 61.0% | 53.4% | 21.8% | 0.219 | 0.299 | - "
                    "| 16.75 (+20.4%) |")  # fmt: skip
+    effect = {
+        "mechanism": "m",
+        "with": "a",
+        "without": "sparse-expert",
+        "n_seeds": 5,
+        "eval_episodes": 20,
+        "tr_gain_pts": 4.04,
+        "tr_gain_pts_ci_low": -1.26,
+        "tr_gain_pts_ci_high": 9.34,
+        "seeds_better": 4,
+        "seeds_worse": 1,
+        "driving_score_diff": -2.51,
+        "driving_score_ci95": 3.0,
+        "collisions_diff": 0.25,
+        "collisions_ci95": float("nan"),
+        "red_lights_diff": 0.004,
+        "red_lights_ci95": 0.05,
+        "train_collisions_diff": -2.5,
+        "train_collisions_ci95": 1.0,
+    }
+    from sirl.experiments.tables import MECHANISM_COLUMNS
+
+    effect = pd.DataFrame([effect]).reindex(columns=list(MECHANISM_COLUMNS))  # the rest missing, as a NaN
+    effect.to_csv(tmp_path / "safe_sirl_mechanisms.csv", index=False)
+    row = report.mechanisms_block(tmp_path).splitlines()[-1]
+    assert row == (
+        "| m | a | Sparse expert | 5 | +4.0 [-1.3, 9.3] | 4 / 1 | -2.5 [-5.5, 0.5] | +0.25 | - | - | - "
+        "| +0.00 [-0.05, 0.05] | -2.5 [-3.5, -1.5] | - |"
+    ), "a difference without an interval (one seed) is the mean alone"
     page = tmp_path / "page.md"
     page.write_text("<!-- BEGIN generated: tables -->\n<!-- END generated: tables -->\n")
     assert report.main([str(page), "--data", "data/quick"]) == 1, "an unknown block"

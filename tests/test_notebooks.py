@@ -182,13 +182,21 @@ def test_safe_sirl(shared):
     from sirl.experiments.tables import SAFE_SIRL_COLUMNS
 
     final = "safe sirl (final)"
-    data = execute("safe_sirl", shared, variants=[final], gif_seconds=2, heldout_seeds=[1])
+    contrasts = [["all three, on the base", final, "base (four changes)"], ["on its prior", final, "sparse-expert"]]
+    data = execute("safe_sirl", shared, variants=[final], gif_seconds=2, heldout_seeds=[1], contrasts=contrasts)
     t = pd.read_csv(data / "safe_sirl.csv")
     assert list(t.columns[: len(SAFE_SIRL_COLUMNS)]) == list(SAFE_SIRL_COLUMNS)
     assert set(t["policy"]) == {final, "sparse-expert", "dense-expert"} and (t["n_seeds"] == 2).all()
     row = t.set_index("policy").loc[final]
     assert row["train_episodes"] >= 2 and row["train_collisions"] >= 0 and np.isfinite(row["tr_gain_pct"])
     assert row["expert_train_collisions"] >= 0 and np.isfinite(row["expert_train_red_lights"])
+    effects = pd.read_csv(data / "safe_sirl_mechanisms.csv").set_index("mechanism")
+    assert effects.loc["all three, on the base", "n_seeds"] == 0, "the base is not run in this screen"
+    on_prior = effects.loc["on its prior"]  # the paired gain over the prior is the table's gain, by definition
+    assert on_prior["n_seeds"] == 2 and on_prior["tr_gain_pts"] == pytest.approx(row["tr_gain_pct"])
+    assert on_prior["driving_score_diff"] == pytest.approx(
+        row["driving_score"] - t.set_index("policy").loc["sparse-expert", "driving_score"]
+    )
     held = pd.read_csv(data / "safe_sirl_heldout.csv").set_index("policy")  # seed 1 alone
     from sirl.experiments import study
 

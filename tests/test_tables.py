@@ -10,6 +10,7 @@ import pytest
 
 from sirl.experiments import ablation_table, paired_episodes, penalised_split_table, safe_sirl_table, safe_sirl_verdicts
 from sirl.experiments.stats import penalised_steps, total_reward_of
+from sirl.experiments.tables import mechanism_effects
 
 SAFETY = ("collisions_vehicle", "collisions_pedestrian", "collisions_static")
 
@@ -106,6 +107,43 @@ def test_total_reward_of_is_the_inverse_of_penalised_steps():
     assert total_reward_of(200, 100.0, completion_bonus=30.0, deviation_penalty=0.1) == pytest.approx(10.0)
     with pytest.raises(ValueError, match="deviation_penalty: bad value -1"):
         total_reward_of(1, 100.0, deviation_penalty=-1)
+
+
+def test_a_mechanisms_effect_is_paired_by_seed_on_the_episodes_both_drive():
+    """a (with) and b (without) at seeds 0 and 1; b also drives an episode a does not, which is left out."""
+    rows = [episode("sparse-expert", 0, 9.0), episode("sparse-expert", 0, 11.0, i=1),
+            episode("sparse-expert", 1, 12.0), episode("sparse-expert", 1, 12.0, i=1),
+            episode("sirl", 0, 12.0, "a", collisions_pedestrian=1.0), episode("sirl", 0, 12.0, "a", i=1),
+            episode("sirl", 1, 13.0, "a", driving_score=40.0), episode("sirl", 1, 13.0, "a", i=1, driving_score=40.0),
+            episode("sirl", 0, 10.0, "b"), episode("sirl", 0, 11.0, "b", i=1),
+            episode("sirl", 1, 12.0, "b"), episode("sirl", 1, 12.0, "b", i=1),
+            episode("sirl", 1, 0.0, "b", i=2)]  # fmt: skip
+    train = pd.DataFrame([{"method": "sirl", "variant": v, "train_seed": s, "train_route": "route00",
+                           "collisions": c, "red_lights": r}
+                          for v, s, c, r in [("a", 0, 1.0, 0.0), ("a", 0, 2.0, 1.0), ("a", 1, 1.0, 0.0),
+                                             ("b", 0, 5.0, 1.0), ("b", 1, 4.0, 1.0)]])  # fmt: skip
+    contrasts = [["m", "a", "b"], ["not run", "a", "c"], ["against the expert", "a", "sparse-expert"]]
+    t = mechanism_effects(pd.DataFrame(rows), contrasts, train).set_index("mechanism")
+    m = t.loc["m"]
+    assert m["with"] == "a" and m["without"] == "b" and m["n_seeds"] == 2 and m["eval_episodes"] == 2
+    # TR: seed 0 12 - 10.5, seed 1 13 - 12 (b's third episode at seed 1 is not a pair)
+    assert m["total_reward_diff"] == pytest.approx(1.25)
+    assert m["total_reward_ci95"] == pytest.approx(12.7062 * np.std([1.5, 1.0], ddof=1) / np.sqrt(2), rel=1e-4)
+    assert m["tr_gain_pts"] == pytest.approx(100 * 1.25 / 11)  # the expert's mean TR: (10 + 12) / 2
+    assert m["tr_gain_pts_ci_high"] - m["tr_gain_pts"] == pytest.approx(100 * m["total_reward_ci95"] / 11)
+    assert (m["seeds_better"], m["seeds_worse"]) == (2, 0)
+    assert m["collisions_pedestrian_diff"] == pytest.approx(0.25) and m["driving_score_diff"] == pytest.approx(-5.0)
+    assert m["collisions_diff"] == pytest.approx(0.25) and m["red_lights_diff"] == 0
+    # training sums: a 3 and 1 collisions, b 5 and 4; red lights a 1 and 0, b 1 and 1
+    assert m["train_collisions_diff"] == pytest.approx(-2.5) and m["train_red_lights_diff"] == pytest.approx(-0.5)
+    assert t.loc["not run", "n_seeds"] == 0 and np.isnan(t.loc["not run", "total_reward_diff"])
+    expert = t.loc["against the expert"]
+    assert expert["total_reward_diff"] == pytest.approx(1.5)  # seed 0: 12 - 10; seed 1: 13 - 12
+    assert np.isnan(expert["train_collisions_diff"]), "the expert has no training episodes"
+    with pytest.raises(ValueError, match="unknown policy 'c'; allowed: \\['a', 'b'\\]"):
+        mechanism_effects(pd.DataFrame(rows), contrasts[:2], policies={"a", "b"})
+    with pytest.raises(ValueError, match="bad value \\['m', 'a', 'a'\\]"):
+        mechanism_effects(pd.DataFrame(rows), [["m", "a", "a"]])
 
 
 def test_the_penalised_split_table_by_hand():

@@ -40,6 +40,7 @@ from sirl.experiments.stats import fmt, mean_ci, per_seed, summarise, verdict
 from sirl.experiments.tables import (
     TABLE3_METRICS,
     ablation_table,
+    mechanism_effects,
     paired_episodes,
     penalised_split_table,
     safe_sirl_table,
@@ -62,7 +63,7 @@ __all__ = [
     "TABLE3_METRICS", "Profile", "Study", "StudyRun", "ablation_table", "action_distributions", "collision_context",
     "deployments",
     "ensemble_spread", "fmt",
-    "learning_curves", "load_study", "mean_ci", "paired_episodes", "paper", "penalised_split",
+    "learning_curves", "load_study", "mean_ci", "mechanism_effects", "paired_episodes", "paper", "penalised_split",
     "penalised_split_table", "penalised_where", "penalised_where_runs",
     "per_seed", "profile", "profiles",
     "rl_only_evals",

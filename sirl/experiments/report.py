@@ -7,7 +7,8 @@ Each block sits between ``<!-- BEGIN generated: NAME -->`` and ``<!-- END genera
 - ``experts``: the experts table (``data/experts/summary.csv``);
 - ``ablation``: the ablation on route00 (``ablation_route00.csv``);
 - ``safe_sirl``, ``safe_sirl_heldout``, ``safe_sirl_routes``: the safe-SIRL study (``safe_sirl*.csv``);
-- ``safe_sirl_penalised``: where its penalised steps fall (``safe_sirl_penalised.csv``).
+- ``safe_sirl_penalised``: where its penalised steps fall (``safe_sirl_penalised.csv``);
+- ``safe_sirl_mechanisms``: what each of its mechanisms brings (``safe_sirl_mechanisms.csv``).
 
 ``python -m sirl.experiments.report README.md docs/...`` rewrites them (``make readme``); ``--check`` exits 1 if
 any is stale, naming it. A file holds any of the blocks; the README all of the first three.
@@ -181,6 +182,38 @@ def penalised_block(data_dir: str | Path) -> str:
     return markdown_table(rows)
 
 
+def _diff(r, metric: str, digits: int = 2) -> str:
+    """A paired difference ``METRIC_diff`` with its 95% CI (``METRIC_ci95``, a half-width), where there is one."""
+    mean, half = r[f"{metric}_diff"], r[f"{metric}_ci95"]
+    if not np.isfinite(mean):
+        return "-"
+    ci = "" if not np.isfinite(half) else f" [{mean - half:.{digits}f}, {mean + half:.{digits}f}]"
+    return f"{mean:+.{digits}f}{ci}"  # fixed decimals: a difference near 0 is a 0, not a fusion weight's e-notation
+
+
+def mechanisms_block(data_dir: str | Path) -> str:
+    """What each safe-SIRL mechanism brings (``data_dir/safe_sirl_mechanisms.csv``): per contrast the two policies,
+    their paired seeds, TR's difference in points of the gain over the sparse expert, the seeds better and worse,
+    and the paired differences of the safety metrics and the training infractions, each with its 95% CI."""
+    import pandas as pd
+
+    path = Path(data_dir) / "safe_sirl_mechanisms.csv"
+    if not path.exists():
+        return f"(`{Path(*path.parts[-3:]).as_posix()}` is not made yet)"
+    rows = []
+    for _, r in pd.read_csv(path).iterrows():
+        gain = _num(r["tr_gain_pts"], 1, signed=True) + _ci(r["tr_gain_pts_ci_low"], r["tr_gain_pts_ci_high"], 1)
+        seeds = "-" if not r["n_seeds"] else f"{r['seeds_better']:.0f} / {r['seeds_worse']:.0f}"
+        rows.append({"mechanism": r["mechanism"], "with": _policy(r["with"]), "without": _policy(r["without"]),
+                     "seeds": int(r["n_seeds"]), "TR gain, points [95% CI]": gain, "seeds better / worse": seeds,
+                     "driving score": _diff(r, "driving_score", 1), "collisions": _diff(r, "collisions"),
+                     "vehicles": _diff(r, "collisions_vehicle"), "pedestrians": _diff(r, "collisions_pedestrian"),
+                     "static": _diff(r, "collisions_static"), "red lights": _diff(r, "red_lights"),
+                     "training collisions": _diff(r, "train_collisions", 1),
+                     "training red lights": _diff(r, "train_red_lights", 1)})  # fmt: skip
+    return markdown_table(rows)
+
+
 def ablation_block(data_dir: str | Path) -> str:
     """The ablation table (``data_dir/ablation_route00.csv``): per configuration and deployment its seeds, TR,
     the gain over the sparse expert, rliable's IQM and probability of improvement, safety, the penalised steps,
@@ -208,7 +241,8 @@ def blocks(data_dir: str | Path = "data/quick", experts_dir: str | Path = "data/
             "ablation": ablation_block(data_dir), "safe_sirl": safe_sirl_block(data_dir),
             "safe_sirl_heldout": safe_sirl_block(data_dir, "safe_sirl_heldout"),
             "safe_sirl_routes": safe_sirl_block(data_dir, "safe_sirl_routes"),
-            "safe_sirl_penalised": penalised_block(data_dir)}  # fmt: skip
+            "safe_sirl_penalised": penalised_block(data_dir),
+            "safe_sirl_mechanisms": mechanisms_block(data_dir)}  # fmt: skip
 
 
 README_BLOCKS = ("results", "claims", "experts")

@@ -341,6 +341,79 @@ def paired_episodes(evals, route: str = "route00"):
     return pd.DataFrame(rows, columns=list(PAIRED_COLUMNS))
 
 
+MECHANISM_METRICS = ("total_reward", "driving_score", "collisions", *SAFETY_KINDS)
+MECHANISM_TRAIN = ("collisions", "red_lights")  # summed over each run's training episodes
+MECHANISM_COLUMNS = (
+    "mechanism", "with", "without", "n_seeds", "eval_episodes", "tr_gain_pts", "tr_gain_pts_ci_low",
+    "tr_gain_pts_ci_high", "seeds_better", "seeds_worse",
+    *(f"{m}_{s}" for m in MECHANISM_METRICS for s in ("diff", "ci95")),
+    *(f"train_{m}_{s}" for m in MECHANISM_TRAIN for s in ("diff", "ci95")),
+)  # fmt: skip
+
+
+def mechanism_effects(evals, contrasts, train_episodes=None, route: str = "route00", policies=None):
+    """What each mechanism brings: one row per contrast ``(mechanism, with, without)``, two policies (named as in
+    :func:`ablation_table`: a learner's run by its variant, an expert's by its method) that differ in that
+    mechanism alone, each trained and evaluated on ``route``. :data:`MECHANISM_COLUMNS`.
+
+    Paired by seed on the same episodes: for each training seed both have, the mean over the evaluation episodes
+    both drive (the same episode seeds) of ``with`` less ``without``; then the mean and the half-width of the 95%
+    Student-t CI over seeds (``*_diff``, ``*_ci95``) for TR and each safety metric. ``tr_gain_pts``: TR's
+    difference in points of the gain over the sparse expert (100 x the difference / |the expert's mean TR on
+    those episodes|, as :func:`ablation_table`'s gain), with its CI; ``seeds_better`` / ``seeds_worse``: the seeds
+    where ``with``'s TR is above / below. ``train_*``: the same paired difference of each run's training
+    collisions and red lights, summed over its training episodes (a run has as many as it drives in its steps).
+    A contrast with a side not run yet has ``n_seeds`` 0. ``policies``: the names allowed (e.g. a study's); a
+    name outside them raises ``ValueError``.
+    """
+    import pandas as pd
+
+    contrasts = [tuple(c) for c in contrasts]
+    for c in contrasts:
+        if len(c) != 3 or not all(isinstance(x, str) for x in c) or c[1] == c[2]:
+            raise ValueError(f"contrasts: bad value {list(c)!r}; allowed: [mechanism, with, without], "
+                             "three strings with two different policies")  # fmt: skip
+        bad = [x for x in c[1:] if policies is not None and x not in policies]
+        if bad:
+            raise ValueError(f"contrasts: unknown policy {bad[0]!r}; allowed: {sorted(policies)}")
+    e = _by_config(evals[evals["train_route"] == route], route)
+    cols = ["train_seed", "seed", *MECHANISM_METRICS]
+    expert = e.loc[e["config"] == registry.role("prior"), ["train_seed", "seed", "total_reward"]]
+    runs = None
+    if train_episodes is not None and len(train_episodes):
+        t = train_episodes[(train_episodes["train_route"] == route)
+                           & (train_episodes["method"] == registry.role("ours"))]  # fmt: skip
+        runs = t.groupby(["variant", "train_seed"])[list(MECHANISM_TRAIN)].sum()
+    rows = []
+    for mechanism, with_, without in contrasts:
+        row = {"mechanism": mechanism, "with": with_, "without": without, "n_seeds": 0}
+        both = e.loc[e["config"] == with_, cols].merge(e.loc[e["config"] == without, cols], on=["train_seed", "seed"],
+                                                        suffixes=("", "_without"), validate="one_to_one")  # fmt: skip
+        if len(both):
+            seeds = both.groupby("train_seed")
+            d = {m: seeds[m].mean() - seeds[f"{m}_without"].mean() for m in MECHANISM_METRICS}
+            tr = d["total_reward"]
+            row.update(n_seeds=len(tr), eval_episodes=int(seeds.size().min()), seeds_better=int((tr > 0).sum()),
+                       seeds_worse=int((tr < 0).sum()))  # fmt: skip
+            for m in MECHANISM_METRICS:
+                row[f"{m}_diff"], row[f"{m}_ci95"], _ = mean_ci(d[m])
+            ref = both[["train_seed", "seed"]].merge(expert, on=["train_seed", "seed"])
+            level = abs(ref.groupby("train_seed")["total_reward"].mean().mean()) if len(ref) else 0.0
+            if level > 0:
+                gm, gh, _ = mean_ci(100 * d["total_reward"] / level)
+                row.update(tr_gain_pts=gm, tr_gain_pts_ci_low=gm - gh, tr_gain_pts_ci_high=gm + gh)
+            if runs is not None:
+                sides = [runs.xs(v, level="variant") if v in runs.index.get_level_values("variant") else None
+                         for v in (with_, without)]  # fmt: skip
+                if all(s is not None for s in sides):
+                    common = sides[0].index.intersection(sides[1].index).intersection(d["total_reward"].index)
+                    for m in MECHANISM_TRAIN:
+                        diff = sides[0].loc[common, m] - sides[1].loc[common, m]
+                        row[f"train_{m}_diff"], row[f"train_{m}_ci95"], _ = mean_ci(diff)
+        rows.append(row)
+    return pd.DataFrame(rows).reindex(columns=list(MECHANISM_COLUMNS))
+
+
 def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_route: str | None = None,
                     reps: int = 2000):  # fmt: skip
     """One row per policy trained on ``train_route`` and evaluated on ``eval_route`` (default the same):
