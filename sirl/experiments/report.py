@@ -182,13 +182,18 @@ def penalised_block(data_dir: str | Path) -> str:
     return markdown_table(rows)
 
 
-def _diff(r, metric: str, digits: int = 2) -> str:
-    """A paired difference ``METRIC_diff`` with its 95% CI (``METRIC_ci95``, a half-width), where there is one."""
-    mean, half = r[f"{metric}_diff"], r[f"{metric}_ci95"]
+def _signed(mean: float, half: float, digits: int) -> str:
+    """A difference with its 95% CI (``half``, a half-width) where there is one, in fixed decimals: a difference
+    near 0 is a 0, not a fusion weight's e-notation."""
     if not np.isfinite(mean):
         return "-"
     ci = "" if not np.isfinite(half) else f" [{mean - half:.{digits}f}, {mean + half:.{digits}f}]"
-    return f"{mean:+.{digits}f}{ci}"  # fixed decimals: a difference near 0 is a 0, not a fusion weight's e-notation
+    return f"{mean:+.{digits}f}{ci}"
+
+
+def _diff(r, metric: str, digits: int = 2) -> str:
+    """A paired difference ``METRIC_diff`` with its 95% CI (``METRIC_ci95``)."""
+    return _signed(r[f"{metric}_diff"], r[f"{metric}_ci95"], digits)
 
 
 def mechanisms_block(data_dir: str | Path) -> str:
@@ -202,7 +207,7 @@ def mechanisms_block(data_dir: str | Path) -> str:
         return f"(`{Path(*path.parts[-3:]).as_posix()}` is not made yet)"
     rows = []
     for _, r in pd.read_csv(path).iterrows():
-        gain = _num(r["tr_gain_pts"], 1, signed=True) + _ci(r["tr_gain_pts_ci_low"], r["tr_gain_pts_ci_high"], 1)
+        gain = _signed(r["tr_gain_pts"], r["tr_gain_pts_ci_high"] - r["tr_gain_pts"], 1)
         seeds = "-" if not r["n_seeds"] else f"{r['seeds_better']:.0f} / {r['seeds_worse']:.0f}"
         rows.append({"mechanism": r["mechanism"], "with": _policy(r["with"]), "without": _policy(r["without"]),
                      "seeds": int(r["n_seeds"]), "TR gain, points [95% CI]": gain, "seeds better / worse": seeds,
