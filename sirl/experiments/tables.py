@@ -400,16 +400,13 @@ def mechanism_effects(evals, contrasts, train_episodes=None, route: str = "route
             ref = both[["train_seed", "seed"]].merge(expert, on=["train_seed", "seed"])
             level = abs(ref.groupby("train_seed")["total_reward"].mean().mean()) if len(ref) else 0.0
             if level > 0:
-                gm, gh, _ = mean_ci(100 * d["total_reward"] / level)
+                gm, gh, _ = mean_ci(100 * tr / level)
                 row.update(tr_gain_pts=gm, tr_gain_pts_ci_low=gm - gh, tr_gain_pts_ci_high=gm + gh)
-            if runs is not None:
-                sides = [runs.xs(v, level="variant") if v in runs.index.get_level_values("variant") else None
-                         for v in (with_, without)]  # fmt: skip
-                if all(s is not None for s in sides):
-                    common = sides[0].index.intersection(sides[1].index).intersection(d["total_reward"].index)
-                    for m in MECHANISM_TRAIN:
-                        diff = sides[0].loc[common, m] - sides[1].loc[common, m]
-                        row[f"train_{m}_diff"], row[f"train_{m}_ci95"], _ = mean_ci(diff)
+            if runs is not None and {with_, without} <= set(runs.index.get_level_values("variant")):
+                a, b = runs.loc[with_], runs.loc[without]  # per training seed; an expert has no training episodes
+                common = a.index.intersection(b.index).intersection(tr.index)
+                for m in MECHANISM_TRAIN:
+                    row[f"train_{m}_diff"], row[f"train_{m}_ci95"], _ = mean_ci(a.loc[common, m] - b.loc[common, m])
         rows.append(row)
     return pd.DataFrame(rows).reindex(columns=list(MECHANISM_COLUMNS))
 
