@@ -28,10 +28,13 @@
 #   obstacle, which a pass at its own speed does not flag as a speed hazard.
 #
 # The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
-# with the infraction reward alone; the base. **The claims checked**: a TR gain over the sparse expert of at least
-# the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving score at least the
-# expert's, collisions of each kind and red lights at most its); and safe while learning (the training
-# episodes' collisions and red lights at most what the expert makes in as many).
+# with the infraction reward alone; the base. One design more, fixed after the final design's 5 seeds had run and
+# before any run of its own: **final + lane reward** (`lane_reward: 0.1`), the final design with a dense, bounded
+# lane-keeping term in the learner's reward (TR's pose error made dense, and a penalty for leaving the road), on
+# route00; against the final design it is its own ablation. **The claims checked**: a TR gain over the sparse
+# expert of at least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving
+# score at least the expert's, collisions of each kind and red lights at most its); and safe while learning (the
+# training episodes' collisions and red lights at most what the expert makes in as many).
 
 # %% tags=["parameters"]
 profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
@@ -46,7 +49,8 @@ compute = True  # False: tabulate only the runs already cached (a partial grid; 
 gif_seconds = 60  # length of the final design's GIF on route00 [simulated s]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
-probe_policies = ["safe sirl (final)", "base (four changes)"]  # learning policies split, beside the sparse expert
+# the learning policies whose penalised steps are split, beside the sparse expert
+probe_policies = ["safe sirl (final)", "final + lane reward", "base (four changes)"]
 contrasts = [  # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)
     ["hazard prior, on the base", "base + hazard prior", "base (four changes)"],
     ["hazard prior, beside the infraction reward", "final - swerve flag", "base + infraction reward"],
@@ -55,6 +59,7 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
     ["swerve flag, beside the other two", "safe sirl (final)", "final - swerve flag"],
     ["all three, on the base", "safe sirl (final)", "base (four changes)"],
     ["the base's four changes, on the paper's SIRL", "base (four changes)", "paper"],
+    ["lane reward, beside the other three", "final + lane reward", "safe sirl (final)"],
 ]
 
 # %%

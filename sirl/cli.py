@@ -204,6 +204,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="beyond the paper: the learner's reward, tr (the paper's) or infraction (less a "
                    "penalty per collision and red light, as the driving score weighs them; metrics "
                    "unchanged) (None: tr)")  # fmt: skip
+    t.add_argument("--lane-reward", type=_positive_float("--lane-reward"), default=None,
+                   help="beyond the paper: the per-step bound of a dense lane-keeping term taken from the learner's "
+                   "reward (TR's pose error made dense, and a penalty for leaving the road; metrics unchanged) "
+                   "(None: off)")  # fmt: skip
     t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=None,
                    help="SIRL: learners in the ensemble (None: configs/methods.yaml, 3)")  # fmt: skip
     t.add_argument("--fusion-space", choices=["pretanh", "action"], default=None,
@@ -292,6 +296,8 @@ def train_cmd(args) -> int:
     env_config = dict(args.env_config or {})
     if args.training_reward is not None:
         env_config["training_reward"] = args.training_reward  # a make_env argument, beside the env's config
+    if args.lane_reward is not None:
+        env_config["lane_reward"] = args.lane_reward  # a make_env argument too
     spec = train_spec(args.method, args.route, args.seed, args.steps, args.sigma_psi, args.traffic, env_config,
                       hyper)  # fmt: skip
     finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches

@@ -31,23 +31,34 @@ from sirl.threads import set_training_threads
 
 def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT, seed: int = 0, mode: str = "hold",
              interval_m: float = 5.0, n_samples: int = 8, record_to: str | Path | None = None,
-             render_mode: str | None = None, training_reward: str = "tr", **config) -> gym.Env:  # fmt: skip
+             render_mode: str | None = None, training_reward: str = "tr", lane_reward: float | None = None,
+             **config) -> gym.Env:  # fmt: skip
     """``sirl/Town-v0`` with the sparse expert's prior in ``info["prior"]``.
 
     ``record_to``: a CSV path for the executed actions and the prior of the first episode
     (:class:`sirl.wrappers.FirstEpisodeRecorder`). ``training_reward``: ``"tr"`` (the paper's reward) or
     ``"infraction"`` (beyond the paper: less a penalty per collision and red light,
-    :class:`sirl.wrappers.InfractionPenaltyWrapper`; the metrics stay the env's).
+    :class:`sirl.wrappers.InfractionPenaltyWrapper`; the metrics stay the env's). ``lane_reward``: ``None`` (off,
+    the paper's) or the per-step bound of a dense lane-keeping term taken from the learner's reward, with a
+    penalty for leaving the road (beyond the paper: :class:`sirl.wrappers.LaneKeepingRewardWrapper`).
     """
     import sirl  # noqa: F401
     from sirl.experts import SparseExpert
-    from sirl.wrappers import TRAINING_REWARDS, FirstEpisodeRecorder, InfractionPenaltyWrapper, PriorInfoWrapper
+    from sirl.wrappers import (
+        TRAINING_REWARDS,
+        FirstEpisodeRecorder,
+        InfractionPenaltyWrapper,
+        LaneKeepingRewardWrapper,
+        PriorInfoWrapper,
+    )
 
     if training_reward not in TRAINING_REWARDS:
         raise InputError(f"training_reward: bad value {training_reward!r}; allowed: {list(TRAINING_REWARDS)}")
     env = gym.make("sirl/Town-v0", config={"route": route, "traffic": traffic, **config}, render_mode=render_mode)
     if training_reward == "infraction":
         env = InfractionPenaltyWrapper(env)
+    if lane_reward is not None:
+        env = LaneKeepingRewardWrapper(env, lane_reward)
     prior = SparseExpert(env, interval_m=interval_m, mode=mode, n_samples=n_samples, seed=seed)
     env = PriorInfoWrapper(env, prior)
     if record_to is not None:

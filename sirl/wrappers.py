@@ -108,6 +108,51 @@ class InfractionPenaltyWrapper(gym.Wrapper):
         return obs, reward - self.penalty(info.get("events", {})), terminated, truncated, info
 
 
+OFF_ROAD_FACTOR = 200.0  # the penalty for leaving the road, in units of the lane term's per-step maximum
+
+
+def lane_penalty(lateral: float, heading_error: float, deviation_m: float, heading_rad: float,
+                 weight: float) -> float:  # fmt: skip
+    """The lane-keeping term of one step: ``weight * min(e, 2) / 2``, with ``e`` TR's own pose error
+    ``max(|lateral| / deviation_m, |heading_error| / heading_rad)`` (TR charges its 0.01 where ``e > 1``).
+
+    Dense where TR's penalty is a step: 0 on the centre line, ``weight / 2`` at TR's threshold, ``weight`` (its
+    bound) from twice the threshold on."""
+    e = max(abs(lateral) / deviation_m, abs(heading_error) / heading_rad)
+    return weight * min(e, 2.0) / 2.0
+
+
+class LaneKeepingRewardWrapper(gym.Wrapper):
+    """The reward less a dense, bounded lane-keeping term each step (:func:`lane_penalty`, TR's pose error made
+    dense: TR's thresholds are the env's ``deviation_threshold_m`` and ``heading_threshold_rad``), and less
+    ``OFF_ROAD_FACTOR * weight`` on a step that ends the episode off the road (past ``termination_deviation_m``).
+
+    The off-road penalty is twice what the lane term can cost over the rest of an episode at the learners'
+    discount of 0.99 (``weight / (1 - 0.99)``), so ending an episode is never a way out of the term. A Roach-style
+    lateral and heading term (Zhang et al. 2021), bounded. Only the reward the learner sees changes:
+    ``info["metrics"]`` (TR included) stays the env's.
+    """
+
+    def __init__(self, env: gym.Env, weight: float) -> None:
+        super().__init__(env)
+        ok = isinstance(weight, int | float) and not isinstance(weight, bool) and np.isfinite(weight) and weight > 0
+        if not ok:
+            raise ValueError(f"lane_reward: bad value {weight!r}; allowed: a number > 0 (the term's per-step bound)")
+        self.weight = float(weight)
+
+    def penalty(self, terminated: bool) -> float:
+        """The step's lane term, and the off-road penalty where the episode ended off the road."""
+        u, c = self.env.unwrapped, self.env.unwrapped.config
+        p = lane_penalty(u.lateral, u.heading_error, c["deviation_threshold_m"], c["heading_threshold_rad"],
+                         self.weight)  # fmt: skip
+        off_road = terminated and abs(u.lateral) > c["termination_deviation_m"]
+        return p + (OFF_ROAD_FACTOR * self.weight if off_road else 0.0)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward - self.penalty(terminated), terminated, truncated, info
+
+
 class ResidualActionWrapper(gym.Wrapper):
     """Executes ``clip(prior_mean + residual)``; the action space is the residual's, in [-1, 1]^n.
 

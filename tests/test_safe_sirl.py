@@ -10,7 +10,7 @@ from sirl.envs.dynamics import INFRACTION_FACTORS, driving_score
 from sirl.errors import InputError
 from sirl.experts import SparseExpert
 from sirl.experts.sparse import HAZARD_SLOWDOWN, is_hazard
-from sirl.wrappers import InfractionPenaltyWrapper
+from sirl.wrappers import OFF_ROAD_FACTOR, InfractionPenaltyWrapper, lane_penalty
 from tests.helpers import LONG_GREEN, QUIET, force_light, make_env
 
 
@@ -169,6 +169,48 @@ def test_the_infraction_reward_changes_the_learners_reward_and_not_the_metrics()
         make_town("route00", "light", 0, training_reward="safe")
 
 
+def test_the_lane_penalty_by_hand():
+    assert lane_penalty(0.0, 0.0, 0.3, 0.1, 0.1) == 0.0, "on the centre line, along it"
+    assert lane_penalty(0.3, 0.0, 0.3, 0.1, 0.1) == pytest.approx(0.05), "half its bound at TR's threshold"
+    assert lane_penalty(-0.15, 0.1, 0.3, 0.1, 0.1) == pytest.approx(0.05), "the larger of the two errors"
+    assert lane_penalty(0.0, -0.2, 0.3, 0.1, 0.1) == pytest.approx(0.1), "its bound at twice the threshold"
+    assert lane_penalty(4.0, 3.0, 0.3, 0.1, 0.1) == pytest.approx(0.1), "and no more beyond"
+    grid = [lane_penalty(x, 0.0, 0.3, 0.1, 1.0) for x in np.linspace(0.0, 1.0, 41)]
+    assert bool(np.all(np.diff(grid) >= 0)) and max(grid) == 1.0
+
+
+def test_the_lane_reward_charges_the_pose_error_and_leaving_the_road_and_leaves_the_metrics():
+    """Steering hard left off the road: each step pays lane_penalty of the pose after it, the last one
+    OFF_ROAD_FACTOR x the weight more; the episode, TR and the metrics are the env's."""
+    from sirl.training import make_env as make_town
+
+    def run(lane_reward):
+        env = make_town("route00", "none", 0, training_reward="tr", lane_reward=lane_reward, pedestrians=False,
+                        obstacles=False)  # fmt: skip
+        env.reset(seed=0)
+        u, c = env.unwrapped, env.unwrapped.config
+        rewards, terms, info, term = [], [], {}, False
+        for _ in range(400):
+            _, r, term, trunc, info = env.step(np.array([1.0, 0.6]))
+            rewards.append(r)
+            terms.append(lane_penalty(u.lateral, u.heading_error, c["deviation_threshold_m"],
+                                      c["heading_threshold_rad"], 0.1))  # fmt: skip
+            if term or trunc:
+                break
+        return np.array(rewards), np.array(terms), info["metrics"], term
+
+    tr, _, m_tr, term_tr = run(None)
+    lane, terms, m_lane, term = run(0.1)
+    assert term and term_tr and m_tr == m_lane, "the same episode, ended off the road, the same metrics"
+    assert terms.max() == pytest.approx(0.1) and terms[0] < 0.1, "the term grows with the pose error"
+    assert (tr - lane)[:-1] == pytest.approx(terms[:-1])
+    assert tr[-1] - lane[-1] == pytest.approx(terms[-1] + OFF_ROAD_FACTOR * 0.1)
+    assert OFF_ROAD_FACTOR * 0.1 > 0.1 / (1 - 0.99), "above what the term costs the rest of an episode"
+    for bad in (0.0, -0.1, float("nan"), True, "0.1"):
+        with pytest.raises(ValueError, match=r"lane_reward: bad value"):
+            make_town("route00", "none", 0, lane_reward=bad)
+
+
 def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
     import json
 
@@ -177,11 +219,11 @@ def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
     out = tmp_path / "run"
     args = ["train", "--steps", "120", "--out", str(out), "--traffic", "none", "--no-progress",
             "--sigma-psi-hazard", "0.001", "--hazard-keys", "hazard,swerve", "--training-reward", "infraction",
-            "--env-config", '{"time_limit_s": 4}']  # fmt: skip
+            "--lane-reward", "0.1", "--env-config", '{"time_limit_s": 4}']  # fmt: skip
     assert main(args) == 0
     spec = json.loads((out / "run.json").read_text())
     assert spec["hyper"]["sigma_psi_hazard"] == 0.001 and spec["env_config"]["training_reward"] == "infraction"
-    assert spec["hyper"]["hazard_keys"] == ["hazard", "swerve"]
+    assert spec["hyper"]["hazard_keys"] == ["hazard", "swerve"] and spec["env_config"]["lane_reward"] == 0.1
 
 
 def test_collision_window_by_hand():

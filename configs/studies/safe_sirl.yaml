@@ -14,6 +14,13 @@
 #     design (both mechanisms above, seeds 0-1) hit static objects 8x as often as the sparse expert (1.05 against
 #     0.13 per episode). Added after that evaluation, before any run with it; its seeds 2-4 are episodes no
 #     design decision has seen.
+#   lane reward (2026-12-22, fixed before any run with it; the final design's 5 seeds had all run): the final
+#     design's TR is its prior's, and where the learners have a say (w about 0.5 off the flagged steps) they steer
+#     no better than the prior: TR tells the critics 0.01 per step off the desired pose, against 6-10 per
+#     infraction. lane_reward 0.1 takes TR's own pose error made dense from the learner's reward: 0.05 at TR's
+#     threshold (5x TR's step), 0.1 from twice it on (sirl.wrappers.lane_penalty), and 20 (200x) on leaving the
+#     road, above the 10 the term could cost over the rest of an episode at gamma 0.99. One change on the final
+#     design, so final + lane reward against the final design is its ablation. Route00 alone.
 # The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
 # with the infraction reward alone; the base. The paper's SIRL and the experts drive the same evaluation episodes.
 # The final design also on route01-03, and on the unseen test route.
@@ -52,6 +59,15 @@ runs:
       "safe sirl (final)": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
                             sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
                             env_config: {training_reward: infraction}}
+  - methods: [sirl]
+    routes: first
+    budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants:
+      "final + lane reward": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
+                              sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
+                              env_config: {training_reward: infraction, lane_reward: 0.1}}
   - methods: [sirl]
     routes: rest                    # the profile's other training routes (quick: route01-03)
     budget: long_steps
