@@ -252,6 +252,13 @@ def test_penalised_split_counts_by_hand():
     assert penalised_split([])["steps"] == 0
 
 
+def _drive_expert(env_config: dict, seed: int):
+    from sirl.episode import PriorDriver, run_episode
+    from sirl.training import make_env as make_town
+
+    return run_episode(make_town(seed=seed, **env_config), PriorDriver(), seed)
+
+
 def test_probes_drive_the_runs_own_evaluation_episodes(tmp_path):
     """The probes' episodes are the evaluation's: as many collisions of each kind as the run's evaluation there,
     and as many penalised steps as its TR charges."""
@@ -275,6 +282,12 @@ def test_probes_drive_the_runs_own_evaluation_episodes(tmp_path):
     assert where["steps"].tolist() == [e["steps"] for e in evals]
     assert where["w_unflagged"].between(0, 1).all()
     expert = penalised_where(seeds, env_args={"route": "route00", **env})  # the sparse expert's held command
+    light = {"route": "route00", "traffic": "light", **env}  # seed 10003: the expert hits a car
+    expert_evals = [_drive_expert(light, k).metrics for k in seeds]
+    hits = {k: collision_context(None, seeds, kind=k, before_s=2.0, env_args=light)
+            for k in ("static", "vehicle", "pedestrian")}  # fmt: skip
+    assert {k: len(r) for k, r in hits.items()} == {k: sum(m[f"collisions_{k}"] for m in expert_evals) for k in hits}
+    assert sum(map(len, hits.values())) > 0 and all(r.empty or r["w"].isna().all() for r in hits.values())
     for table in (where, expert):
         charged = penalised_steps(table["total_reward"], table["route_completion"])
         assert table["penalised"].tolist() == pytest.approx(list(charged)), "TR charges 0.01 per penalised step"

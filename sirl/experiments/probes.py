@@ -151,21 +151,28 @@ def composite_driver(run_dir):
     return ModelDriver(model, spec.method, "fused", deterministic=True), spec
 
 
-def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.0):
-    """Who was driving when a trained SIRL run collided: the run's composite policy (deterministic, as evaluated)
+def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.0, env_args: dict | None = None):
+    """Who was driving when a run collided: a trained SIRL run's composite policy (deterministic, as evaluated)
     drives the env episodes ``seeds`` (the seeds of its ``eval.csv``) on its training route, and each collision
     of ``kind`` (``static``, ``vehicle``, ``pedestrian``) is a row: the episode's seed, the hit (time, where on
     the ego, the ego's speed, whether a static object blocked the lane) and, over the ``before_s`` seconds
     before it, the RL policy's mean fusion weight ``w``, the share of steps the prior flagged a hazard or a
-    swerve, and the ego's lateral offset from the route's centre line (min, max)."""
+    swerve, and the ego's lateral offset from the route's centre line (min, max).
+
+    ``run_dir`` None: the sparse expert drives instead, by its prior's held command
+    (:class:`sirl.episode.PriorDriver`, as :func:`penalised_where`), in the env of ``env_args``
+    (:func:`sirl.training.make_env`'s arguments; route00 by default); its rows' ``w`` is NaN."""
     import pandas as pd
 
-    from sirl.episode import run_episode
+    from sirl.episode import PriorDriver, run_episode
     from sirl.training import make_env
 
-    driver, spec = composite_driver(run_dir)
-    weight = driver.fusion_weight
-    env = make_env(seed=int(seeds[0]), **spec.env_args())
+    if run_dir is None:
+        driver, env_args, weight = PriorDriver(), {"route": "route00"} if env_args is None else env_args, None
+    else:
+        driver, spec = composite_driver(run_dir)
+        env_args, weight = spec.env_args(), driver.fusion_weight
+    env = make_env(seed=int(seeds[0]), **env_args)
     period = 1.0 / env.unwrapped.config["policy_frequency"]
     rows = []
     for seed in seeds:
@@ -174,7 +181,8 @@ def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.
         def record(k, obs, info, done, steps=steps):
             if k > 0:
                 p, u = info["prior"], env.unwrapped
-                steps.append((weight(obs, info), bool(p.get("hazard")), bool(p.get("swerve")), float(u.lateral)))
+                w = weight(obs, info) if weight is not None else float("nan")
+                steps.append((w, bool(p.get("hazard")), bool(p.get("swerve")), float(u.lateral)))
 
         run_episode(env, driver, int(seed), on_step=record)
         for hit in env.unwrapped.collision_log:
