@@ -31,10 +31,11 @@
 # with the infraction reward alone; the base. One design more, fixed after the final design's 5 seeds had run and
 # before any run of its own: **final + lane reward** (`lane_reward: 0.1`), the final design with a dense, bounded
 # lane-keeping term in the learner's reward (TR's pose error made dense, and a penalty for leaving the road), on
-# route00; against the final design it is its own ablation. **The claims checked**: a TR gain over the sparse
-# expert of at least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving
-# score at least the expert's, collisions of each kind and red lights at most its); and safe while learning (the
-# training episodes' collisions and red lights at most what the expert makes in as many).
+# route00; against the final design it is its own ablation, and **base + lane reward** is the same term on the
+# base. **The claims checked**: a TR gain over the sparse expert of at least the paper's +15.79% with its 95% CI
+# above 0; no less safe on the same episodes (driving score at least the expert's, collisions of each kind and red
+# lights at most its); and safe while learning (the training episodes' collisions and red lights at most what the
+# expert makes in as many).
 
 # %% tags=["parameters"]
 profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
@@ -60,6 +61,7 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
     ["all three, on the base", "safe sirl (final)", "base (four changes)"],
     ["the base's four changes, on the paper's SIRL", "base (four changes)", "paper"],
     ["lane reward, beside the other three", "final + lane reward", "safe sirl (final)"],
+    ["lane reward, on the base", "base + lane reward", "base (four changes)"],
 ]
 
 # %%

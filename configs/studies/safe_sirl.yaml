@@ -21,6 +21,9 @@
 #     threshold (5x TR's step), 0.1 from twice it on (sirl.wrappers.lane_penalty), and 20 (200x) on leaving the
 #     road, above the 10 the term could cost over the rest of an episode at gamma 0.99. One change on the final
 #     design, so final + lane reward against the final design is its ablation. Route00 alone.
+#   base + lane reward (2026-12-22, fixed after final + lane reward had run, before any run of its own): the same
+#     term on the base, whose learners have a say (w about 0.5) on every step: whether the term teaches steering
+#     at all within 30 000 steps, where no hazard prior holds the wheel.
 # The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
 # with the infraction reward alone; the base. The paper's SIRL and the experts drive the same evaluation episodes.
 # The final design also on route01-03, and on the unseen test route.
@@ -42,6 +45,8 @@ runs:
                               sigma_psi_hazard: 0.001}
       "base + infraction reward": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
                                    env_config: {training_reward: infraction}}
+      "base + lane reward": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
+                             env_config: {lane_reward: 0.1}}
   - methods: [sirl]
     routes: first
     budget: long_steps
