@@ -6,6 +6,8 @@
   (:class:`sirl.agents.residual.ResidualSAC`).
 - :class:`InfractionPenaltyWrapper` (beyond the paper) makes collisions and red lights cost reward in training;
   the env's own metrics, TR included, are left as they are.
+- :class:`LaneKeepingRewardWrapper` (beyond the paper) takes a dense, bounded lane-keeping term
+  (:func:`lane_penalty`) and a penalty for leaving the road from the reward in training; the metrics stay too.
 - :class:`FirstEpisodeRecorder` records what a policy does in its first episode (the paper's Figure 6). It
   sits between the env with the prior (:class:`PriorInfoWrapper`) and the learner, so it sees the action the
   env executes (for Residual RL: prior + residual) and the prior that was in force when the action was
