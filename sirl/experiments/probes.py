@@ -151,6 +151,19 @@ def composite_driver(run_dir):
     return ModelDriver(model, spec.method, "fused", deterministic=True), spec
 
 
+def _probe_driver(run_dir, env_args: dict | None):
+    """``(driver, env_args, weight)`` of a probe: the trained composite run in ``run_dir`` (deterministic, as
+    evaluated) in its training env, with its fusion weight ``(obs, info) -> w``; or, ``run_dir`` None, the sparse
+    expert's held command (:class:`sirl.episode.PriorDriver`) in the env of ``env_args`` (route00 by default),
+    with no weight (None)."""
+    from sirl.episode import PriorDriver
+
+    if run_dir is None:
+        return PriorDriver(), {"route": "route00"} if env_args is None else env_args, None
+    driver, spec = composite_driver(run_dir)
+    return driver, spec.env_args(), driver.fusion_weight
+
+
 def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.0, env_args: dict | None = None):
     """Who was driving when a run collided: a trained SIRL run's composite policy (deterministic, as evaluated)
     drives the env episodes ``seeds`` (the seeds of its ``eval.csv``) on its training route, and each collision
@@ -164,14 +177,10 @@ def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.
     (:func:`sirl.training.make_env`'s arguments; route00 by default); its rows' ``w`` is NaN."""
     import pandas as pd
 
-    from sirl.episode import PriorDriver, run_episode
+    from sirl.episode import run_episode
     from sirl.training import make_env
 
-    if run_dir is None:
-        driver, env_args, weight = PriorDriver(), {"route": "route00"} if env_args is None else env_args, None
-    else:
-        driver, spec = composite_driver(run_dir)
-        env_args, weight = spec.env_args(), driver.fusion_weight
+    driver, env_args, weight = _probe_driver(run_dir, env_args)
     env = make_env(seed=int(seeds[0]), **env_args)
     period = 1.0 / env.unwrapped.config["policy_frequency"]
     rows = []
@@ -220,15 +229,10 @@ def penalised_where(seeds, run_dir=None, env_args: dict | None = None, keys: tup
     the mean fusion weight ``w`` on the unflagged steps (``w_unflagged``)."""
     import pandas as pd
 
-    from sirl.episode import PriorDriver, run_episode
+    from sirl.episode import run_episode
     from sirl.training import make_env
 
-    weight = None
-    if run_dir is None:
-        driver, env_args = PriorDriver(), {"route": "route00"} if env_args is None else env_args
-    else:
-        driver, spec = composite_driver(run_dir)
-        weight, env_args = driver.fusion_weight, spec.env_args()
+    driver, env_args, weight = _probe_driver(run_dir, env_args)
     env = make_env(seed=int(seeds[0]), **env_args)
     rows = []
     for seed in seeds:
