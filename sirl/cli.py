@@ -208,6 +208,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="beyond the paper: the per-step bound of a dense lane-keeping term taken from the learner's "
                    "reward (TR's pose error made dense, and a penalty for leaving the road; metrics unchanged) "
                    "(None: off)")  # fmt: skip
+    t.add_argument("--pose-features", action="store_true", default=None,
+                   help="beyond the paper: 2 observation entries more, the pose error TR charges at TR's scale "
+                   "(0.5 at its threshold; the observation's own entries are 0.06 and 0.03 there) "
+                   "(default: off)")  # fmt: skip
     t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=None,
                    help="SIRL: learners in the ensemble (None: configs/methods.yaml, 3)")  # fmt: skip
     t.add_argument("--fusion-space", choices=["pretanh", "action"], default=None,
@@ -298,6 +302,8 @@ def train_cmd(args) -> int:
         env_config["training_reward"] = args.training_reward  # a make_env argument, beside the env's config
     if args.lane_reward is not None:
         env_config["lane_reward"] = args.lane_reward  # a make_env argument too
+    if args.pose_features:
+        env_config["pose_features"] = True  # a make_env argument too
     spec = train_spec(args.method, args.route, args.seed, args.steps, args.sigma_psi, args.traffic, env_config,
                       hyper)  # fmt: skip
     finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches

@@ -32,7 +32,7 @@ from sirl.threads import set_training_threads
 def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT, seed: int = 0, mode: str = "hold",
              interval_m: float = 5.0, n_samples: int = 8, record_to: str | Path | None = None,
              render_mode: str | None = None, training_reward: str = "tr", lane_reward: float | None = None,
-             **config) -> gym.Env:  # fmt: skip
+             pose_features: bool = False, **config) -> gym.Env:  # fmt: skip
     """``sirl/Town-v0`` with the sparse expert's prior in ``info["prior"]``.
 
     ``record_to``: a CSV path for the executed actions and the prior of the first episode
@@ -41,6 +41,8 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
     :class:`sirl.wrappers.InfractionPenaltyWrapper`; the metrics stay the env's). ``lane_reward``: ``None`` (off,
     the paper's) or the per-step bound of a dense lane-keeping term taken from the learner's reward, with a
     penalty for leaving the road (beyond the paper: :class:`sirl.wrappers.LaneKeepingRewardWrapper`).
+    ``pose_features``: ``False`` (the paper's observation) or ``True``: 2 entries more, the pose error TR charges
+    at TR's scale (beyond the paper: :class:`sirl.wrappers.PoseFeaturesWrapper`).
     """
     import sirl  # noqa: F401
     from sirl.experts import SparseExpert
@@ -49,16 +51,21 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
         FirstEpisodeRecorder,
         InfractionPenaltyWrapper,
         LaneKeepingRewardWrapper,
+        PoseFeaturesWrapper,
         PriorInfoWrapper,
     )
 
     if training_reward not in TRAINING_REWARDS:
         raise InputError(f"training_reward: bad value {training_reward!r}; allowed: {list(TRAINING_REWARDS)}")
+    if not isinstance(pose_features, bool):
+        raise InputError(f"pose_features: bad value {pose_features!r}; allowed: true or false")
     env = gym.make("sirl/Town-v0", config={"route": route, "traffic": traffic, **config}, render_mode=render_mode)
     if training_reward == "infraction":
         env = InfractionPenaltyWrapper(env)
     if lane_reward is not None:
         env = LaneKeepingRewardWrapper(env, lane_reward)
+    if pose_features:
+        env = PoseFeaturesWrapper(env)
     prior = SparseExpert(env, interval_m=interval_m, mode=mode, n_samples=n_samples, seed=seed)
     env = PriorInfoWrapper(env, prior)
     if record_to is not None:

@@ -155,6 +155,40 @@ class LaneKeepingRewardWrapper(gym.Wrapper):
         return obs, reward - self.penalty(terminated), terminated, truncated, info
 
 
+def pose_features(lateral: float, heading_error: float, deviation_m: float, heading_rad: float) -> np.ndarray:
+    """The ego's pose error at TR's scale: ``clip(lateral / (2 deviation_m))`` and
+    ``clip(heading_error / (2 heading_rad))`` in [-1, 1], signs as the observation's (right of the centre line,
+    ego heading minus route heading, positive).
+
+    0.5 at TR's threshold (where TR charges its 0.01) and 1 from twice it on, where :func:`lane_penalty` reaches
+    its bound. The observation's own entries (``lateral_offset`` / 5 m, ``heading_error`` / pi) are 0.06 and
+    0.03 at the threshold."""
+    lat, head = lateral / (2.0 * deviation_m), heading_error / (2.0 * heading_rad)
+    return np.clip(np.array([lat, head], dtype=np.float32), -1.0, 1.0)
+
+
+class PoseFeaturesWrapper(gym.ObservationWrapper):
+    """Appends :func:`pose_features` to the observation (2 entries more): the pose error TR charges, at TR's
+    scale, taken from the env's ``lateral`` and ``heading_error`` (what TR and the observation's entries 1 and 2
+    are made of), with TR's thresholds the env's ``deviation_threshold_m`` and ``heading_threshold_rad``.
+
+    The same information the observation holds, scaled so that TR's threshold is an input of 0.5 rather than
+    0.06 / 0.03. Rewards, metrics and the prior are unchanged."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        box = env.observation_space
+        if not isinstance(box, gym.spaces.Box) or len(box.shape) != 1:
+            raise ValueError(f"PoseFeaturesWrapper needs a flat Box observation space, got {box}")
+        low, high = np.append(box.low, [-1.0, -1.0]), np.append(box.high, [1.0, 1.0])
+        self.observation_space = gym.spaces.Box(low.astype(box.dtype), high.astype(box.dtype), dtype=box.dtype)
+
+    def observation(self, observation):
+        u, c = self.env.unwrapped, self.env.unwrapped.config
+        extra = pose_features(u.lateral, u.heading_error, c["deviation_threshold_m"], c["heading_threshold_rad"])
+        return np.concatenate([np.asarray(observation), extra]).astype(self.observation_space.dtype)
+
+
 class ResidualActionWrapper(gym.Wrapper):
     """Executes ``clip(prior_mean + residual)``; the action space is the residual's, in [-1, 1]^n.
 

@@ -24,6 +24,12 @@
 #   base + lane reward (2026-12-22, fixed after final + lane reward had run, before any run of its own): the same
 #     term on the base, whose learners have a say (w about 0.5) on every step: whether the term teaches steering
 #     at all within 30 000 steps, where no hazard prior holds the wheel.
+#   pose features (2026-12-22, fixed after both lane designs had run, before any run of its own): with the lane
+#     term the learners' evaluated steering is still no better than the prior's, with or without the hazard prior.
+#     The pose error TR charges is in the observation only as lateral_offset / 5 m and heading_error / pi: 0.06
+#     and 0.03 at TR's threshold (0.3 m, 0.1 rad), a small input beside features of order 1, so the networks'
+#     response to it is learnt in small steps. pose_features adds the same two errors at TR's scale (0.5 at the
+#     threshold, 1 from twice it on; sirl.wrappers.pose_features). One change on final + lane reward, its ablation.
 # The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
 # with the infraction reward alone; the base. The paper's SIRL and the experts drive the same evaluation episodes.
 # The final design also on route01-03, and on the unseen test route.
@@ -73,6 +79,10 @@ runs:
       "final + lane reward": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
                               sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
                               env_config: {training_reward: infraction, lane_reward: 0.1}}
+      "final + lane reward + pose features": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0,
+                                              sigma_psi: 0.1, sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
+                                              env_config: {training_reward: infraction, lane_reward: 0.1,
+                                                           pose_features: true}}
   - methods: [sirl]
     routes: rest                    # the profile's other training routes (quick: route01-03)
     budget: long_steps
