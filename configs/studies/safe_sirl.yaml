@@ -30,6 +30,8 @@
 #     and 0.03 at TR's threshold (0.3 m, 0.1 rad), a small input beside features of order 1, so the networks'
 #     response to it is learnt in small steps. pose_features adds the same two errors at TR's scale (0.5 at the
 #     threshold, 1 from twice it on; sirl.wrappers.pose_features). One change on final + lane reward, its ablation.
+#   base + lane reward + pose features (fixed with it, before any run of either): the same on base + lane reward,
+#     whose learners have a say on every step: whether the pose at TR's scale lets the term teach steering there.
 # The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
 # with the infraction reward alone; the base. The paper's SIRL and the experts drive the same evaluation episodes.
 # The final design also on route01-03, and on the unseen test route.
@@ -53,6 +55,8 @@ runs:
                                    env_config: {training_reward: infraction}}
       "base + lane reward": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
                              env_config: {lane_reward: 0.1}}
+      "base + lane reward + pose features": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0,
+                                             sigma_psi: 0.1, env_config: {lane_reward: 0.1, pose_features: true}}
   - methods: [sirl]
     routes: first
     budget: long_steps
