@@ -32,10 +32,13 @@
 # before any run of its own: **final + lane reward** (`lane_reward: 0.1`), the final design with a dense, bounded
 # lane-keeping term in the learner's reward (TR's pose error made dense, and a penalty for leaving the road), on
 # route00; against the final design it is its own ablation, and **base + lane reward** is the same term on the
-# base. **The claims checked**: a TR gain over the sparse expert of at least the paper's +15.79% with its 95% CI
-# above 0; no less safe on the same episodes (driving score at least the expert's, collisions of each kind and red
-# lights at most its); and safe while learning (the training episodes' collisions and red lights at most what the
-# expert makes in as many).
+# base. Two more, fixed together after both lane designs had run and before any run of their own: **final + lane
+# reward + pose features** and **base + lane reward + pose features** (`pose_features: true`), the observation with
+# the pose error TR charges at TR's scale (0.5 at its threshold, where the observation's own entries are 0.06 and
+# 0.03), each against its lane design without it. **The claims checked**: a TR gain over the sparse expert of at
+# least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving score at least the
+# expert's, collisions of each kind and red lights at most its); and safe while learning (the training episodes'
+# collisions and red lights at most what the expert makes in as many).
 
 # %% tags=["parameters"]
 profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
@@ -51,7 +54,12 @@ gif_seconds = 60  # length of the final design's GIF on route00 [simulated s]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
 # the learning policies whose penalised steps are split, beside the sparse expert
-probe_policies = ["safe sirl (final)", "final + lane reward", "base (four changes)"]
+probe_policies = [
+    "safe sirl (final)",
+    "final + lane reward",
+    "final + lane reward + pose features",
+    "base (four changes)",
+]
 contrasts = [  # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)
     ["hazard prior, on the base", "base + hazard prior", "base (four changes)"],
     ["hazard prior, beside the infraction reward", "final - swerve flag", "base + infraction reward"],
@@ -62,6 +70,8 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
     ["the base's four changes, on the paper's SIRL", "base (four changes)", "paper"],
     ["lane reward, beside the other three", "final + lane reward", "safe sirl (final)"],
     ["lane reward, on the base", "base + lane reward", "base (four changes)"],
+    ["pose features, beside the other four", "final + lane reward + pose features", "final + lane reward"],
+    ["pose features, on base + lane reward", "base + lane reward + pose features", "base + lane reward"],
 ]
 
 # %%

@@ -10,7 +10,7 @@ from sirl.envs.dynamics import INFRACTION_FACTORS, driving_score
 from sirl.errors import InputError
 from sirl.experts import SparseExpert
 from sirl.experts.sparse import HAZARD_SLOWDOWN, is_hazard
-from sirl.wrappers import OFF_ROAD_FACTOR, InfractionPenaltyWrapper, lane_penalty
+from sirl.wrappers import OFF_ROAD_FACTOR, InfractionPenaltyWrapper, PoseFeaturesWrapper, lane_penalty, pose_features
 from tests.helpers import LONG_GREEN, QUIET, force_light, make_env
 
 
@@ -211,6 +211,53 @@ def test_the_lane_reward_charges_the_pose_error_and_leaving_the_road_and_leaves_
             make_town("route00", "none", 0, lane_reward=bad)
 
 
+def test_the_pose_features_by_hand():
+    assert pose_features(0.0, 0.0, 0.3, 0.1).tolist() == [0.0, 0.0], "on the centre line, along it"
+    assert pose_features(0.3, -0.1, 0.3, 0.1) == pytest.approx([0.5, -0.5]), "0.5 at TR's threshold, signed"
+    assert pose_features(-0.15, 0.05, 0.3, 0.1) == pytest.approx([-0.25, 0.25])
+    assert pose_features(4.0, -3.0, 0.3, 0.1).tolist() == [1.0, -1.0], "1 from twice the threshold on"
+    grid = [pose_features(x, 0.0, 0.3, 0.1)[0] for x in np.linspace(-1.0, 1.0, 41)]
+    assert np.all(np.diff(grid) >= 0), "monotone in the offset"
+
+
+def test_the_pose_features_append_the_pose_at_trs_scale_and_change_nothing_else():
+    """The same episode with and without: the first 80 entries, the rewards and the metrics are the same; the 2
+    more are the env's pose at TR's scale, the observation's own entries 1 and 2 rescaled where unclipped."""
+    from sirl.training import make_env as make_town
+
+    def run(on):
+        env = make_town("route00", "none", 0, pose_features=on, pedestrians=False, obstacles=False)
+        obs, _ = env.reset(seed=0)
+        u, c = env.unwrapped, env.unwrapped.config
+        rows, rewards, info = [obs], [], {}
+        for _ in range(400):
+            obs, r, term, trunc, info = env.step(np.array([0.4, 0.6]))
+            rows.append(obs)
+            rewards.append(r)
+            extra = pose_features(u.lateral, u.heading_error, c["deviation_threshold_m"], c["heading_threshold_rad"])
+            if on:
+                assert obs[80:].tolist() == extra.tolist()
+            if term or trunc:
+                break
+        return env.observation_space, np.array(rows), rewards, info["metrics"]
+
+    space_off, off, r_off, m_off = run(False)
+    space_on, on, r_on, m_on = run(True)
+    assert space_off.shape == (80,) and space_on.shape == (82,) and space_on.low[80:].tolist() == [-1.0, -1.0]
+    assert m_on == m_off and r_on == r_off and np.array_equal(on[:, :80], off), "the paper's obs, rewards, metrics"
+    inside = np.abs(on[:, 80]) < 1.0
+    assert inside.sum() > 10 and not inside.all(), "the episode leaves the road: the feature saturates"
+    assert on[inside, 80] * 0.6 == pytest.approx(on[inside, 1] * 5.0, abs=1e-5), "the offset, at TR's scale"
+    assert on[np.abs(on[:, 81]) < 1.0, 81] * 0.2 == pytest.approx(on[np.abs(on[:, 81]) < 1.0, 2] * np.pi, abs=1e-5)
+    for bad in (1, "true", None):
+        with pytest.raises(InputError, match=r"pose_features: bad value"):
+            make_town("route00", "none", 0, pose_features=bad)
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=r"needs a flat Box observation space"):
+        PoseFeaturesWrapper(gym.make("Blackjack-v1"))
+
+
 def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
     import json
 
@@ -219,11 +266,13 @@ def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
     out = tmp_path / "run"
     args = ["train", "--steps", "120", "--out", str(out), "--traffic", "none", "--no-progress",
             "--sigma-psi-hazard", "0.001", "--hazard-keys", "hazard,swerve", "--training-reward", "infraction",
-            "--lane-reward", "0.1", "--env-config", '{"time_limit_s": 4}']  # fmt: skip
+            "--lane-reward", "0.1", "--pose-features", "--env-config", '{"time_limit_s": 4}']  # fmt: skip
     assert main(args) == 0
     spec = json.loads((out / "run.json").read_text())
     assert spec["hyper"]["sigma_psi_hazard"] == 0.001 and spec["env_config"]["training_reward"] == "infraction"
     assert spec["hyper"]["hazard_keys"] == ["hazard", "swerve"] and spec["env_config"]["lane_reward"] == 0.1
+    assert spec["env_config"]["pose_features"] is True
+    assert main(["evaluate", str(out), "--episodes", "1"]) == 0, "its evaluation builds the env with them"
 
 
 def test_collision_window_by_hand():
