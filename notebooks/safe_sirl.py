@@ -72,6 +72,12 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
     ["lane reward, on the base", "base + lane reward", "base (four changes)"],
     ["pose features, beside the other four", "final + lane reward + pose features", "final + lane reward"],
     ["pose features, on base + lane reward", "base + lane reward + pose features", "base + lane reward"],
+    [
+        "lane reward, beside pose features and the other three",
+        "final + lane reward + pose features",
+        "final + pose features",
+    ],
+    ["pose features, beside the other three", "final + pose features", "safe sirl (final)"],
 ]
 
 # %%

@@ -32,6 +32,9 @@
 #     threshold, 1 from twice it on; sirl.wrappers.pose_features). One change on final + lane reward, its ablation.
 #   base + lane reward + pose features (fixed with it, before any run of either): the same on base + lane reward,
 #     whose learners have a say on every step: whether the pose at TR's scale lets the term teach steering there.
+#   final + pose features (fixed after the evaluation of seeds 0-2 of final + lane reward + pose features, before
+#     any run of its own; no value chosen from them): the final design with the pose features and without the lane
+#     term, the ablation that says which of the two brings what.
 # The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
 # with the infraction reward alone; the base. The paper's SIRL and the experts drive the same evaluation episodes.
 # The final design also on route01-03, and on the unseen test route.
@@ -87,6 +90,9 @@ runs:
                                               sigma_psi: 0.1, sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
                                               env_config: {training_reward: infraction, lane_reward: 0.1,
                                                            pose_features: true}}
+      "final + pose features": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
+                                sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
+                                env_config: {training_reward: infraction, pose_features: true}}
   - methods: [sirl]
     routes: rest                    # the profile's other training routes (quick: route01-03)
     budget: long_steps
