@@ -50,7 +50,12 @@ workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
 variants = None  # labels of the study's variants to run (a subset: a screen); None: all
 compute = True  # False: tabulate only the runs already cached (a partial grid; rl-only episodes are still driven)
-gif_seconds = 60  # length of the final design's GIF on route00 [simulated s]
+gif_seconds = 60  # length of the GIFs on route00 [simulated s]
+# the policies driven on route00 as GIFs (seed 0), and their files under figures_dir/profile
+gif_policies = {
+    "safe sirl (final)": "safe_sirl_route00.gif",
+    "final + lane reward + pose features": "safe_sirl_pose_features_route00.gif",
+}
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
 # the learning policies whose penalised steps are split, beside the sparse expert
@@ -82,6 +87,7 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
 
 # %%
 import pandas as pd
+from IPython.display import display
 
 from sirl import experiments as X
 from sirl.cli import main as sirl_cli
@@ -119,10 +125,10 @@ held = evals["train_seed"].isin(heldout_seeds)
 if held.any():
     held_train = train[train["train_seed"].isin(heldout_seeds)] if len(train) else train
     heldout = study.save(X.safe_sirl_table(evals[held], held_train, "route00"), "safe_sirl_heldout")
-    display = heldout.round(3)
+    held_view = heldout.round(3)
 else:
-    display = "no run of the held-out seeds is done yet"
-display
+    held_view = "no run of the held-out seeds is done yet"
+held_view
 
 # %% [markdown]
 # ## The final design on the other training routes and on the unseen test route
@@ -192,13 +198,14 @@ split = study.save(X.penalised_split_table(where), "safe_sirl_penalised")
 split.round(3)
 
 # %% [markdown]
-# ## The final design driving route00
+# ## The final design, and the design that meets the TR goal, driving route00
 
 # %%
-done = [s for s in study.specs if dict(s.tags).get("variant") == final and s.route == "route00"
-        and (study.runs / s.name() / "model.zip").exists()]  # fmt: skip
-if done:
-    gif = study.figures / "safe_sirl_route00.gif"
-    args = ["render", "--run", str(study.runs / done[0].name()), "--every", "3", "--size", "360"]
-    assert sirl_cli([*args, "--seconds", str(gif_seconds), "--out", str(gif)]) == 0
-    shown(gif)
+for policy, name in gif_policies.items():
+    done = [s for s in study.specs if dict(s.tags).get("variant") == policy and s.route == "route00"
+            and (study.runs / s.name() / "model.zip").exists()]  # fmt: skip
+    if done:
+        gif = study.figures / name
+        args = ["render", "--run", str(study.runs / done[0].name()), "--every", "3", "--size", "360"]
+        assert sirl_cli([*args, "--seconds", str(gif_seconds), "--out", str(gif)]) == 0
+        display(shown(gif))
