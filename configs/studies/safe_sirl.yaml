@@ -86,10 +86,6 @@ runs:
       "final + lane reward": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
                               sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
                               env_config: {training_reward: infraction, lane_reward: 0.1}}
-      "final + lane reward + pose features": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0,
-                                              sigma_psi: 0.1, sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
-                                              env_config: {training_reward: infraction, lane_reward: 0.1,
-                                                           pose_features: true}}
       "final + pose features": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
                                 sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
                                 env_config: {training_reward: infraction, pose_features: true}}
@@ -99,6 +95,22 @@ runs:
     eval_routes: train
     eval_episodes: {param: eval_episodes}
     variants: *final
+  - methods: [sirl]
+    routes: first
+    budget: long_steps
+    eval_routes: train+generalise   # route00 and test; the training is the one evaluated on route00 alone before
+    eval_episodes: {param: eval_episodes}
+    variants: &pose
+      "final + lane reward + pose features": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0,
+                                              sigma_psi: 0.1, sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
+                                              env_config: {training_reward: infraction, lane_reward: 0.1,
+                                                           pose_features: true}}
+  - methods: [sirl]
+    routes: rest
+    budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants: *pose
   - methods: [sparse-expert, dense-expert]
     routes: train
     eval_routes: train
