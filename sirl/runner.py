@@ -20,10 +20,11 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import shutil
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -123,6 +124,9 @@ def execute(s: RunSpec, root: str | Path, position: int | None = None,
     ``position``: where this run's progress bar goes (tqdm ``position``); ``None``: no bar.
     ``checkpoint_every``: checkpoint the training every this many env steps; a run that was interrupted goes
     on from its last checkpoint (or from its model, if only the evaluation was left), to the same numbers.
+    A run whose training a finished run in ``root`` has already done (one that evaluates other routes or more
+    episodes: :func:`trained_elsewhere`) takes that run's model and training episodes instead of training again;
+    its ``result.json`` names that run (``trained_in``).
     """
     run_dir = Path(root) / s.name()
     done = run_dir / "result.json"
@@ -140,6 +144,7 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
     done = run_dir / "result.json"
     t0 = time.perf_counter()
     config = {"traffic": s.traffic, **thaw(s.env_config)}
+    trained_in = None
     if not s.learns:
         eval_rows = _drive_expert(s, config)
         n_train = 0
@@ -151,6 +156,9 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
 
         bars = [] if position is None else [RunBar(s.steps, position, f"{s.method} {s.route} s{s.seed}")]
         resume = (run_dir / "model.zip").exists() or checkpoint.latest(run_dir) is not None
+        if not resume and (donor := trained_elsewhere(s, run_dir.parent)) is not None:
+            adopt_training(donor, run_dir)
+            trained_in, resume = donor.name, True
         _, rows = train(s.train_spec(), run_dir, record_first_episode=True, callbacks=bars,
                         checkpoint_every=checkpoint_every, resume=resume)  # fmt: skip
         n_train = len(rows)
@@ -166,8 +174,47 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
     result = {"spec": asdict(s), "key": s.key(), "name": s.name(), "training_episodes": n_train,
               "eval_episodes": len(eval_rows), "wall_s": round(time.perf_counter() - t0, 2),
               "torch_threads": threads.training_threads(), "cpu": cpu_model()}  # fmt: skip
+    if trained_in is not None:
+        result["trained_in"] = trained_in
     write_json_atomic(done, result)
     return result
+
+
+TRAINING_FIELDS = tuple(f.name for f in fields(TrainSpec))  # the RunSpec fields that make its training
+
+
+def trained_elsewhere(s: RunSpec, root: str | Path) -> Path | None:
+    """A finished run in ``root`` whose training is ``s``'s (the same :data:`TRAINING_FIELDS`, made with the same
+    code version) and whose model is still there; None if there is none.
+
+    A run differs from such a run only in what it evaluates (``eval_routes``, ``eval_episodes``), so its
+    training need not be computed again: :func:`adopt_training` copies it.
+    """
+    mine = json.loads(json.dumps(asdict(s), default=list))
+    for result in sorted(Path(root).glob("*/result.json")):
+        run = result.parent
+        if run.name == s.name() or not (run / "model.zip").exists() or not (run / "run.json").exists():
+            continue
+        try:
+            done = json.loads(result.read_text())
+            theirs = {k: v for k, v in done["spec"].items() if k != "tags"}
+            same = all(theirs[f] == mine[f] for f in TRAINING_FIELDS) and runcode.key_of(theirs) == done["key"]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue  # not a run this code can read: never a donor
+        if same:
+            return run
+    return None
+
+
+def adopt_training(donor: str | Path, run_dir: str | Path) -> None:
+    """Copy the training of the finished run in ``donor`` into ``run_dir`` (its spec, training episodes, first
+    episode's actions and model, the model last), so that ``train(..., resume=True)`` there loads it."""
+    donor, run_dir = Path(donor), Path(run_dir)
+    for name in ("run.json", "episodes.csv", "first_episode_actions.csv", "model.zip"):
+        if (donor / name).exists():
+            tmp = run_dir / f".{name}.adopt"
+            shutil.copyfile(donor / name, tmp)
+            tmp.replace(run_dir / name)
 
 
 def _drive_expert(s: RunSpec, config: dict) -> list[dict]:

@@ -22,7 +22,8 @@ SMALL = {"learning_starts": 40, "net_arch": [32, 32]}  # a learner's hyper-param
 def tiny(method: str, seed: int = 0, route: str = "route00", **kw) -> RunSpec:
     steps = 0 if method.endswith("expert") else 130
     hyper = {} if method.endswith("expert") else {**SMALL, **({"n_agents": 2} if method == "sirl" else {})}
-    return spec(method, route, seed, steps, env_config=SHORT, hyper=hyper, eval_episodes=1, traffic="light", **kw)
+    kw = {"eval_episodes": 1, **kw}
+    return spec(method, route, seed, steps, env_config=SHORT, hyper=hyper, traffic="light", **kw)
 
 
 # ------------------------------------------------------------------------------------------------- specs, keys
@@ -171,3 +172,41 @@ def test_expert_runs_take_no_learning_parameters():
         spec("sparse-expert", "route00", 0, hyper={"learning_starts": 5})
     with pytest.raises(ValueError, match="steps"):
         spec("sparse-expert", "route00", 0, 100)
+
+
+def test_a_run_that_evaluates_more_takes_the_training_of_a_finished_run(tmp_path, monkeypatch):
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    from sirl.runner import trained_elsewhere
+
+    a = tiny("sirl")
+    (ra,) = run_grid([a], tmp_path, workers=1, progress=False)
+    assert "trained_in" not in ra
+    b = tiny("sirl", eval_routes=("route00", "test"), eval_episodes=2)
+    assert b.name() != a.name() and b.train_spec() == a.train_spec()
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("trained again")
+
+    monkeypatch.setattr(BaseAlgorithm, "learn", no_training)
+    (rb,) = run_grid([b], tmp_path, workers=1, progress=False)
+    run_a, run_b = tmp_path / a.name(), tmp_path / b.name()
+    assert rb["trained_in"] == a.name() and rb["training_episodes"] == ra["training_episodes"]
+    for f in ("model.zip", "episodes.csv", "first_episode_actions.csv", "run.json"):
+        assert (run_b / f).read_bytes() == (run_a / f).read_bytes(), f
+    ev_a, ev_b = pd.read_csv(run_a / "eval.csv"), pd.read_csv(run_b / "eval.csv")
+    assert sorted(ev_b["eval_route"].unique()) == ["route00", "test"] and len(ev_b) == 4
+    first = ev_b[(ev_b["eval_route"] == "route00") & (ev_b["episode"] == 0)].reset_index(drop=True)
+    pd.testing.assert_frame_equal(first, ev_a, check_dtype=False)  # the same model on the same episode
+
+    other_seed = tiny("sirl", seed=1, eval_routes=("test",))
+    assert trained_elsewhere(other_seed, tmp_path) is None, "another seed is another training"
+    c = tiny("sirl", eval_routes=("test",))
+    assert trained_elsewhere(c, tmp_path) in (run_a, run_b)
+    for run in (run_a, run_b):  # made with another code version: its key is not this code's key of its spec
+        done = json.loads((run / "result.json").read_text())
+        (run / "result.json").write_text(json.dumps({**done, "key": "0" * 12}))
+    assert trained_elsewhere(c, tmp_path) is None
+    (run_a / "result.json").write_text(json.dumps(ra))
+    (run_a / "model.zip").unlink()
+    assert trained_elsewhere(c, tmp_path) is None, "a run without its model has no training to give"
