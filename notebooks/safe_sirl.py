@@ -56,6 +56,7 @@ gif_policies = {
     "safe sirl (final)": "safe_sirl_route00.gif",
     "final + lane reward + pose features": "safe_sirl_pose_features_route00.gif",
 }
+route_policies = ["safe sirl (final)", "final + lane reward + pose features"]  # the designs on route01-03 and test
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
 # the learning policies whose penalised steps are split, beside the sparse expert
@@ -131,22 +132,28 @@ else:
 held_view
 
 # %% [markdown]
-# ## The final design on the other training routes and on the unseen test route
-# Each route's rows over the seeds the final design has run there (a partial grid may have more of the experts).
+# ## The final design, and the design that meets the TR goal, on the other training routes and on the unseen test route
+# One table per route and per set of seeds: the `route_policies` that have run those seeds there, and the experts on
+# the same episodes (a partial grid may have more of the experts, and one design fewer seeds than the other).
 
 
 # %%
-def final_seeds(train_route, eval_route):  # the seeds the final design has finished there (a partial grid: some)
+def seeds_run(policy, train_route, eval_route):  # the seeds the policy has finished there (a partial grid: some)
     e = evals[(evals["train_route"] == train_route) & (evals["eval_route"] == eval_route)]
-    return e.loc[e["variant"] == final, "train_seed"].unique()
+    return tuple(sorted(e.loc[e["variant"] == policy, "train_seed"].unique()))
 
 
 pairs = [(r, r) for r in study.profile.routes[1:]] + [("route00", "test")]
-# each route's episodes of those seeds only, so that the sparse expert's row is over the same episodes
-routes = [X.safe_sirl_table(evals[evals["train_seed"].isin(final_seeds(r, e))], train, r, e)
-          for r, e in pairs if len(final_seeds(r, e))]  # fmt: skip
-keep = [final, "sparse-expert", "dense-expert"]
-others = pd.concat([t[t["policy"].isin(keep)] for t in routes], ignore_index=True) if routes else pd.DataFrame()
+routes = []
+for r, e in pairs:
+    by_seeds = {}  # seeds -> the policies that have run exactly those there
+    for p in route_policies:
+        if seeds := seeds_run(p, r, e):
+            by_seeds.setdefault(seeds, []).append(p)
+    for seeds, ps in by_seeds.items():
+        t = X.safe_sirl_table(evals[evals["train_seed"].isin(seeds)], train, r, e)
+        routes.append(t[t["policy"].isin([*ps, "sparse-expert", "dense-expert"])].reset_index(drop=True))
+others = pd.concat(routes, ignore_index=True) if routes else pd.DataFrame()
 others = study.save(others.reindex(columns=table.columns), "safe_sirl_routes")
 others.round(3)
 
@@ -158,8 +165,8 @@ others.round(3)
 X.safe_sirl_verdicts(table)
 
 # %% [markdown]
-# The same for the final design on the other routes (each table above has the seeds the final design has run
-# there, so the sparse expert's row is over the same episodes).
+# The same for the designs on the other routes (each table above is over the seeds its designs have run there, so
+# the sparse expert's row is over the same episodes).
 
 
 # %%
