@@ -84,6 +84,9 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
         "final + pose features",
     ],
     ["pose features, beside the other three", "final + pose features", "safe sirl (final)"],
+    # the designs against their prior, paired by seed: the safety verdicts' differences with their CIs
+    ["the final design, on its prior", "safe sirl (final)", "sparse-expert"],
+    ["final + lane reward + pose features, on its prior", "final + lane reward + pose features", "sparse-expert"],
 ]
 
 # %%
@@ -159,7 +162,9 @@ others.round(3)
 
 # %% [markdown]
 # ## The verdicts
-# Each against the sparse expert on the same episodes (route00): TR's gain, the safety columns, learning.
+# Each against the sparse expert on the same episodes (route00): TR's gain, the safety columns, learning. The
+# safety verdicts compare means; the two designs' differences from the expert paired by seed, with their CIs,
+# are the last rows of the mechanisms' table below ("on its prior").
 
 # %%
 X.safe_sirl_verdicts(table)
