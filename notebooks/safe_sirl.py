@@ -58,6 +58,9 @@ gif_policies = {
 }
 route_policies = ["safe sirl (final)", "final + lane reward + pose features"]  # the designs on route01-03 and test
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
+# the designs driven again on route00 on fresh episodes, beside the sparse expert (needs the models, or their cache)
+fresh_policies = ["final + lane reward + pose features"]
+fresh_episodes = 20  # per run: env seeds from its evaluation seed + 50, which no study's evaluation drives
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
 # the learning policies whose penalised steps are split, beside the sparse expert
 probe_policies = [
@@ -135,6 +138,26 @@ else:
 held_view
 
 # %% [markdown]
+# ## Fresh episodes: the design that meets the TR goal, on episodes no study drives
+# The designs after the final design (the lane term, the pose features) were fixed after seeing the evaluation of
+# all its seeds, so no seed's evaluation episodes are unseen for them. `fresh_policies` and the sparse expert drive
+# `fresh_episodes` other route00 episodes per run (env seeds from the run's evaluation seed + 50: no study's
+# evaluation drives them), deployed as evaluated; this check was fixed before any of them was driven. The
+# training columns are the runs' own, as above.
+
+# %%
+fresh_specs = [s for s in study.specs if s.route == "route00"
+               and (s.method == "sparse-expert" or dict(s.tags).get("variant") in fresh_policies)]  # fmt: skip
+fresh = X.fresh_evals(fresh_specs, study.runs, fresh_episodes)
+if len(fresh) and fresh["method"].eq("sirl").any():
+    fresh_table = study.save(X.safe_sirl_table(fresh, train, "route00"), "safe_sirl_fresh")
+    display(X.safe_sirl_verdicts(fresh_table))
+    fresh_view = fresh_table.round(3)
+else:
+    fresh_view = "no run of fresh_policies has its model or its fresh episodes cached"
+fresh_view
+
+# %% [markdown]
 # ## The final design, and the design that meets the TR goal, on the other training routes and on the unseen test route
 # One table per route and per set of seeds: the `route_policies` that have run those seeds there, and the experts on
 # the same episodes (a partial grid may have more of the experts, and one design fewer seeds than the other).
@@ -159,6 +182,16 @@ for r, e in pairs:
 others = pd.concat(routes, ignore_index=True) if routes else pd.DataFrame()
 others = study.save(others.reindex(columns=table.columns), "safe_sirl_routes")
 others.round(3)
+
+# %% [markdown]
+# ## Over the training routes together: the paper's statistic
+# The paper's +15.79% is SIRL's TR summed over its four training routes against the sparse expert's. The same
+# for `route_policies`, each trained and driven on every route of the profile, over the seeds run on all of them
+# (Student-t CI over seeds), beside the driving score and collisions per episode of the policy and the expert.
+
+# %%
+pooled = study.save(X.safe_sirl_pooled(evals, route_policies, study.profile.routes), "safe_sirl_pooled")
+pooled.round(3)
 
 # %% [markdown]
 # ## The verdicts

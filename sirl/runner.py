@@ -143,10 +143,9 @@ def execute(s: RunSpec, root: str | Path, position: int | None = None,
 def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: int | None) -> dict[str, Any]:
     done = run_dir / "result.json"
     t0 = time.perf_counter()
-    config = {"traffic": s.traffic, **thaw(s.env_config)}
     trained_in = None
     if not s.learns:
-        eval_rows = _drive_expert(s, config)
+        eval_rows = drive_expert(s)
         n_train = 0
     else:
         from sirl import checkpoint
@@ -217,16 +216,19 @@ def adopt_training(donor: str | Path, run_dir: str | Path) -> None:
             tmp.replace(run_dir / name)
 
 
-def _drive_expert(s: RunSpec, config: dict) -> list[dict]:
-    """The expert's evaluation episodes, on the same seeds as a learning method's with the same spec seed."""
+def drive_expert(s: RunSpec, first_seed: int | None = None, episodes: int | None = None) -> list[dict]:
+    """The expert run ``s``'s evaluation episodes on each of its routes: ``episodes`` (default the spec's) from env
+    seed ``first_seed`` on (default :meth:`RunSpec.eval_seed`: the seeds of a learning method's run with the same
+    spec seed), in the spec's traffic and env config. A row per episode, as ``eval.csv``'s."""
     from sirl.evaluation import EpisodeSpec, run_episode
 
+    first = s.eval_seed() if first_seed is None else first_seed
+    config = {"traffic": s.traffic, **thaw(s.env_config)}
     rows = []
     for route in s.routes:
-        for ep in range(s.eval_episodes):
-            seed = s.eval_seed() + ep
-            out = run_episode(EpisodeSpec(s.method, route, seed, config))
-            rows.append({"eval_route": route, "episode": ep, "seed": seed, "mode": "expert",
+        for ep in range(s.eval_episodes if episodes is None else episodes):
+            out = run_episode(EpisodeSpec(s.method, route, first + ep, config))
+            rows.append({"eval_route": route, "episode": ep, "seed": first + ep, "mode": "expert",
                          **{k: v for k, v in out.items() if not isinstance(v, list | dict)}})  # fmt: skip
     return rows
 

@@ -79,6 +79,39 @@ def test_penalised_where_runs_drive_the_runs_own_evaluation_episodes(grid):
         probes.penalised_where_runs(done, root, 0)
 
 
+def test_fresh_evals_drive_episodes_no_evaluation_drives_paired_and_cached(grid, tmp_path):
+    """Each run drives the episodes from its eval_seed() + offset on, the learner deployed as in eval.csv (same
+    columns), the expert on the same seeds; cached beside eval.csv; a run that never started is skipped."""
+    from sirl.evaluation import evaluate
+    from sirl.runner import drive_expert
+
+    cache, done, never = grid
+    root = tmp_path / "runs"  # a copy: the module's runs keep their files as the other tests expect them
+    for s in done:
+        shutil.copytree(cache / s.name(), root / s.name())
+    first = done[0].eval_seed() + 50
+    fresh = probes.fresh_evals([*done, never], root, 2, offset=50)
+    evals = eval_episodes(done, root)
+    assert sorted(fresh["method"]) == ["sirl", "sirl", "sparse-expert", "sparse-expert"]
+    for _, rows in fresh.groupby("method"):
+        assert rows["seed"].tolist() == [first, first + 1] and rows["episode"].tolist() == [0, 1]
+    assert not set(fresh["seed"]) & set(evals["seed"]), "none of the runs' evaluation episodes"
+    assert set(fresh.columns) == set(evals.columns)
+    learner = fresh[fresh["method"] == "sirl"]
+    direct = evaluate(root / done[0].name(), "route00", 2, first)
+    assert learner["total_reward"].tolist() == pytest.approx([r["total_reward"] for r in direct])
+    expert = pd.read_csv(root / done[1].name() / "eval.csv")
+    pd.testing.assert_frame_equal(pd.DataFrame(drive_expert(done[1])), expert, check_dtype=False,
+                                  obj="the expert's eval.csv: drive_expert at the spec's seeds")  # fmt: skip
+    cached = root / done[0].name() / "eval_fresh_50_2.csv"
+    stamp = cached.stat().st_mtime_ns
+    pd.testing.assert_frame_equal(probes.fresh_evals(done, root, 2, offset=50), fresh)
+    assert cached.stat().st_mtime_ns == stamp, "a cached run is read, not driven again"
+    for offset, episodes in ((19, 1), (90, 11), (True, 1), (50.0, 1)):
+        with pytest.raises(ValueError, match=rf"offset: bad value {offset!r} \(with episodes {episodes}\)"):
+            probes.fresh_evals(done, root, episodes, offset=offset)
+
+
 def test_save_gives_the_same_bytes_for_the_same_run(grid, tmp_path):
     root, done, _ = grid
     archive.save(done, root, tmp_path / "a")

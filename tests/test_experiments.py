@@ -310,7 +310,9 @@ DOCS_WITH_BLOCKS = {
     "docs/beyond/safe-sirl.md": {
         "safe_sirl",
         "safe_sirl_heldout",
+        "safe_sirl_fresh",
         "safe_sirl_routes",
+        "safe_sirl_pooled",
         "safe_sirl_penalised",
         "safe_sirl_mechanisms",
     },
@@ -340,6 +342,13 @@ def test_the_study_tables_format_by_hand(tmp_path, capsys):
     assert "is not made yet" in report.safe_sirl_block(tmp_path, "safe_sirl_heldout")
     assert "is not made yet" in report.penalised_block(tmp_path)
     assert "is not made yet" in report.mechanisms_block(tmp_path)
+    assert "is not made yet" in report.pooled_block(tmp_path)
+    pd.DataFrame([{"policy": "P", "routes": "route00, route01", "n_seeds": 5, "tr_gain_pct": 13.04,
+                   "tr_gain_ci_low": 9.53, "tr_gain_ci_high": 16.54, "goal_pct": 15.79, "tr_goal": False,
+                   "driving_score": 65.04, "expert_driving_score": 50.1, "collisions": 1.04,
+                   "expert_collisions": 1.77}]).to_csv(tmp_path / "safe_sirl_pooled.csv", index=False)  # fmt: skip
+    pooled = report.pooled_block(tmp_path).splitlines()
+    assert pooled[2] == "| P | route00, route01 | 5 | +13.0 [9.5, 16.5] | no | 65.0 (50.1) | 1.04 (1.77) |"
     pd.DataFrame([{"policy": "sparse-expert", "train_route": "route00", "n_seeds": 5, "episodes": 15, "tr_mean": 13.917,
                    "steps": 2431.5, "penalised": 608.3, "flagged_share": 0.6104, "penalised_flagged_share": 0.534,
                    "penalised_stopped_share": 0.2183, "penalised_rate_flagged": 0.2191,

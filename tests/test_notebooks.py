@@ -183,7 +183,8 @@ def test_safe_sirl(shared):
 
     final = "safe sirl (final)"
     contrasts = [["all three, on the base", final, "base (four changes)"], ["on its prior", final, "sparse-expert"]]
-    data = execute("safe_sirl", shared, variants=[final], gif_seconds=2, heldout_seeds=[1], contrasts=contrasts)
+    data = execute("safe_sirl", shared, variants=[final], gif_seconds=2, heldout_seeds=[1], contrasts=contrasts,
+                   fresh_policies=[final], fresh_episodes=1)  # fmt: skip
     t = pd.read_csv(data / "safe_sirl.csv")
     assert list(t.columns[: len(SAFE_SIRL_COLUMNS)]) == list(SAFE_SIRL_COLUMNS)
     assert set(t["policy"]) == {final, "sparse-expert", "dense-expert"} and (t["n_seeds"] == 2).all()
@@ -203,6 +204,13 @@ def test_safe_sirl(shared):
     e = study("safe_sirl", "smoke", shared / "runs", shared / "data", shared / "figures").cached().evals()
     ours = e[(e["variant"] == final) & (e["train_seed"] == 1) & (e["eval_route"] == "route00")]
     assert (held["n_seeds"] == 1).all() and held.loc[final, "tr_mean"] == pytest.approx(ours["total_reward"].mean())
+    fresh = pd.read_csv(data / "safe_sirl_fresh.csv").set_index("policy")  # other episodes than the evaluation's
+    assert set(fresh.index) == {final, "sparse-expert"} and (fresh["n_seeds"] == 2).all()
+    assert (fresh["eval_episodes"] == 1).all() and np.isfinite(fresh.loc[final, "tr_gain_pct"])
+    assert fresh.loc[final, "train_episodes"] == row["train_episodes"], "the same runs' training"
+    pooled = pd.read_csv(data / "safe_sirl_pooled.csv").set_index("policy")  # both smoke routes, 2 seeds
+    assert pooled.loc[final, "n_seeds"] == 2 and pooled.loc[final, "routes"] == "route00, route01"
+    assert np.isfinite(pooled.loc[final, "tr_gain_pct"]) and not pooled.loc[final, "tr_goal"]
     routes = pd.read_csv(data / "safe_sirl_routes.csv")
     assert set(zip(routes["train_route"], routes["eval_route"], strict=True)) == {("route01", "route01"),
                                                                                ("route00", "test")}  # fmt: skip

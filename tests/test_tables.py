@@ -251,3 +251,42 @@ def test_paired_episodes_pairs_by_episode_seed_not_by_row_order(evals):
     one = evals[~((evals["method"] == "sparse-expert") & (evals["train_seed"] == 1))]
     t = paired_episodes(one).iloc[0]
     assert t["pairs"] == 2 and t["n_seeds"] == 1 and t["tr_diff"] == pytest.approx(2.0)  # 3 and 1; seed 1 unpaired
+
+
+def test_the_pooled_gain_is_the_papers_statistic_over_the_routes():
+    """Two routes, two seeds, by hand: the expert's level is 10 + 9 = 19 (its route means); seed 0 gains
+    (22 - 20) / 19, seed 1 (24 - 18) / 19. A seed missing on a route is left out; test-route rows do not count."""
+    from scipy import stats
+
+    from sirl.experiments import safe_sirl_pooled
+
+    def row(method, variant, route, seed, tr, eval_route=None, collisions=0.0):
+        return {"method": method, "variant": variant, "train_route": route, "eval_route": eval_route or route,
+                "train_seed": seed, "total_reward": tr, "driving_score": 50 + tr, "collisions": collisions}  # fmt: skip
+
+    rows = [row("sparse-expert", None, "r0", 0, 10.0, collisions=2.0), row("sparse-expert", None, "r0", 1, 10.0),
+            row("sparse-expert", None, "r1", 0, 10.0), row("sparse-expert", None, "r1", 1, 8.0),
+            row("sirl", "P", "r0", 0, 12.0), row("sirl", "P", "r0", 1, 14.0, collisions=1.0),
+            row("sirl", "P", "r1", 0, 10.0), row("sirl", "P", "r1", 1, 10.0),
+            row("sirl", "P", "r0", 0, 99.0, eval_route="test"),  # another route driven: not the training route's
+            row("sirl", "Q", "r0", 0, 12.0), row("sirl", "Q", "r0", 1, 14.0), row("sirl", "Q", "r1", 0, 10.0),
+            row("dense-expert", None, "r0", 0, 17.0)]  # fmt: skip
+    t = safe_sirl_pooled(pd.DataFrame(rows), ["P", "Q", "R"], ["r0", "r1"], goal_pct=15.79).set_index("policy")
+    gains = np.array([2.0, 6.0]) / 19 * 100
+    half = stats.t.ppf(0.975, 1) * gains.std(ddof=1) / np.sqrt(2)
+    p = t.loc["P"]
+    assert p["n_seeds"] == 2 and p["routes"] == "r0, r1" and p["tr_gain_pct"] == pytest.approx(gains.mean())
+    assert (p["tr_gain_ci_low"], p["tr_gain_ci_high"]) == pytest.approx((gains.mean() - half, gains.mean() + half))
+    assert not p["tr_goal"], "2 seeds, below the minimum of 5, and a CI below 0"
+    assert p["collisions"] == pytest.approx(0.25) and p["expert_collisions"] == pytest.approx(0.5)
+    assert p["driving_score"] == pytest.approx(61.5) and p["expert_driving_score"] == pytest.approx(59.5)
+    q = t.loc["Q"]  # seed 1 has no r1 run: seed 0 alone, (22 - 20) / (10 + 10): the expert's level on that seed
+    assert q["n_seeds"] == 1 and q["tr_gain_pct"] == pytest.approx(10.0) and np.isnan(q["tr_gain_ci_low"])
+    assert t.loc["R", "n_seeds"] == 0 and np.isnan(t.loc["R", "tr_gain_pct"]), "a policy that has not run"
+    goal = safe_sirl_pooled(pd.DataFrame(rows), ["P"], ["r0", "r1"], goal_pct=15.79, min_seeds=2)
+    assert not goal.loc[0, "tr_goal"], "the CI reaches below 0"
+    rows[6] = row("sirl", "P", "r1", 0, 15.0)  # seed 0 gains (27 - 20) / 19: 36.8% and 31.6%, the CI above 0
+    goal = safe_sirl_pooled(pd.DataFrame(rows), ["P"], ["r0", "r1"], goal_pct=15.79, min_seeds=2).loc[0]
+    gains = np.array([7.0, 6.0]) / 19 * 100
+    low = gains.mean() - stats.t.ppf(0.975, 1) * gains.std(ddof=1) / np.sqrt(2)
+    assert goal["tr_goal"] and goal["tr_gain_ci_low"] == pytest.approx(low) and low > 0

@@ -7,7 +7,7 @@ the small files the tables are made of. :func:`save` copies those small files (:
 finished there (its ``result.json``) without its model. A run's name carries the hash of its spec and of the code
 behind it (:func:`sirl.spec.key_of`), so an archived run is only ever restored for the same configuration at the
 same run code. What needs the model (renders, :func:`~sirl.experiments.probes.ensemble_spread`, a new
-``rl_only_evals`` or ``penalised_where_runs`` length) skips a restored run.
+``rl_only_evals``, ``penalised_where_runs`` or ``fresh_evals`` length) skips a restored run.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ FILES = (
     "first_episode_actions.csv",
     "eval_rl_only_*.csv",
     "penalised_where_*.csv",
+    "eval_fresh_*.csv",
     "result.json",
 )
 DONE = "result.json"

@@ -3,6 +3,8 @@ models and drives the env)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from sirl import registry
@@ -87,6 +89,37 @@ def rl_only_evals(specs, runs, episodes: int):
     _check_episodes(episodes)
     ours = [s for s in specs if s.method == registry.role("ours")]
     return _cached_per_run(ours, runs, f"eval_rl_only_{episodes}.csv", drive)
+
+
+FRESH_OFFSET = 50  # fresh episodes start at a run's eval_seed() + 50: no study drives more than 20 from eval_seed()
+
+
+def fresh_evals(specs, runs, episodes: int, offset: int = FRESH_OFFSET):
+    """Each run of ``specs`` that was evaluated on its training route, driven there again on episodes no study's
+    evaluation drives: ``episodes`` env seeds from ``eval_seed() + offset`` on. A trained run is deployed as its
+    ``eval.csv`` was (fused, deterministic), an expert run drives as itself; runs of the same spec seed drive the
+    same episodes, so a learner and the experts are paired as in ``eval.csv``. Cached per run in
+    ``eval_fresh_{offset}_{episodes}.csv`` beside its ``eval.csv`` and archived with it. Rows as
+    :func:`sirl.runner.eval_episodes`'s.
+
+    ``offset``: an integer at least 20 (the evaluation episodes of every study are the first 20 from
+    ``eval_seed()``) and, with ``episodes``, at most 100 (the next spec seed's evaluation starts there)."""
+    from sirl.evaluation import evaluate
+    from sirl.runner import drive_expert
+
+    _check_episodes(episodes)
+    if isinstance(offset, bool) or not isinstance(offset, int) or offset < 20 or offset + episodes > 100:
+        raise ValueError(f"offset: bad value {offset!r} (with episodes {episodes}); allowed: an integer >= 20 "
+                         f"with offset + episodes <= 100")  # fmt: skip
+
+    def drive(s, run_dir):
+        first = s.eval_seed() + offset
+        if not s.learns:
+            return drive_expert(replace(s, eval_routes=()), first, episodes)
+        return [{"eval_route": s.route, **r} for r in evaluate(run_dir, s.route, episodes, first)]
+
+    own_route = [s for s in specs if s.route in s.routes]
+    return _cached_per_run(own_route, runs, f"eval_fresh_{offset}_{episodes}.csv", drive)
 
 
 def _check_episodes(episodes) -> None:

@@ -6,7 +6,9 @@ Each block sits between ``<!-- BEGIN generated: NAME -->`` and ``<!-- END genera
 - ``claims``: the paper's claims against that profile's tables (:func:`sirl.experiments.claims.claims`);
 - ``experts``: the experts table (``data/experts/summary.csv``);
 - ``ablation``: the ablation on route00 (``ablation_route00.csv``);
-- ``safe_sirl``, ``safe_sirl_heldout``, ``safe_sirl_routes``: the safe-SIRL study (``safe_sirl*.csv``);
+- ``safe_sirl``, ``safe_sirl_heldout``, ``safe_sirl_fresh``, ``safe_sirl_routes``: the safe-SIRL study
+  (``safe_sirl*.csv``);
+- ``safe_sirl_pooled``: its designs over the training routes together (``safe_sirl_pooled.csv``);
 - ``safe_sirl_penalised``: where its penalised steps fall (``safe_sirl_penalised.csv``);
 - ``safe_sirl_mechanisms``: what each of its mechanisms brings (``safe_sirl_mechanisms.csv``).
 
@@ -196,6 +198,25 @@ def _diff(r, metric: str, digits: int = 2) -> str:
     return _signed(r[f"{metric}_diff"], r[f"{metric}_ci95"], digits)
 
 
+def pooled_block(data_dir: str | Path) -> str:
+    """The safe-SIRL designs over the training routes together (``data_dir/safe_sirl_pooled.csv``): per policy the
+    paper's statistic (TR's gain over the sparse expert, sums over the routes) with its 95% CI, whether it meets
+    the TR goal, and the driving score and collisions beside the sparse expert's."""
+    import pandas as pd
+
+    path = Path(data_dir) / "safe_sirl_pooled.csv"
+    if not path.exists():
+        return f"(`{Path(*path.parts[-3:]).as_posix()}` is not made yet)"
+    rows = []
+    for _, r in pd.read_csv(path).iterrows():
+        score = f"{_num(r['driving_score'], 1)} ({_num(r['expert_driving_score'], 1)})"
+        hits = f"{_num(r['collisions'])} ({_num(r['expert_collisions'])})"
+        rows.append({"policy": r["policy"], "routes (trained and driven)": r["routes"], "seeds": int(r["n_seeds"]),
+                     "TR gain over sparse % [95% CI]": _gain(r), "TR goal met": "yes" if r["tr_goal"] else "no",
+                     "driving score (sparse expert)": score, "collisions (sparse expert)": hits})  # fmt: skip
+    return markdown_table(rows)
+
+
 def mechanisms_block(data_dir: str | Path) -> str:
     """What each safe-SIRL mechanism brings (``data_dir/safe_sirl_mechanisms.csv``): per contrast the two policies,
     their paired seeds, TR's difference in points of the gain over the sparse expert, the seeds better and worse,
@@ -245,7 +266,9 @@ def blocks(data_dir: str | Path = "data/quick", experts_dir: str | Path = "data/
     return {"results": results_block(data_dir), "claims": claims_block(data_dir), "experts": experts_block(experts_dir),
             "ablation": ablation_block(data_dir), "safe_sirl": safe_sirl_block(data_dir),
             "safe_sirl_heldout": safe_sirl_block(data_dir, "safe_sirl_heldout"),
+            "safe_sirl_fresh": safe_sirl_block(data_dir, "safe_sirl_fresh"),
             "safe_sirl_routes": safe_sirl_block(data_dir, "safe_sirl_routes"),
+            "safe_sirl_pooled": pooled_block(data_dir),
             "safe_sirl_penalised": penalised_block(data_dir),
             "safe_sirl_mechanisms": mechanisms_block(data_dir)}  # fmt: skip
 

@@ -143,6 +143,20 @@ def table4(evals):
     return _ordered(out)
 
 
+def pooled_gain_pct(piv, ours: str, prior: str):
+    """The paper's TR gain over several routes, per seed: ``piv`` has one row per (route, ``train_seed``), the
+    route the first index level, and each policy's mean TR over the seed's evaluation episodes there as a column.
+    Over the seeds run by both on every route where both have run: ``100 (sum_r ours(r, s) - sum_r prior(r, s))
+    / |sum_r mean_s prior(r, s)|``, a Series by ``train_seed`` (NaN where the prior's total is 0; empty without
+    such a seed)."""
+    full = piv.dropna(subset=[ours, prior]).reset_index()
+    route = full.columns[0]
+    full = full[full.groupby("train_seed")[route].transform("nunique") == full[route].nunique()]
+    total = full.groupby("train_seed")[[ours, prior]].sum()
+    level = abs(full.groupby(route)[prior].mean().sum())
+    return 100 * (total[ours] - total[prior]) / level if level > 0 else total[ours] * np.nan
+
+
 def tr_gain_over_sparse(evals, route_column: str = "train_route", eval_route: str | None = None):
     """Per route: SIRL's TR gain over the sparse expert in percent, with the mean and 95% CI over seeds.
 
@@ -169,12 +183,8 @@ def tr_gain_over_sparse(evals, route_column: str = "train_route", eval_route: st
     for route, g in piv.reset_index().groupby(route_column):
         mean, half, n = mean_ci(g["gain_pct"])
         rows.append({route_column: route, "mean": mean, "ci95": half, "n": n})
-    full = piv.dropna(subset=[ours, prior]).reset_index()
-    full = full[full.groupby("train_seed")[route_column].transform("nunique") == full[route_column].nunique()]
-    total = full.groupby("train_seed")[[ours, prior]].sum()
-    level = abs(full.groupby(route_column)[prior].mean().sum())
-    pooled = 100 * (total[ours] - total[prior]) / level if level > 0 else total[ours] * np.nan
-    mean, half, n = mean_ci(pooled) if len(total) else (np.nan, np.nan, 0)
+    pooled = pooled_gain_pct(piv, ours, prior)
+    mean, half, n = mean_ci(pooled) if len(pooled) else (np.nan, np.nan, 0)
     rows.append({route_column: "mean over routes", "mean": mean, "ci95": half, "n": n})
     return pd.DataFrame(rows)
 
@@ -524,12 +534,55 @@ def safe_sirl_verdicts(table, prior: str | None = None, goal_pct: float | None =
         safety = ["driving_score"] if r["driving_score"] < ref["driving_score"] - TIE else []
         safety += [k for k in SAFETY_KINDS if r[k] > ref[k] + TIE]
         learning = [k for k in ("collisions", "red_lights") if r[f"train_{k}"] > r[f"expert_train_{k}"] + TIE]
-        goal = r["n_seeds"] >= min_seeds and r["tr_gain_pct"] >= goal_pct and r["tr_gain_ci_low"] > 0
+        goal = meets_tr_goal(r["n_seeds"], r["tr_gain_pct"], r["tr_gain_ci_low"], goal_pct, min_seeds)
         out.append({"policy": policy, "n_seeds": r["n_seeds"], "tr_gain_pct": r["tr_gain_pct"],
                     "tr_gain_ci_low": r["tr_gain_ci_low"], "tr_goal": bool(goal),
                     "worse_than_the_expert_on": ", ".join(safety) or "nothing",
                     "worse_while_learning_on": ", ".join(learning) or "nothing"})  # fmt: skip
     return pd.DataFrame(out)
+
+
+def meets_tr_goal(n_seeds, gain_pct, ci_low, goal_pct: float, min_seeds: int = MIN_SEEDS) -> bool:
+    """The safe-SIRL TR goal: at least ``min_seeds`` seeds, a gain of at least ``goal_pct`` and a CI above 0."""
+    return bool(n_seeds >= min_seeds and gain_pct >= goal_pct and ci_low > 0)
+
+
+SAFE_SIRL_POOLED_COLUMNS = ("policy", "routes", "n_seeds", "tr_gain_pct", "tr_gain_ci_low", "tr_gain_ci_high",
+                            "goal_pct", "tr_goal", "driving_score", "expert_driving_score", "collisions",
+                            "expert_collisions")  # fmt: skip
+
+
+def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min_seeds: int = MIN_SEEDS):
+    """The paper's statistic for each of ``policies`` (variant labels), each trained and driven on every one of
+    ``routes``: TR's gain over the sparse expert, the sums over the routes (:func:`pooled_gain_pct`), with its mean
+    and Student-t 95% CI over the seeds both have run on every route; ``tr_goal`` as :func:`safe_sirl_verdicts`'
+    (``goal_pct`` default the paper's). Beside it the driving score and collisions per episode of the policy and of
+    the sparse expert, means over the same seeds and routes. A policy without such a seed: ``n_seeds`` 0, NaN.
+    One row per policy, :data:`SAFE_SIRL_POOLED_COLUMNS`."""
+    import pandas as pd
+
+    prior = registry.role("prior")
+    goal_pct = paper()["tr_gain_over_sparse_pct"] if goal_pct is None else goal_pct
+    routes = list(routes)
+    e = evals[(evals["eval_route"] == evals["train_route"]) & evals["train_route"].isin(routes)]
+    e = e.assign(policy=e["variant"].where(e["method"] != prior, prior))
+    seeds = per_seed(e, ["policy", "train_route"], ["total_reward", "driving_score", "collisions"])
+    rows = []
+    for policy in policies:
+        s = seeds[seeds["policy"].isin([policy, prior])]
+        full = s.groupby("train_seed").filter(lambda g: len(g) == 2 * len(routes) and g["policy"].nunique() == 2)
+        piv = full.pivot_table(index=["train_route", "train_seed"], columns="policy", values="total_reward")
+        gain = pooled_gain_pct(piv, policy, prior) if len(full) else pd.Series(dtype=float)
+        mean, half, n = mean_ci(gain) if len(gain) else (np.nan, np.nan, 0)
+        side = {p: full[full["policy"] == p] for p in (policy, prior)}
+        rows.append({"policy": policy, "routes": ", ".join(routes), "n_seeds": n, "tr_gain_pct": mean,
+                     "tr_gain_ci_low": mean - half, "tr_gain_ci_high": mean + half, "goal_pct": goal_pct,
+                     "tr_goal": meets_tr_goal(n, mean, mean - half, goal_pct, min_seeds),
+                     "driving_score": side[policy]["driving_score"].mean(),
+                     "expert_driving_score": side[prior]["driving_score"].mean(),
+                     "collisions": side[policy]["collisions"].mean(),
+                     "expert_collisions": side[prior]["collisions"].mean()})  # fmt: skip
+    return pd.DataFrame(rows, columns=list(SAFE_SIRL_POOLED_COLUMNS))
 
 
 def write_table(df, path) -> None:
