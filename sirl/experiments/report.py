@@ -127,17 +127,22 @@ def _penalised(r) -> str:
     return "-" if not np.isfinite(steps) else f"{steps:.0f} ({100 * share:.1f}%)"
 
 
+def _read(path: Path):
+    """The table at ``path`` (a CSV of ``data/``), or, where it is not made yet, the line that says so."""
+    import pandas as pd
+
+    return pd.read_csv(path) if path.exists() else f"(`{Path(*path.parts[-3:]).as_posix()}` is not made yet)"
+
+
 def safe_sirl_block(data_dir: str | Path, name: str = "safe_sirl") -> str:
     """A safe-SIRL table (``data_dir/NAME.csv``): per policy its seeds, TR, the gain over the sparse expert,
     the safety columns, the penalised steps per episode (where TR goes) and the training episodes' collisions and
     red lights beside the expert's in as many."""
-    import pandas as pd
-
-    path = Path(data_dir) / f"{name}.csv"
-    if not path.exists():
-        return f"(`{Path(*path.parts[-3:]).as_posix()}` is not made yet)"
+    table = _read(Path(data_dir) / f"{name}.csv")
+    if isinstance(table, str):
+        return table
     rows = []
-    for _, r in pd.read_csv(path).iterrows():
+    for _, r in table.iterrows():
         n, c, red = r["train_episodes"], r["train_collisions"], r["train_red_lights"]
         train = "-" if not np.isfinite(c) else f"{c:.1f} in {n:.0f} ({r['expert_train_collisions']:.1f})"
         reds = "-" if not np.isfinite(red) else f"{red:.1f} ({r['expert_train_red_lights']:.1f})"
@@ -163,13 +168,11 @@ def penalised_block(data_dir: str | Path) -> str:
     route its runs and episodes, TR, the penalised steps, the flagged steps' share, the penalised steps' shares on
     flagged steps and at a standstill, the penalised rates per flagged and unflagged step, w there, and the TR
     ceiling without a penalised unflagged step."""
-    import pandas as pd
-
-    path = Path(data_dir) / "safe_sirl_penalised.csv"
-    if not path.exists():
-        return f"(`{Path(*path.parts[-3:]).as_posix()}` is not made yet)"
+    table = _read(Path(data_dir) / "safe_sirl_penalised.csv")
+    if isinstance(table, str):
+        return table
     rows = []
-    for _, r in pd.read_csv(path).iterrows():
+    for _, r in table.iterrows():
         ceiling = f"{_num(r['ceiling_tr'])} ({_num(r['ceiling_gain_pct'], 1, signed=True)}%)"
         rows.append({"policy": _policy(r["policy"]), "route": r["train_route"],
                      "seeds x episodes": f"{r['n_seeds']:.0f} x {r['episodes'] / r['n_seeds']:.0f}",
@@ -202,13 +205,11 @@ def pooled_block(data_dir: str | Path) -> str:
     """The safe-SIRL designs over the training routes together (``data_dir/safe_sirl_pooled.csv``): per policy the
     paper's statistic (TR's gain over the sparse expert, sums over the routes) with its 95% CI, whether it meets
     the TR goal, and the driving score and collisions beside the sparse expert's."""
-    import pandas as pd
-
-    path = Path(data_dir) / "safe_sirl_pooled.csv"
-    if not path.exists():
-        return f"(`{Path(*path.parts[-3:]).as_posix()}` is not made yet)"
+    table = _read(Path(data_dir) / "safe_sirl_pooled.csv")
+    if isinstance(table, str):
+        return table
     rows = []
-    for _, r in pd.read_csv(path).iterrows():
+    for _, r in table.iterrows():
         score = f"{_num(r['driving_score'], 1)} ({_num(r['expert_driving_score'], 1)})"
         hits = f"{_num(r['collisions'])} ({_num(r['expert_collisions'])})"
         rows.append({"policy": r["policy"], "routes (trained and driven)": r["routes"], "seeds": int(r["n_seeds"]),
@@ -221,13 +222,11 @@ def mechanisms_block(data_dir: str | Path) -> str:
     """What each safe-SIRL mechanism brings (``data_dir/safe_sirl_mechanisms.csv``): per contrast the two policies,
     their paired seeds, TR's difference in points of the gain over the sparse expert, the seeds better and worse,
     and the paired differences of the safety metrics and the training infractions, each with its 95% CI."""
-    import pandas as pd
-
-    path = Path(data_dir) / "safe_sirl_mechanisms.csv"
-    if not path.exists():
-        return f"(`{Path(*path.parts[-3:]).as_posix()}` is not made yet)"
+    table = _read(Path(data_dir) / "safe_sirl_mechanisms.csv")
+    if isinstance(table, str):
+        return table
     rows = []
-    for _, r in pd.read_csv(path).iterrows():
+    for _, r in table.iterrows():
         gain = _signed(r["tr_gain_pts"], r["tr_gain_pts_ci_high"] - r["tr_gain_pts"], 1)
         seeds = "-" if not r["n_seeds"] else f"{r['seeds_better']:.0f} / {r['seeds_worse']:.0f}"
         rows.append({"mechanism": r["mechanism"], "with": _policy(r["with"]), "without": _policy(r["without"]),
