@@ -35,10 +35,13 @@
 # base. Two more, fixed together after both lane designs had run and before any run of their own: **final + lane
 # reward + pose features** and **base + lane reward + pose features** (`pose_features: true`), the observation with
 # the pose error TR charges at TR's scale (0.5 at its threshold, where the observation's own entries are 0.06 and
-# 0.03), each against its lane design without it. **The claims checked**: a TR gain over the sparse expert of at
-# least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving score at least the
-# expert's, collisions of each kind and red lights at most its); and safe while learning (the training episodes'
-# collisions and red lights at most what the expert makes in as many).
+# 0.03), each against its lane design without it. One more, fixed after final + lane reward + pose features had run
+# on every route and before any run of its own: **final + lane reward + pose features + steering at speed hazards**
+# (`hazard_keys: {hazard: [1], swerve: [0, 1]}`), whose hazard prior holds the throttle alone at a speed hazard and
+# leaves the steering there to the fusion (a swerve still holds both). **The claims checked**: a TR gain over the
+# sparse expert of at least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving
+# score at least the expert's, collisions of each kind and red lights at most its); and safe while learning (the
+# training episodes' collisions and red lights at most what the expert makes in as many).
 
 # %% tags=["parameters"]
 profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
@@ -56,7 +59,12 @@ gif_policies = {
     "safe sirl (final)": "safe_sirl_route00.gif",
     "final + lane reward + pose features": "safe_sirl_pose_features_route00.gif",
 }
-route_policies = ["safe sirl (final)", "final + lane reward + pose features"]  # the designs on route01-03 and test
+# the designs on route01-03 and test (each where it has run)
+route_policies = [
+    "safe sirl (final)",
+    "final + lane reward + pose features",
+    "final + lane reward + pose features + steering at speed hazards",
+]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 # the designs driven again on route00 on fresh episodes, beside the sparse expert (needs the models, or their cache)
 fresh_policies = ["final + lane reward + pose features"]
@@ -87,6 +95,11 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
         "final + pose features",
     ],
     ["pose features, beside the other three", "final + pose features", "safe sirl (final)"],
+    [
+        "steering at speed hazards, beside the other five",
+        "final + lane reward + pose features + steering at speed hazards",
+        "final + lane reward + pose features",
+    ],
     # the designs against their prior, paired by seed: the safety verdicts' differences with their CIs
     ["the final design, on its prior", "safe sirl (final)", "sparse-expert"],
     ["final + lane reward + pose features, on its prior", "final + lane reward + pose features", "sparse-expert"],

@@ -117,11 +117,24 @@ def _net_arch(text: str) -> list[int]:
     return widths
 
 
-def _keys(text: str) -> list[str]:
-    """``--hazard-keys``: the prior's flags, comma-separated, e.g. ``hazard,swerve``."""
-    keys = [k.strip() for k in text.split(",")]
-    if not all(keys):
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: comma-separated keys, e.g. hazard,swerve")
+def _keys(text: str) -> list[str] | dict[str, list[int]]:
+    """``--hazard-keys``: the prior's flags, comma-separated, e.g. ``hazard,swerve`` (each holds every action
+    dimension), or each with the dimensions it holds, e.g. ``hazard:1,swerve:0+1`` (a mapping)."""
+    allowed = "comma-separated keys, e.g. hazard,swerve, or keys with action dimensions, e.g. hazard:1,swerve:0+1"
+    items = [k.strip() for k in text.split(",")]
+    if not all(items) or len({i.split(":")[0] for i in items}) < len(items):
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: {allowed}")
+    if not any(":" in i for i in items):
+        return items
+    keys = {}
+    for item in items:
+        key, _, dims = item.partition(":")
+        try:
+            keys[key.strip()] = [int(d) for d in dims.split("+")]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: {allowed}") from None
+        if not key.strip():
+            raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: {allowed}")
     return keys
 
 
@@ -199,7 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(None: off)")  # fmt: skip
     t.add_argument("--hazard-keys", type=_keys, default=None,
                    help="SIRL, with --sigma-psi-hazard: the prior's flags that count as a hazard, e.g. hazard,swerve "
-                   "(swerve: where the sparse expert steers around an obstacle) (None: hazard)")  # fmt: skip
+                   "(swerve: where the sparse expert steers around an obstacle), or each with the action dimensions "
+                   "it holds tight, e.g. hazard:1,swerve:0+1 (0 steer, 1 throttle) (None: hazard)")  # fmt: skip
     t.add_argument("--training-reward", choices=["tr", "infraction"], default=None,
                    help="beyond the paper: the learner's reward, tr (the paper's) or infraction (less a "
                    "penalty per collision and red light, as the driving score weighs them; metrics "

@@ -115,7 +115,61 @@ def test_hazard_keys_choose_the_priors_flags_that_count():
         model._prior_tensors([{"mean": mean, "std": np.ones(2), "fresh": True, "hazard": False}], 1)
 
 
-@pytest.mark.parametrize("bad", [[], "hazard", [1], ("hazard", None)])
+def test_a_mapping_of_hazard_keys_holds_each_flags_own_action_dimensions():
+    """{hazard: [1], swerve: [0, 1]}: a speed hazard holds the throttle alone (the steering keeps sigma_psi, so the
+    learners keep their say there), a swerve holds both; a list is the mapping of each flag to every dimension."""
+    model = _sirl(0.001, hazard_keys={"hazard": [1], "swerve": [0, 1]})
+    mean = np.array([0.0, 0.5])
+    flags = [(False, False), (True, False), (False, True), (True, True)]
+    priors = [{"mean": mean, "std": np.full(2, 0.01), "fresh": True, "hazard": h, "swerve": s} for h, s in flags]
+    priors.append({"mean": mean, "std": np.full(2, np.inf), "fresh": False, "hazard": True, "swerve": True})
+    _, std = model._prior_tensors(priors, 5)
+    std = std.numpy()
+    assert std[:4].tolist() == [[0.1, 0.1], [0.1, 0.001], [0.001, 0.001], [0.001, 0.001]]
+    assert np.isinf(std[4]).all(), "where the prior gives none (gap mode), none is made"
+    obs = np.zeros((5, *model.observation_space.shape), dtype=np.float32)
+    _, w, _ = model.composite(obs, priors, deterministic=True)
+    assert w[1, 1] < 1e-4 and w[1, 0] > 100 * w[1, 1], "at a speed hazard the learners steer, the prior holds speed"
+    as_list = _sirl(0.001, hazard_keys=["hazard", "swerve"])
+    as_map = _sirl(0.001, hazard_keys={"hazard": [0, 1], "swerve": [0, 1]})
+    assert np.array_equal(as_list._prior_tensors(priors, 5)[1], as_map._prior_tensors(priors, 5)[1])
+
+
+def test_a_model_with_mapped_hazard_keys_drives_the_same_after_save_and_load(tmp_path):
+    from sirl.agents import SIRL
+
+    model = _sirl(0.001, hazard_keys={"hazard": [1], "swerve": [0, 1]})
+    model.save(tmp_path / "m.zip")
+    loaded = SIRL.load(tmp_path / "m.zip")
+    assert loaded.hazard_keys == {"hazard": [1], "swerve": [0, 1]}
+    priors = [{"mean": np.array([0.2, -0.5]), "std": np.full(2, 0.01), "fresh": True, "hazard": True, "swerve": False}]
+    assert loaded._prior_tensors(priors, 1)[1].tolist() == [[0.1, 0.001]]
+
+
+@pytest.mark.parametrize("bad", [{"hazard": []}, {"hazard": [2]}, {"hazard": [-1]}, {"hazard": [1, 1]},
+                                 {"hazard": 1}, {"hazard": [True]}, {"hazard": ["throttle"]}])  # fmt: skip
+def test_bad_hazard_dimensions_are_named(bad):
+    with pytest.raises(ValueError, match=r"hazard_keys\['hazard'\]: bad value .*allowed: .*dimensions in 0\.\.1"):
+        _sirl(0.001, hazard_keys=bad)
+
+
+@pytest.mark.parametrize(("text", "keys"), [("hazard,swerve", ["hazard", "swerve"]),
+                                            ("hazard:1,swerve:0+1", {"hazard": [1], "swerve": [0, 1]}),
+                                            ("hazard:1,swerve", None), ("hazard:x", None), (":1", None),
+                                            ("hazard,hazard", None), ("hazard,", None)])  # fmt: skip
+def test_the_command_lines_hazard_keys(text, keys):
+    import argparse
+
+    from sirl.cli import _keys
+
+    if keys is None:
+        with pytest.raises(argparse.ArgumentTypeError, match=r"invalid value .*allowed: comma-separated keys"):
+            _keys(text)
+    else:
+        assert _keys(text) == keys
+
+
+@pytest.mark.parametrize("bad", [[], "hazard", [1], ("hazard", None), {}, {1: [0]}])
 def test_bad_hazard_keys_are_named(bad):
     with pytest.raises(ValueError, match=r"hazard_keys: bad value"):
         _sirl(0.001, hazard_keys=bad)

@@ -35,6 +35,14 @@
 #   final + pose features (fixed after the evaluation of seeds 0-2 of final + lane reward + pose features, before
 #     any run of its own; no value chosen from them): the final design with the pose features and without the lane
 #     term, the ablation that says which of the two brings what.
+#   steering at speed hazards (2026-12-23, fixed after final + lane reward + pose features had run on every route,
+#     before any run of its own): on route02-03 two thirds of that design's penalised steps fall on flagged steps,
+#     where the hazard prior holds both the steering and the throttle, at the sparse expert's own rate. A speed
+#     hazard (a leader, a light, a pedestrian) is about the speed: hazard_keys {hazard: [1], swerve: [0, 1]} holds
+#     the throttle (dimension 1) tight at a speed hazard and leaves the steering (dimension 0) to the fusion with
+#     sigma_psi 0.1 (w about 0.4), as on unflagged steps; a swerve, which is about the steering, still holds both.
+#     One change on final + lane reward + pose features, its ablation; on route00 (and test) and on route01-03,
+#     where that design's gain fell short of the goal, all fixed before any run.
 # The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
 # with the infraction reward alone; the base. The paper's SIRL and the experts drive the same evaluation episodes.
 # The final design also on route01-03, and on the unseen test route.
@@ -111,6 +119,22 @@ runs:
     eval_routes: train
     eval_episodes: {param: eval_episodes}
     variants: *pose
+  - methods: [sirl]
+    routes: first
+    budget: long_steps
+    eval_routes: train+generalise   # route00 and test
+    eval_episodes: {param: eval_episodes}
+    variants: &steer
+      "final + lane reward + pose features + steering at speed hazards": {
+        fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
+        hazard_keys: {hazard: [1], swerve: [0, 1]},
+        env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true}}
+  - methods: [sirl]
+    routes: rest                    # where the design it changes missed the TR goal: fixed with it, before any run
+    budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants: *steer
   - methods: [sparse-expert, dense-expert]
     routes: train
     eval_routes: train

@@ -45,7 +45,11 @@ Options beyond the default (each documented in the README):
   (with a tight ``sigma_psi_hazard`` phi is the prior there, in training and deployment alike).
   ``hazard_keys`` (default ``("hazard",)``) names the prior's flags that count: ``("hazard", "swerve")`` adds
   where the sparse expert steers around an obstacle (``info["prior"]["swerve"]``), which slows it down only
-  where it squeezes past, so that ``hazard`` alone leaves most of a pass to the learners.
+  where it squeezes past, so that ``hazard`` alone leaves most of a pass to the learners. A mapping from
+  each flag to the action dimensions it holds tight (indices into the action; the town's are 0 steer, 1
+  throttle) makes the prior tight on those alone: ``{"hazard": [1], "swerve": [0, 1]}`` keeps the expert's
+  speed at a speed hazard and leaves the steering there to the fusion with ``sigma_psi``, while a swerve holds
+  both. A list is the mapping of each of its flags to every dimension.
 - ``rl_uncertainty``: ``"total"`` (default, the mixture's variance) or ``"epistemic"`` (only the spread of
   the learners' means, so that agreeing learners steer).
 - ``bc_weight``: adds TD3+BC's behaviour-cloning term (Fujimoto and Gu, 2021) to each learner's actor loss,
@@ -145,7 +149,9 @@ class SIRL(OffPolicyAlgorithm):
         (default: a pre-tanh std) or ``"action"`` (normalised action units); see the module.
     :param sigma_psi_hazard: beyond the paper (None: off): the prior's std where it flags a hazard (see the
         module), ``sigma_psi`` elsewhere.
-    :param hazard_keys: the prior's boolean keys that flag a hazard for ``sigma_psi_hazard`` (any of them true).
+    :param hazard_keys: the prior's boolean keys that flag a hazard for ``sigma_psi_hazard`` (any of them true):
+        a list (each holds every action dimension tight) or a mapping from each key to the action dimensions
+        (indices) it holds tight.
     :param n_agents: SAC learners in the ensemble (the paper: 3).
     :param use_prior: ``False`` trains the ensemble alone (the behaviour policy is then the mixture).
     :param fusion_space: where the Gaussians are fused, one of :data:`FUSION_SPACES` (see the module).
@@ -163,7 +169,7 @@ class SIRL(OffPolicyAlgorithm):
     def __init__(self, policy: str | type[SIRLPolicy], env, sigma_psi: float | None = SIGMA_PSI_DEFAULT,
                  n_agents: int = 3, use_prior: bool = True, fusion_space: str = "pretanh",
                  sigma_psi_space: str = "pretanh", sigma_psi_hazard: float | None = None,
-                 hazard_keys: tuple[str, ...] | list[str] = ("hazard",),
+                 hazard_keys: tuple[str, ...] | list[str] | dict[str, list[int]] = ("hazard",),
                  rl_uncertainty: str = "total", bc_weight: float = 0.0, precision: str = "fp32",
                  learning_rate: float = 1e-3,
                  buffer_size: int = 1_000_000, learning_starts: int = 100, batch_size: int = 100,
@@ -183,9 +189,11 @@ class SIRL(OffPolicyAlgorithm):
             or not (np.isfinite(sigma_psi_hazard) and sigma_psi_hazard > 0)
         ):
             raise ValueError(f"sigma_psi_hazard: bad value {sigma_psi_hazard!r}; allowed: a number > 0 or None (off)")
-        if not (isinstance(hazard_keys, tuple | list) and hazard_keys and all(isinstance(k, str) for k in hazard_keys)):
+        if not (isinstance(hazard_keys, tuple | list | dict) and hazard_keys
+                and all(isinstance(k, str) for k in hazard_keys)):  # fmt: skip
             raise ValueError(f"hazard_keys: bad value {hazard_keys!r}; allowed: a non-empty list of the prior's keys "
-                             "(the sparse expert's: 'hazard', 'swerve')")  # fmt: skip
+                             "(the sparse expert's: 'hazard', 'swerve'), or a mapping from each to the action "
+                             "dimensions it holds tight")  # fmt: skip
         if isinstance(n_agents, bool) or not (isinstance(n_agents, int) and n_agents >= 1):
             raise ValueError(f"n_agents: bad value {n_agents!r}; allowed: an integer >= 1")
         _check_fusion_space(fusion_space)
@@ -214,7 +222,7 @@ class SIRL(OffPolicyAlgorithm):
         self.fusion_space, self.rl_uncertainty, self.bc_weight = fusion_space, rl_uncertainty, float(bc_weight)
         self.sigma_psi_space, self.precision = sigma_psi_space, precision
         self.sigma_psi_hazard = None if sigma_psi_hazard is None else float(sigma_psi_hazard)
-        self.hazard_keys = tuple(hazard_keys)
+        self.hazard_keys = dict(hazard_keys) if isinstance(hazard_keys, dict) else tuple(hazard_keys)
         check_precision(precision, str(self.device))  # bf16 only where the device multiplies it natively
         self.target_entropy = target_entropy
         self._last_prior: list[dict | None] | None = None
@@ -237,6 +245,8 @@ class SIRL(OffPolicyAlgorithm):
         self._critic_params = list(self.critic.parameters())
         self._target_params = list(self.critic_target.parameters())
         act_dim = int(np.prod(self.action_space.shape))
+        # models saved before hazard_keys: 'hazard'; before the mapping: a list
+        self._hazard_mask = hazard_dims(getattr(self, "hazard_keys", ("hazard",)), act_dim)
         if self.target_entropy == "auto":
             self.target_entropy = -float(act_dim)
         self.log_ent_coef = torch.zeros(self.n_agents, device=self.device, requires_grad=True)
@@ -258,18 +268,25 @@ class SIRL(OffPolicyAlgorithm):
             if np.any(np.isnan(given)) or np.any(given < 0):
                 raise ValueError(f"info['prior']['std']: bad value {given.tolist()}; allowed: numbers >= 0 or inf")
             # the prior's own std, or sigma_psi where the prior gives one (sigma_psi_hazard at a hazard)
-            sigma = self.sigma_psi
+            std[i] = given if self.sigma_psi is None else np.where(np.isinf(given), np.inf, self.sigma_psi)
             if getattr(self, "sigma_psi_hazard", None) is not None:
-                keys = getattr(self, "hazard_keys", ("hazard",))  # models saved before hazard_keys: 'hazard'
-                missing = [k for k in keys if k not in p]
-                if missing:
-                    raise ValueError(f"sigma_psi_hazard needs info['prior'][{missing[0]!r}] (as sirl.experts."
-                                     f"SparseExpert reports it); this prior gives only {sorted(p)}")  # fmt: skip
-                sigma = self.sigma_psi_hazard if any(p[k] for k in keys) else sigma
-            std[i] = given if sigma is None else np.where(np.isinf(given), np.inf, sigma)
+                held = self._held(p)
+                std[i] = np.where(held & ~np.isinf(given), self.sigma_psi_hazard, std[i])
             if self.fusion_space == "pretanh" and self.sigma_psi_space == "action":
                 std[i] = action_std_to_pretanh(scaled, std[i])  # an action-space std, carried into pre-tanh
         return torch.as_tensor(mu, device=self.device), torch.as_tensor(std, device=self.device)
+
+    def _held(self, prior: dict) -> np.ndarray:
+        """The action dimensions the hazard prior holds tight under ``prior``'s flags (a boolean mask)."""
+        missing = [k for k in self._hazard_mask if k not in prior]
+        if missing:
+            raise ValueError(f"sigma_psi_hazard needs info['prior'][{missing[0]!r}] (as sirl.experts."
+                             f"SparseExpert reports it); this prior gives only {sorted(prior)}")  # fmt: skip
+        held = np.zeros(int(np.prod(self.action_space.shape)), dtype=bool)
+        for key, mask in self._hazard_mask.items():
+            if prior[key]:
+                held |= mask
+        return held
 
     @torch.no_grad()
     def composite(self, obs: np.ndarray, priors: list[dict | None] | None, deterministic: bool = False):
@@ -433,6 +450,7 @@ class SIRL(OffPolicyAlgorithm):
             "_warned_no_prior",
             "_critic_params",
             "_target_params",
+            "_hazard_mask",  # derived from hazard_keys, again on load
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
@@ -445,6 +463,23 @@ def polyak(params: list[torch.Tensor], target_params: list[torch.Tensor], tau: f
     operations per tensor, the same bits, as two foreach kernels instead of a Python loop over the tensors."""
     torch._foreach_mul_(target_params, 1 - tau)
     torch._foreach_add_(target_params, params, alpha=tau)
+
+
+def hazard_dims(hazard_keys: tuple[str, ...] | list[str] | dict, act_dim: int) -> dict[str, np.ndarray]:
+    """Each of the prior's hazard flags and the action dimensions it holds tight, as a boolean mask of ``act_dim``.
+
+    A list or tuple of flags holds every dimension under each; a mapping gives each flag its own dimensions
+    (indices into the action, each in ``range(act_dim)``, at least one, none twice)."""
+    if not isinstance(hazard_keys, dict):
+        return {k: np.ones(act_dim, dtype=bool) for k in hazard_keys}
+    masks = {}
+    for key, dims in hazard_keys.items():
+        ints = isinstance(dims, list | tuple) and all(isinstance(d, int) and not isinstance(d, bool) for d in dims)
+        if not (ints and dims and len(set(dims)) == len(dims) and all(0 <= d < act_dim for d in dims)):
+            raise ValueError(f"hazard_keys[{key!r}]: bad value {dims!r}; allowed: a non-empty list of distinct "
+                             f"action dimensions in 0..{act_dim - 1}")  # fmt: skip
+        masks[key] = np.isin(np.arange(act_dim), dims)
+    return masks
 
 
 def _check_fusion_space(fusion_space: str) -> None:
