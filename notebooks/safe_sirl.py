@@ -58,6 +58,7 @@ gif_seconds = 60  # length of the GIFs on route00 [simulated s]
 gif_policies = {
     "safe sirl (final)": "safe_sirl_route00.gif",
     "final + lane reward + pose features": "safe_sirl_pose_features_route00.gif",
+    "final + lane reward + pose features + steering at speed hazards": "safe_sirl_steering_route00.gif",
 }
 # the designs on route01-03 and test (each where it has run)
 route_policies = [
@@ -67,7 +68,10 @@ route_policies = [
 ]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 # the designs driven again on route00 on fresh episodes, beside the sparse expert (needs the models, or their cache)
-fresh_policies = ["final + lane reward + pose features"]
+fresh_policies = [
+    "final + lane reward + pose features",
+    "final + lane reward + pose features + steering at speed hazards",
+]
 fresh_episodes = 20  # per run: env seeds from its evaluation seed + 50, which no study's evaluation drives
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
 # the learning policies whose penalised steps are split, beside the sparse expert
@@ -75,6 +79,7 @@ probe_policies = [
     "safe sirl (final)",
     "final + lane reward",
     "final + lane reward + pose features",
+    "final + lane reward + pose features + steering at speed hazards",
     "base (four changes)",
 ]
 contrasts = [  # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)
@@ -256,7 +261,7 @@ split = study.save(X.penalised_split_table(where), "safe_sirl_penalised")
 split.round(3)
 
 # %% [markdown]
-# ## The final design, and the design that meets the TR goal, driving route00
+# ## The final design, and the designs that meet the TR goal, driving route00
 
 # %%
 for policy, name in gif_policies.items():
