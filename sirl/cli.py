@@ -121,21 +121,16 @@ def _keys(text: str) -> list[str] | dict[str, list[int]]:
     """``--hazard-keys``: the prior's flags, comma-separated, e.g. ``hazard,swerve`` (each holds every action
     dimension), or each with the dimensions it holds, e.g. ``hazard:1,swerve:0+1`` (a mapping)."""
     allowed = "comma-separated keys, e.g. hazard,swerve, or keys with action dimensions, e.g. hazard:1,swerve:0+1"
-    items = [k.strip() for k in text.split(",")]
-    if not all(items) or len({i.split(":")[0] for i in items}) < len(items):
+    items = [[part.strip() for part in item.partition(":")[::2]] for item in text.split(",")]  # [key, dims]
+    keys = [key for key, _ in items]
+    if not all(keys) or len(set(keys)) < len(keys):
         raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: {allowed}")
-    if not any(":" in i for i in items):
-        return items
-    keys = {}
-    for item in items:
-        key, _, dims = item.partition(":")
-        try:
-            keys[key.strip()] = [int(d) for d in dims.split("+")]
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: {allowed}") from None
-        if not key.strip():
-            raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: {allowed}")
-    return keys
+    if ":" not in text:
+        return keys
+    try:
+        return {key: [int(d) for d in dims.split("+")] for key, dims in items}
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}; allowed: {allowed}") from None
 
 
 def _driver(text: str) -> str:
