@@ -312,7 +312,7 @@ def _run_local(args: Sequence[tuple], workers: int, progress: bool, bar, failed:
         return
     free = list(range(1, workers + 1))
     pending = list(args)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    with worker_pool(workers) as pool:
         running = {}
         while pending or running:
             while pending and free:
@@ -328,6 +328,28 @@ def _run_local(args: Sequence[tuple], workers: int, progress: bool, bar, failed:
                 if f.exception() is not None:
                     _fail(failed, s, f.exception())
                 bar.update()
+
+
+def worker_pool(workers: int, watch_every_s: float = 1.0) -> ProcessPoolExecutor:
+    """The local backend's pool: ``workers`` spawned processes, each of which ends itself once this process is gone
+    (:func:`exit_with_parent`), so that a grid killed by a signal (``kill``, ``pkill -f script.py``) leaves no run
+    training on: the runs resume from their checkpoints and their locks are free."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=exit_with_parent,
+                               initargs=(os.getpid(), watch_every_s))  # fmt: skip
+
+
+def exit_with_parent(parent: int, every_s: float = 1.0) -> None:
+    """Worker initializer: a daemon thread that ends this process (exit status 1, no clean-up) once its parent
+    ``parent`` is gone, checked every ``every_s`` seconds (a dead parent's children are handed to another process,
+    so ``os.getppid()`` changes)."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(every_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="sirl-exit-with-parent", daemon=True).start()
 
 
 def _run_ray(args: Sequence[tuple], workers: int, address: str | None, bar, failed: list[str]) -> None:

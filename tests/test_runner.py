@@ -148,6 +148,51 @@ def test_a_killed_grid_resumes_with_only_the_missing_runs(tmp_path):
         pd.testing.assert_frame_equal(a, b)
 
 
+POOL_SCRIPT = """
+import os, sys, time
+from sirl.runner import worker_pool
+
+if __name__ == "__main__":
+    pool = worker_pool(1, watch_every_s=0.1)
+    print(pool.submit(os.getpid).result(), flush=True)
+    pool.submit(time.sleep, 120)  # a run still training when the grid is killed
+    time.sleep(120)
+"""
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` still runs (a zombie, dead but not reaped yet, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc: ask the process
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+
+def test_a_grid_killed_by_a_signal_leaves_no_worker_running(tmp_path):
+    script = tmp_path / "grid.py"  # a file: spawned workers import the main script
+    script.write_text(POOL_SCRIPT)
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    worker = int(proc.stdout.readline())
+    try:
+        assert _running(worker)
+        proc.kill()  # SIGKILL to the grid alone, as `pkill -f grid.py` sends SIGTERM to it alone: no clean-up there
+        proc.wait()
+        deadline = time.time() + 30
+        while time.time() < deadline and _running(worker):
+            time.sleep(0.1)
+        assert not _running(worker), "the worker went on training after its grid was killed"
+    finally:
+        if _running(worker):
+            os.kill(worker, signal.SIGKILL)
+
+
 def test_a_failed_run_is_named_and_the_others_finish(tmp_path, capsys):
     from sirl.runner import GridError
 
