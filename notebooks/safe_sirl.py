@@ -267,8 +267,11 @@ split.round(3)
 for policy, name in gif_policies.items():
     done = [s for s in study.specs if dict(s.tags).get("variant") == policy and s.route == "route00"
             and (study.runs / s.name() / "model.zip").exists()]  # fmt: skip
+    gif = study.figures / name
     if done:
-        gif = study.figures / name
         args = ["render", "--run", str(study.runs / done[0].name()), "--every", "3", "--size", "360"]
         assert sirl_cli([*args, "--seconds", str(gif_seconds), "--out", str(gif)]) == 0
+    elif gif.exists():  # no model here (a restored run): the GIF rendered when it was trained
+        print(f"{policy}: {gif.name}, rendered by an earlier run of this notebook (no model of it here)")
+    if gif.exists():
         display(shown(gif))
