@@ -149,7 +149,7 @@ def test_a_killed_grid_resumes_with_only_the_missing_runs(tmp_path):
 
 
 POOL_SCRIPT = """
-import os, sys, time
+import os, time
 from sirl.runner import worker_pool
 
 if __name__ == "__main__":
@@ -161,18 +161,18 @@ if __name__ == "__main__":
 
 
 def _running(pid: int) -> bool:
-    """Whether process ``pid`` still runs (a zombie, dead but not reaped yet, does not)."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-    except OSError:  # no /proc: ask the process
+    """Whether process ``pid`` still runs (on Linux a zombie, dead but not reaped yet, does not)."""
+    if os.path.isdir("/proc"):
         try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except FileNotFoundError:
             return False
-        return True
+    try:  # no /proc: ask the process
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
 
 
 def test_a_grid_killed_by_a_signal_leaves_no_worker_running(tmp_path):
