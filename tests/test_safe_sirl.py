@@ -9,7 +9,7 @@ import pytest
 from sirl.envs.dynamics import INFRACTION_FACTORS, driving_score
 from sirl.errors import InputError
 from sirl.experts import SparseExpert
-from sirl.experts.sparse import HAZARD_SLOWDOWN, is_hazard
+from sirl.experts.sparse import HAZARD_SLOWDOWN, PEDESTRIAN_HAZARDS, is_hazard
 from sirl.wrappers import OFF_ROAD_FACTOR, InfractionPenaltyWrapper, PoseFeaturesWrapper, lane_penalty, pose_features
 from tests.helpers import LONG_GREEN, QUIET, force_light, make_env
 
@@ -22,6 +22,38 @@ def test_is_hazard_by_hand():
         assert not is_hazard([why], [HAZARD_SLOWDOWN - 1e-6]), f"{why}: a small IDM term is no hazard"
         assert is_hazard(["cruise", why], [0.0, HAZARD_SLOWDOWN]), f"{why}: any sample slowed enough"
     assert not is_hazard([], [])
+
+
+def test_is_hazard_of_some_kinds_by_hand():
+    """The pedestrian flag: the hazard rule over the two reasons a pedestrian gives, and no other."""
+    assert is_hazard(["cruise", "caution"], [0.0, 0.0], PEDESTRIAN_HAZARDS), "slowed near a waiting pedestrian"
+    assert is_hazard(["pedestrian"], [HAZARD_SLOWDOWN], PEDESTRIAN_HAZARDS), "braking for one"
+    assert not is_hazard(["pedestrian"], [HAZARD_SLOWDOWN - 1e-6], PEDESTRIAN_HAZARDS), "a small IDM term is none"
+    for why in ("obstacle", "light", "vehicle", "crossing"):
+        assert is_hazard([why], [10.0]) and not is_hazard([why], [10.0], PEDESTRIAN_HAZARDS), why
+    with pytest.raises(ValueError, match="kinds: bad value 'cyclist'; allowed: any of"):
+        is_hazard(["cruise"], [0.0], ("pedestrian", "cyclist"))
+
+
+def test_the_sparse_expert_flags_a_pedestrian_as_a_hazard_of_its_own():
+    """Near pedestrians the prior's ``pedestrian`` flag is up, always with its hazard flag; on a road without
+    pedestrians it never is."""
+    env = make_env(1, route="route00")
+    expert = SparseExpert(env, n_samples=1, seed=0)
+    flags, reasons = [], []
+    for _ in range(300):
+        p = expert()
+        flags.append((p["pedestrian"], p["hazard"]))
+        reasons.append(expert.dense.reason)
+        env.step(p["mean"])
+    pedestrian, hazard = np.array(flags).T
+    assert pedestrian.any() and hazard[pedestrian].all(), "a subset of the hazard flag"
+    assert set(np.array(reasons, dtype=object)[pedestrian]) <= set(PEDESTRIAN_HAZARDS)
+    quiet = SparseExpert(make_env(1, route="route00", **QUIET), n_samples=1, seed=0)
+    for _ in range(300):
+        p = quiet()
+        assert not p["pedestrian"]
+        quiet.env.step(p["mean"])
 
 
 def test_the_sparse_expert_flags_a_red_light_ahead_and_not_the_empty_road():
@@ -63,17 +95,17 @@ def test_the_sparse_expert_flags_a_swerve_around_an_obstacle_where_its_speed_is_
     assert env.m["collisions_static"] == 0, "and it passes it without touching it"
 
 
-def test_an_expert_pickled_before_the_swerve_flag_resumes_without_it():
-    """A checkpoint holds the env's prior as pickled: one written before the flag existed resumes, its swerve
-    off until its next query."""
+def test_an_expert_pickled_before_the_swerve_and_pedestrian_flags_resumes_without_them():
+    """A checkpoint holds the env's prior as pickled: one written before the flags existed resumes, each off
+    until its next query."""
     import pickle
 
     expert = SparseExpert(make_env(0, route="route00", **QUIET), n_samples=1, seed=0)
     assert expert()["fresh"], "the first call queries"
-    del expert.__dict__["swerve"]  # as unpickled from such a checkpoint
+    del expert.__dict__["swerve"], expert.__dict__["pedestrian"]  # as unpickled from such a checkpoint
     old = pickle.loads(pickle.dumps(expert))
     out = old()  # between queries: the held flags
-    assert not out["fresh"] and out["swerve"] is False and out["hazard"] is False
+    assert not out["fresh"] and out["swerve"] is False and out["pedestrian"] is False and out["hazard"] is False
 
 
 def _sirl(sigma_psi_hazard, **kw):

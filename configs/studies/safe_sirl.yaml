@@ -43,6 +43,15 @@
 #     sigma_psi 0.1 (w about 0.4), as on unflagged steps; a swerve, which is about the steering, still holds both.
 #     One change on final + lane reward + pose features, its ablation; on route00 (and test) and on route01-03,
 #     where that design's gain fell short of the goal, all fixed before any run.
+#   pedestrian hold (2026-12-23, fixed after steering at speed hazards had run on every route, before any run of its
+#     own): that design hit more pedestrians than the sparse expert on route03 (0.35 against 0.28 per episode), the
+#     design it changes fewer (0.20), the one difference between them being the steering at speed hazards. The
+#     pedestrian flag (info["prior"]["pedestrian"]: the last query slowed near a waiting pedestrian or braking for
+#     one, a subset of the hazard flag, on 5-8% of the steps of two sparse-expert episodes on route00 and route03,
+#     seeds 123-124, no evaluation episode) holds the steering too where the speed hazard is a pedestrian:
+#     hazard_keys {hazard: [1], swerve: [0, 1], pedestrian: [0, 1]}. One change on steering at speed hazards, its
+#     ablation; on route00 (and test) and on route03, where that design missed the goal on pedestrians, all fixed
+#     before any run.
 # The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
 # with the infraction reward alone; the base. The paper's SIRL and the experts drive the same evaluation episodes.
 # The final design also on route01-03, and on the unseen test route.
@@ -135,6 +144,22 @@ runs:
     eval_routes: train
     eval_episodes: {param: eval_episodes}
     variants: *steer
+  - methods: [sirl]
+    routes: first
+    budget: long_steps
+    eval_routes: train+generalise   # route00 and test
+    eval_episodes: {param: eval_episodes}
+    variants: &pedestrian
+      "final + lane reward + pose features + steering at speed hazards + pedestrian hold": {
+        fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
+        hazard_keys: {hazard: [1], swerve: [0, 1], pedestrian: [0, 1]},
+        env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true}}
+  - methods: [sirl]
+    routes: [route03]               # where the design it changes hit more pedestrians than the sparse expert
+    budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants: *pedestrian
   - methods: [sparse-expert, dense-expert]
     routes: train
     eval_routes: train

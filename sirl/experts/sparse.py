@@ -26,6 +26,7 @@ from sirl.experts.perception import ExpertParams, Perception
 # the free road's (a leader far ahead, whose IDM term is small, does not).
 HAZARDS = ("caution", "obstacle", "light", "vehicle", "pedestrian", "crossing")
 HAZARD_SLOWDOWN = 0.5  # m/s^2
+PEDESTRIAN_HAZARDS = ("caution", "pedestrian")  # slowed near a waiting pedestrian, or braking for one
 
 
 class ControlPrior(Protocol):
@@ -53,6 +54,7 @@ class SparseExpert:
 
     MODES = ("hold", "gap")
     swerve = False  # also for an expert restored from a checkpoint written before the flag existed
+    pedestrian = False  # the same
 
     def __init__(self, env: gym.Env, interval_m: float = 5.0, mode: str = "hold", n_samples: int = 8,
                  sigma: float = 0.01, noise_scale: float = 1.0, standstill_requery_s: float = 1.0,
@@ -81,6 +83,7 @@ class SparseExpert:
         self.fresh = False
         self.hazard = False
         self.swerve = False
+        self.pedestrian = False
         self._odometer = 0.0
         self._last_xy: np.ndarray | None = None
         self._next_query = 0.0
@@ -99,7 +102,9 @@ class SparseExpert:
         whether any sample's speed was limited by one of :data:`HAZARDS` (not by the road alone); and
         :attr:`swerve`: whether any sample steers around an obstacle (its centre line shifted sideways at the
         pursuit target: passing it, or holding the shift while it waits), which slows it down only where it
-        squeezes past."""
+        squeezes past; and :attr:`pedestrian`: whether that hazard was a pedestrian (a sample slowed to the
+        caution speed near a waiting one, or braking for one: :data:`PEDESTRIAN_HAZARDS`), a subset of the
+        hazard flag."""
         z = Perception.from_env(self.env)
         if self.n_samples == 1 or self.noise_scale == 0.0:
             a = self.dense.plan(z)
@@ -109,6 +114,7 @@ class SparseExpert:
             out = monte_carlo_action(self.dense.plan_batch(z.noisy(self.rng, std, self.noise_scale, k=self.n_samples)))
         self.hazard = is_hazard(self.dense.reasons, self.dense.slowdown)
         self.swerve = bool(np.any(self.dense.swerve))
+        self.pedestrian = is_hazard(self.dense.reasons, self.dense.slowdown, PEDESTRIAN_HAZARDS)
         return out
 
     def update(self) -> bool:
@@ -133,14 +139,14 @@ class SparseExpert:
         return self.fresh
 
     def __call__(self) -> dict[str, Any]:
-        """The prior at the env's current state: ``{"mean", "std", "fresh", "sample_std", "hazard", "swerve"}``
-        (``hazard``, ``swerve``: the last query's, see :meth:`query`; held between queries as the command is)."""
+        """The prior at the env's current state: ``{"mean", "std", "fresh", "sample_std", "hazard", "swerve",
+        "pedestrian"}`` (the flags: the last query's, see :meth:`query`; held between queries as the command is)."""
         fresh = self.update()
         std = np.full(2, self.sigma, dtype=np.float32)
         if self.mode == "gap" and not fresh:
             std = np.full(2, np.inf, dtype=np.float32)
         return {"mean": self.mean.copy(), "std": std, "fresh": fresh, "sample_std": self.sample_std.copy(),
-                "hazard": self.hazard, "swerve": self.swerve}  # fmt: skip
+                "hazard": self.hazard, "swerve": self.swerve, "pedestrian": self.pedestrian}  # fmt: skip
 
     def act(self) -> np.ndarray:
         """Drive: the held (or fresh) command."""
@@ -153,12 +159,16 @@ class SparseExpert:
         return float(np.diff(q).mean()) if len(q) > 1 else float("nan")
 
 
-def is_hazard(reasons: np.ndarray, slowdown: np.ndarray) -> bool:
-    """Whether any sample of a plan was slowed by a hazard: its reason one of :data:`HAZARDS`, and for those
-    that act on the acceleration (not on the speed aimed at) a slowdown of at least :data:`HAZARD_SLOWDOWN`."""
+def is_hazard(reasons: np.ndarray, slowdown: np.ndarray, kinds: tuple[str, ...] = HAZARDS) -> bool:
+    """Whether any sample of a plan was slowed by a hazard: its reason one of ``kinds`` (of :data:`HAZARDS`), and
+    for those that act on the acceleration (not on the speed aimed at) a slowdown of at least
+    :data:`HAZARD_SLOWDOWN`."""
+    unknown = sorted(set(kinds) - set(HAZARDS))
+    if unknown:
+        raise ValueError(f"kinds: bad value {unknown[0]!r}; allowed: any of {list(HAZARDS)}")
     reasons, slowdown = np.asarray(reasons, dtype=object), np.asarray(slowdown, dtype=float)
-    aimed = np.isin(reasons, ("caution", "obstacle"))
-    braking = np.isin(reasons, HAZARDS) & ~aimed & (slowdown >= HAZARD_SLOWDOWN)
+    aimed = np.isin(reasons, ("caution", "obstacle")) & np.isin(reasons, kinds)
+    braking = np.isin(reasons, kinds) & ~aimed & (slowdown >= HAZARD_SLOWDOWN)
     return bool((aimed | braking).any())
 
 
