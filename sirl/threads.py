@@ -4,7 +4,9 @@ Small networks on a CPU train fastest with one torch thread (a 256x256 SAC updat
 runs side by side then do not fight over cores: on a busy 2-core machine 150 SIRL steps took 1.0 s with one
 thread and 22 s with torch's default of two. So :func:`sirl.training.train` (and with it ``sirl train`` and the
 experiment runner) and the ``learn`` of every agent of :mod:`sirl.agents` call :func:`set_training_threads`,
-which sets ``torch.set_num_threads`` to ``$SIRL_TORCH_THREADS`` (default 1). ``SIRL_TORCH_THREADS=torch``
+which sets ``torch.set_num_threads`` to ``$SIRL_TORCH_THREADS`` (default 1); so does
+:func:`sirl.training.load`, for every deployment of a saved run (``sirl evaluate``, ``sirl render``, the
+experiments' probes), whose forward passes are as small. ``SIRL_TORCH_THREADS=torch``
 leaves torch's own setting alone (e.g. after your own ``torch.set_num_threads(n)``).
 
 The experiment runner shares the cores out (:func:`spare_threads`): a run that starts while fewer runs than

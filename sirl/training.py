@@ -157,7 +157,10 @@ POLICY_FILE = "policy.pt"  # a shipped run's actor weights alone (export_policy)
 
 def load(run_dir: str | Path, env: gym.Env | None = None):
     """``(model, spec)``: the model in ``run_dir/model.zip``, of the method its ``run.json`` names; a run of
-    :func:`export_policy` (``policy.pt``, no ``model.zip``) loads as a model that drives but cannot train."""
+    :func:`export_policy` (``policy.pt``, no ``model.zip``) loads as a model that drives but cannot train.
+    Sets torch's threads as training does (:func:`sirl.threads.set_training_threads`): a saved run's small
+    networks drive fastest on one thread too, and beside a busy core far faster (``bench/deploy_threads.py``)."""
+    set_training_threads()
     spec = read_spec(run_dir)
     if not (Path(run_dir) / "model.zip").exists() and (Path(run_dir) / POLICY_FILE).exists():
         return _load_policy(Path(run_dir), spec, env), spec

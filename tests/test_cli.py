@@ -93,7 +93,11 @@ def test_a_trained_run_evaluates_on_its_own_route_and_renders(tmp_path, capsys):
     spec = json.loads((run / "run.json").read_text())
     assert spec["route"] == "route03" and spec["sigma_psi"] == 0.01 and spec["hyper"]["n_agents"] == 2
     capsys.readouterr()
+    import torch
+
+    torch.set_num_threads(2)
     assert main(["evaluate", str(run), "--json"]) == 0
+    assert torch.get_num_threads() == 1, "a saved run drives on torch's threads of training ($SIRL_TORCH_THREADS)"
     (row,) = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert row["steps"] == 40 and row["mode"] == "fused", "the run's own 4-second episodes"
     gif = tmp_path / "run.gif"
