@@ -2,7 +2,7 @@
 
 Usage::
 
-    python bench/deploy_threads.py [--calls N] [--repeats R] [--busy 0,1] [--json OUT]
+    python bench/deploy_threads.py [--calls N] [--repeats R] [--busy 0,1] [--nice K] [--json OUT]
 
 What is timed: ``SIRL.predict(obs, deterministic=True, prior=info["prior"])``, the composite policy's action as
 ``sirl evaluate``, ``sirl render`` and the experiments' probes deploy it, on ``N`` real observations of route00 in
@@ -13,7 +13,9 @@ OpenMP/MKL variables set to 1 or to torch's default (the machine's cores), the t
 
 ``--busy K``: K processes spinning in pure Python beside the measurement, for the case of a probe or a render
 beside a grid that holds the other cores. The ratio (default threads / one thread, time per call) is taken per
-repeat, side by side on the same machine state, and its median and range reported.
+repeat, side by side on the same machine state, and its median and range reported. ``--nice K``: the measured
+process at niceness K (e.g. the niceness of a grid already running beside it, for a probe at the grid's
+priority; the spinners run at the script's own).
 """
 
 from __future__ import annotations
@@ -32,8 +34,10 @@ def _spin(stop) -> None:
         sum(range(10_000))
 
 
-def _run(threads: int, calls: int) -> dict:
+def _run(threads: int, calls: int, nice: int = 0) -> dict:
     import warnings
+
+    os.nice(nice)
 
     warnings.filterwarnings("ignore")
     import torch
@@ -68,11 +72,15 @@ def main() -> int:
     ap.add_argument("--calls", type=int, default=500)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--busy", default="0,1", help="comma-separated numbers of spinning processes beside it")
+    ap.add_argument("--nice", type=int, default=0, help="the measured process's niceness (default 0)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     default = os.cpu_count() or 1
     print(common.platform_line())
-    print(f"torch's default threads here: {default}; {a.calls} calls per measurement, {a.repeats} repeats")
+    print(
+        f"torch's default threads here: {default}; {a.calls} calls per measurement, {a.repeats} repeats, "
+        f"niceness {a.nice}"
+    )
     results = {}
     for busy in (int(b) for b in a.busy.split(",")):
         stop = mp.Event()
@@ -84,8 +92,8 @@ def main() -> int:
             for _ in range(a.repeats):
                 row = {}
                 for threads in (default, 1):
-                    got = common.run_isolated(_run, (threads, a.calls), _label(threads), common.thread_env(threads))
-                    row[threads] = got["ms_per_call"]
+                    args, env = (threads, a.calls, a.nice), common.thread_env(threads)
+                    row[threads] = common.run_isolated(_run, args, _label(threads), env)["ms_per_call"]
                 rows.append(row)
         finally:
             stop.set()
@@ -99,7 +107,7 @@ def main() -> int:
               f"{common.fmt_range(many, '{:.2f}')} ms/call; {default} threads / one: median "
               f"{statistics.median(ratios):.2f}x (repeats {', '.join(f'{x:.2f}' for x in ratios)})")  # fmt: skip
     if a.json:
-        common.write_json(a.json, meta=common.meta(calls=a.calls, repeats=a.repeats), results=results)
+        common.write_json(a.json, meta=common.meta(calls=a.calls, repeats=a.repeats, nice=a.nice), results=results)
     return 0
 
 
