@@ -51,7 +51,7 @@
 #     seeds 123-124, no evaluation episode) holds the steering too where the speed hazard is a pedestrian:
 #     hazard_keys {hazard: [1], swerve: [0, 1], pedestrian: [0, 1]}. One change on steering at speed hazards, its
 #     ablation; on route00 (and test) and on route03, where that design missed the goal on pedestrians, all fixed
-#     before any run.
+#     before any run. Once it had met the whole goal on route00, it was set to run, unchanged, on route01-02 too.
 # The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
 # with the infraction reward alone; the base. The paper's SIRL and the experts drive the same evaluation episodes.
 # The final design also on route01-03, and on the unseen test route.
@@ -157,6 +157,12 @@ runs:
   - methods: [sirl]
     routes: [route03]               # where the design it changes hit more pedestrians than the sparse expert
     budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants: *pedestrian
+  - methods: [sirl]
+    routes: [route01, route02]      # fixed after its route00 and route03 runs, before any of these: the same
+    budget: long_steps              # generalisation check as the designs before it
     eval_routes: train
     eval_episodes: {param: eval_episodes}
     variants: *pedestrian
