@@ -38,7 +38,10 @@
 # 0.03), each against its lane design without it. One more, fixed after final + lane reward + pose features had run
 # on every route and before any run of its own: **final + lane reward + pose features + steering at speed hazards**
 # (`hazard_keys: {hazard: [1], swerve: [0, 1]}`), whose hazard prior holds the throttle alone at a speed hazard and
-# leaves the steering there to the fusion (a swerve still holds both). **The claims checked**: a TR gain over the
+# leaves the steering there to the fusion (a swerve still holds both). And one fixed after that design had run on
+# every route, before any run of its own, on route00 (and `test`) and route03: **... + pedestrian hold**
+# (`hazard_keys: {hazard: [1], swerve: [0, 1], pedestrian: [0, 1]}`), the same with the steering held too where
+# the speed hazard is a pedestrian (the prior's `pedestrian` flag). **The claims checked**: a TR gain over the
 # sparse expert of at least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving
 # score at least the expert's, collisions of each kind and red lights at most its); and safe while learning (the
 # training episodes' collisions and red lights at most what the expert makes in as many).
@@ -59,18 +62,22 @@ gif_policies = {
     "safe sirl (final)": "safe_sirl_route00.gif",
     "final + lane reward + pose features": "safe_sirl_pose_features_route00.gif",
     "final + lane reward + pose features + steering at speed hazards": "safe_sirl_steering_route00.gif",
+    "final + lane reward + pose features + steering at speed hazards"
+    " + pedestrian hold": "safe_sirl_pedestrian_hold_route00.gif",
 }
 # the designs on route01-03 and test (each where it has run)
 route_policies = [
     "safe sirl (final)",
     "final + lane reward + pose features",
     "final + lane reward + pose features + steering at speed hazards",
+    "final + lane reward + pose features + steering at speed hazards + pedestrian hold",
 ]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 # the designs driven again on route00 on fresh episodes, beside the sparse expert (needs the models, or their cache)
 fresh_policies = [
     "final + lane reward + pose features",
     "final + lane reward + pose features + steering at speed hazards",
+    "final + lane reward + pose features + steering at speed hazards + pedestrian hold",
 ]
 fresh_episodes = 20  # per run: env seeds from its evaluation seed + 50, which no study's evaluation drives
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
@@ -80,6 +87,7 @@ probe_policies = [
     "final + lane reward",
     "final + lane reward + pose features",
     "final + lane reward + pose features + steering at speed hazards",
+    "final + lane reward + pose features + steering at speed hazards + pedestrian hold",
     "base (four changes)",
 ]
 contrasts = [  # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)
@@ -105,9 +113,24 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
         "final + lane reward + pose features + steering at speed hazards",
         "final + lane reward + pose features",
     ],
+    [
+        "pedestrian hold, beside the other six",
+        "final + lane reward + pose features + steering at speed hazards + pedestrian hold",
+        "final + lane reward + pose features + steering at speed hazards",
+    ],
     # the designs against their prior, paired by seed: the safety verdicts' differences with their CIs
     ["the final design, on its prior", "safe sirl (final)", "sparse-expert"],
     ["final + lane reward + pose features, on its prior", "final + lane reward + pose features", "sparse-expert"],
+    [
+        "steering at speed hazards, on its prior",
+        "final + lane reward + pose features + steering at speed hazards",
+        "sparse-expert",
+    ],
+    [
+        "pedestrian hold, on its prior",
+        "final + lane reward + pose features + steering at speed hazards + pedestrian hold",
+        "sparse-expert",
+    ],
 ]
 
 # %%
@@ -208,7 +231,8 @@ others.round(3)
 # (Student-t CI over seeds), beside the driving score and collisions per episode of the policy and the expert.
 
 # %%
-pooled = study.save(X.safe_sirl_pooled(evals, route_policies, study.profile.routes), "safe_sirl_pooled")
+pooled = X.safe_sirl_pooled(evals, route_policies, study.profile.routes)
+pooled = study.save(pooled[pooled["n_seeds"] > 0].reset_index(drop=True), "safe_sirl_pooled")  # run on every route
 pooled.round(3)
 
 # %% [markdown]
@@ -231,6 +255,26 @@ def verdicts(t):  # one route's table: its learning policies against the sparse 
 
 
 pd.concat([verdicts(t) for t in routes], ignore_index=True) if routes else "no run on another route is done yet"
+
+# %% [markdown]
+# ## The safety verdicts read with CIs
+# The verdicts above compare means, and some counts differ from the sparse expert's by a few hits in 100 episodes.
+# The same comparisons paired by seed on the same episodes, for `route_policies` on every route where they have run:
+# each policy less the sparse expert, with the 95% Student-t CI over seeds, and two readings of "no less safe":
+# `shown_worse_on` (the CI wholly on the worse side) and `not_shown_at_most_on` (the CI reaches the worse side,
+# the strict reading).
+
+
+# %%
+def against_the_prior(r, e):  # each of route_policies less the sparse expert, trained on r and driven on e
+    c = [[p, p, "sparse-expert"] for p in route_policies]
+    return X.mechanism_effects(evals, c, train, r, policies, eval_route=e).assign(train_route=r, eval_route=e)
+
+
+gaps = pd.concat([against_the_prior(r, e) for r, e in [("route00", "route00"), *pairs]], ignore_index=True)
+gaps = X.safety_ci_verdicts(gaps[gaps["n_seeds"] > 0]).rename(columns={"mechanism": "policy"})
+gaps = study.save(gaps.reset_index(drop=True), "safe_sirl_gaps")
+gaps[["policy", "train_route", "eval_route", "n_seeds", "shown_worse_on", "not_shown_at_most_on"]]
 
 # %% [markdown]
 # ## What each mechanism brings

@@ -315,6 +315,7 @@ DOCS_WITH_BLOCKS = {
         "safe_sirl_pooled",
         "safe_sirl_penalised",
         "safe_sirl_mechanisms",
+        "safe_sirl_gaps",
     },
 }
 
@@ -343,6 +344,7 @@ def test_the_study_tables_format_by_hand(tmp_path, capsys):
     assert "is not made yet" in report.penalised_block(tmp_path)
     assert "is not made yet" in report.mechanisms_block(tmp_path)
     assert "is not made yet" in report.pooled_block(tmp_path)
+    assert "is not made yet" in report.gaps_block(tmp_path)
     pd.DataFrame([{"policy": "P", "routes": "route00, route01", "n_seeds": 5, "tr_gain_pct": 13.04,
                    "tr_gain_ci_low": 9.53, "tr_gain_ci_high": 16.54, "goal_pct": 15.79, "tr_goal": False,
                    "driving_score": 65.04, "expert_driving_score": 50.1, "collisions": 1.04,
@@ -386,6 +388,16 @@ def test_the_study_tables_format_by_hand(tmp_path, capsys):
         "| m | a | Sparse expert | 5 | +4.0 [-1.3, 9.3] | 4 / 1 | -2.5 [-5.5, 0.5] | +0.25 | - | - | - "
         "| +0.00 [-0.05, 0.05] | -2.5 [-3.5, -1.5] | - |"
     ), "a difference without an interval (one seed) is the mean alone"
+    gap = {"policy": "P", "train_route": "route00", "eval_route": "test", "n_seeds": 5, "driving_score_diff": 14.6,
+           "driving_score_ci95": 11.0, "collisions_vehicle_diff": -0.56, "collisions_vehicle_ci95": 0.2,
+           "collisions_pedestrian_diff": -0.23, "collisions_pedestrian_ci95": 0.094, "collisions_static_diff": 0.09,
+           "collisions_static_ci95": 0.127, "red_lights_diff": 0.0, "red_lights_ci95": 0.0,
+           "shown_worse_on": "nothing", "not_shown_at_most_on": "collisions_static, red_lights"}  # fmt: skip
+    pd.DataFrame([gap]).to_csv(tmp_path / "safe_sirl_gaps.csv", index=False)
+    assert report.gaps_block(tmp_path).splitlines()[-1] == (
+        "| P | route00, test | 5 | +14.6 [3.6, 25.6] | -0.56 [-0.76, -0.36] | -0.23 [-0.32, -0.14] "
+        "| +0.09 [-0.04, 0.22] | +0.00 [0.00, 0.00] | nothing | static, red lights |"
+    )
     page = tmp_path / "page.md"
     page.write_text("<!-- BEGIN generated: tables -->\n<!-- END generated: tables -->\n")
     assert report.main([str(page), "--data", "data/quick"]) == 1, "an unknown block"

@@ -211,6 +211,14 @@ def test_safe_sirl(shared):
     pooled = pd.read_csv(data / "safe_sirl_pooled.csv").set_index("policy")  # both smoke routes, 2 seeds
     assert pooled.loc[final, "n_seeds"] == 2 and pooled.loc[final, "routes"] == "route00, route01"
     assert np.isfinite(pooled.loc[final, "tr_gain_pct"]) and not pooled.loc[final, "tr_goal"]
+    gaps = pd.read_csv(data / "safe_sirl_gaps.csv")  # the safety verdicts with CIs, every route the final ran
+    assert set(gaps["policy"]) == {final} and (gaps["n_seeds"] == 2).all()
+    assert set(zip(gaps["train_route"], gaps["eval_route"], strict=True)) == {("route00", "route00"), ("route01",
+           "route01"), ("route00", "test")}  # fmt: skip
+    gap, expert = gaps.set_index("eval_route").loc["route00"], t.set_index("policy").loc["sparse-expert"]
+    for k in ("collisions_pedestrian", "collisions_static", "driving_score"):
+        assert gap[f"{k}_diff"] == pytest.approx(row[k] - expert[k]), f"{k}: the table's difference, paired"
+    assert gaps["shown_worse_on"].map(type).eq(str).all() and gaps["not_shown_at_most_on"].map(type).eq(str).all()
     routes = pd.read_csv(data / "safe_sirl_routes.csv")
     assert set(zip(routes["train_route"], routes["eval_route"], strict=True)) == {("route01", "route01"),
                                                                                ("route00", "test")}  # fmt: skip

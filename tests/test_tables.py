@@ -10,7 +10,7 @@ import pytest
 
 from sirl.experiments import ablation_table, paired_episodes, penalised_split_table, safe_sirl_table, safe_sirl_verdicts
 from sirl.experiments.stats import penalised_steps, total_reward_of
-from sirl.experiments.tables import mechanism_effects
+from sirl.experiments.tables import mechanism_effects, safety_ci_verdicts
 
 SAFETY = ("collisions_vehicle", "collisions_pedestrian", "collisions_static")
 
@@ -144,6 +144,34 @@ def test_a_mechanisms_effect_is_paired_by_seed_on_the_episodes_both_drive():
         mechanism_effects(pd.DataFrame(rows), contrasts[:2], policies={"a", "b"})
     with pytest.raises(ValueError, match="bad value \\['m', 'a', 'a'\\]"):
         mechanism_effects(pd.DataFrame(rows), [["m", "a", "a"]])
+
+
+def test_a_mechanisms_effect_on_another_route_than_it_was_trained_on():
+    """Trained on route00 and driven on test: the pairs are the test episodes, not route00's."""
+    rows = [episode("sparse-expert", 0, 10.0), episode("sirl", 0, 12.0, "a")]
+    rows += [{**r, "eval_route": "test", "total_reward": r["total_reward"] - 5.0} for r in rows]
+    t = mechanism_effects(pd.DataFrame(rows), [["on test", "a", "sparse-expert"]], eval_route="test")
+    assert t["n_seeds"].tolist() == [1] and t["total_reward_diff"].tolist() == [2.0]
+    assert t["tr_gain_pts"].tolist() == [pytest.approx(100 * 2.0 / 5.0)], "against the expert's TR on test"
+
+
+def test_the_safety_verdicts_with_cis_by_hand():
+    """Pedestrians 0.1 +- 0.05 (shown worse), static 0.02 +- 0.05 (not shown either way), vehicles -0.3 +- 0.1
+    (shown at most), red lights 0 +- 0; the driving score -2 +- 5 (not shown worse, not shown at least)."""
+    gaps = pd.DataFrame([{"n_seeds": 5, "driving_score_diff": -2.0, "driving_score_ci95": 5.0,
+                          "collisions_pedestrian_diff": 0.1, "collisions_pedestrian_ci95": 0.05,
+                          "collisions_static_diff": 0.02, "collisions_static_ci95": 0.05,
+                          "collisions_vehicle_diff": -0.3, "collisions_vehicle_ci95": 0.1,
+                          "red_lights_diff": 0.0, "red_lights_ci95": 0.0}])  # fmt: skip
+    better = gaps.assign(driving_score_diff=6.0, collisions_pedestrian_diff=-0.1, collisions_static_diff=-0.06)
+    one_seed = gaps.assign(n_seeds=1)
+    v = safety_ci_verdicts(pd.concat([gaps, better, one_seed], ignore_index=True))
+    assert v["shown_worse_on"].tolist()[:2] == ["collisions_pedestrian", "nothing"]
+    assert v["not_shown_at_most_on"].tolist()[:2] == ["driving_score, collisions_pedestrian, collisions_static",
+                                                      "nothing"]  # fmt: skip
+    assert v.iloc[2][["shown_worse_on", "not_shown_at_most_on"]].isna().all(), "no CI from one seed"
+    worse = safety_ci_verdicts(gaps.assign(driving_score_diff=-6.0))
+    assert worse["shown_worse_on"].tolist() == ["driving_score, collisions_pedestrian"]
 
 
 def test_the_penalised_split_table_by_hand():

@@ -47,6 +47,7 @@ from sirl.experiments.tables import (
     safe_sirl_pooled,
     safe_sirl_table,
     safe_sirl_verdicts,
+    safety_ci_verdicts,
     show,
     table1,
     table2,
@@ -69,7 +70,7 @@ __all__ = [
     "penalised_split_table", "penalised_where", "penalised_where_runs",
     "per_seed", "profile", "profiles",
     "rl_only_evals",
-    "safe_sirl_pooled", "safe_sirl_table", "safe_sirl_verdicts", "show",
+    "safe_sirl_pooled", "safe_sirl_table", "safe_sirl_verdicts", "safety_ci_verdicts", "show",
     "study", "study_specs", "summarise", "table1", "table2", "table2_variance", "table3", "table4",
     "target_entropy_table", "tr_gain_over_sparse", "variant_curves", "variant_table", "verdict", "wide", "write_table",
 ]  # fmt: skip

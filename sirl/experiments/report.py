@@ -10,7 +10,8 @@ Each block sits between ``<!-- BEGIN generated: NAME -->`` and ``<!-- END genera
   (``safe_sirl*.csv``);
 - ``safe_sirl_pooled``: its designs over the training routes together (``safe_sirl_pooled.csv``);
 - ``safe_sirl_penalised``: where its penalised steps fall (``safe_sirl_penalised.csv``);
-- ``safe_sirl_mechanisms``: what each of its mechanisms brings (``safe_sirl_mechanisms.csv``).
+- ``safe_sirl_mechanisms``: what each of its mechanisms brings (``safe_sirl_mechanisms.csv``);
+- ``safe_sirl_gaps``: its designs less the sparse expert, with CIs, on every route (``safe_sirl_gaps.csv``).
 
 ``python -m sirl.experiments.report README.md docs/...`` rewrites them (``make readme``); ``--check`` exits 1 if
 any is stale, naming it. A file holds any of the blocks; the README all of the first three.
@@ -239,6 +240,31 @@ def mechanisms_block(data_dir: str | Path) -> str:
     return markdown_table(rows)
 
 
+def gaps_block(data_dir: str | Path) -> str:
+    """The safe-SIRL designs less the sparse expert on the same episodes, every route
+    (``data_dir/safe_sirl_gaps.csv``): per policy and route its paired seeds, the safety metrics' differences with
+    their 95% CIs, and the two readings of "no less safe" with the CIs (:func:`sirl.experiments.safety_ci_verdicts`)."""
+    table = _read(Path(data_dir) / "safe_sirl_gaps.csv")
+    if isinstance(table, str):
+        return table
+    rows = []
+    for _, r in table.iterrows():
+        rows.append({"policy": r["policy"], "route (trained, driven)": f"{r['train_route']}, {r['eval_route']}",
+                     "seeds": int(r["n_seeds"]), "driving score": _diff(r, "driving_score", 1),
+                     "vehicles": _diff(r, "collisions_vehicle"), "pedestrians": _diff(r, "collisions_pedestrian"),
+                     "static": _diff(r, "collisions_static"), "red lights": _diff(r, "red_lights"),
+                     "CI wholly worse on": _names(r["shown_worse_on"]),
+                     "CI reaches worse on": _names(r["not_shown_at_most_on"])})  # fmt: skip
+    return markdown_table(rows)
+
+
+def _names(metrics: str) -> str:
+    """A verdict's metrics (``collisions_pedestrian, red_lights``) as the tables' column names."""
+    words = {"driving_score": "driving score", "collisions_vehicle": "vehicles", "collisions_pedestrian":
+             "pedestrians", "collisions_static": "static", "red_lights": "red lights"}  # fmt: skip
+    return ", ".join(words.get(m, m) for m in str(metrics).split(", "))
+
+
 def ablation_block(data_dir: str | Path) -> str:
     """The ablation table (``data_dir/ablation_route00.csv``): per configuration and deployment its seeds, TR,
     the gain over the sparse expert, rliable's IQM and probability of improvement, safety, the penalised steps,
@@ -269,7 +295,8 @@ def blocks(data_dir: str | Path = "data/quick", experts_dir: str | Path = "data/
             "safe_sirl_routes": safe_sirl_block(data_dir, "safe_sirl_routes"),
             "safe_sirl_pooled": pooled_block(data_dir),
             "safe_sirl_penalised": penalised_block(data_dir),
-            "safe_sirl_mechanisms": mechanisms_block(data_dir)}  # fmt: skip
+            "safe_sirl_mechanisms": mechanisms_block(data_dir),
+            "safe_sirl_gaps": gaps_block(data_dir)}  # fmt: skip
 
 
 README_BLOCKS = ("results", "claims", "experts")

@@ -361,10 +361,12 @@ MECHANISM_COLUMNS = (
 )  # fmt: skip
 
 
-def mechanism_effects(evals, contrasts, train_episodes=None, route: str = "route00", policies=None):
+def mechanism_effects(evals, contrasts, train_episodes=None, route: str = "route00", policies=None,
+                      eval_route: str | None = None):  # fmt: skip
     """What each mechanism brings: one row per contrast ``(mechanism, with, without)``, two policies (named as in
     :func:`ablation_table`: a learner's run by its variant, an expert's by its method) that differ in that
-    mechanism alone, each trained and evaluated on ``route``. :data:`MECHANISM_COLUMNS`.
+    mechanism alone, each trained on ``route`` and evaluated on ``eval_route`` (default ``route``).
+    :data:`MECHANISM_COLUMNS`.
 
     Paired by seed on the same episodes: for each training seed both have, the mean over the evaluation episodes
     both drive (the same episode seeds) of ``with`` less ``without``; then the mean and the half-width of the 95%
@@ -386,7 +388,7 @@ def mechanism_effects(evals, contrasts, train_episodes=None, route: str = "route
         bad = [x for x in c[1:] if policies is not None and x not in policies]
         if bad:
             raise ValueError(f"contrasts: unknown policy {bad[0]!r}; allowed: {sorted(policies)}")
-    e = _by_config(evals[evals["train_route"] == route], route)
+    e = _by_config(evals[evals["train_route"] == route], eval_route or route)
     cols = ["train_seed", "seed", *MECHANISM_METRICS]
     expert = e.loc[e["config"] == registry.role("prior"), ["train_seed", "seed", "total_reward"]]
     runs = None
@@ -540,6 +542,26 @@ def safe_sirl_verdicts(table, prior: str | None = None, goal_pct: float | None =
                     "worse_than_the_expert_on": ", ".join(safety) or "nothing",
                     "worse_while_learning_on": ", ".join(learning) or "nothing"})  # fmt: skip
     return pd.DataFrame(out)
+
+
+def safety_ci_verdicts(gaps):
+    """The safety verdicts of :func:`safe_sirl_verdicts` read with the CIs instead of the means, for rows of
+    :func:`mechanism_effects` whose ``without`` is the prior (a policy less its prior, paired by seed on the same
+    episodes). Per row two readings of "no less safe": ``shown_worse_on``, the counts whose 95% CI lies wholly
+    on the worse side (a collision kind or red lights above 0, the driving score below 0), and
+    ``not_shown_at_most_on``, those whose CI reaches the worse side (the strict reading: a count's upper end
+    above 0, the driving score's lower end below 0). Each "nothing" when none; NaN with fewer than 2 seeds."""
+    worse, unsure = [], []
+    for _, r in gaps.iterrows():
+        if not r["n_seeds"] >= 2:
+            worse.append(np.nan), unsure.append(np.nan)
+            continue
+        # each metric's CI as (low, high) on the side where more is worse: the driving score's negated
+        ci = {m: sign * np.array([r[f"{m}_diff"] - r[f"{m}_ci95"], r[f"{m}_diff"] + r[f"{m}_ci95"]])[::sign]
+              for m, sign in [("driving_score", -1), *((k, 1) for k in SAFETY_KINDS)]}  # fmt: skip
+        worse.append(", ".join(m for m, (low, _) in ci.items() if low > TIE) or "nothing")
+        unsure.append(", ".join(m for m, (_, high) in ci.items() if high > TIE) or "nothing")
+    return gaps.assign(shown_worse_on=worse, not_shown_at_most_on=unsure)
 
 
 def meets_tr_goal(n_seeds, gain_pct, ci_low, goal_pct: float, min_seeds: int = MIN_SEEDS) -> bool:
