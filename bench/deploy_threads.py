@@ -37,9 +37,8 @@ def _spin(stop) -> None:
 def _run(threads: int, calls: int, nice: int = 0) -> dict:
     import warnings
 
-    os.nice(nice)
-
     warnings.filterwarnings("ignore")
+    os.nice(nice)
     import torch
 
     torch.set_num_threads(threads)
@@ -55,16 +54,12 @@ def _run(threads: int, calls: int, nice: int = 0) -> dict:
         obs, _, term, trunc, info = env.step(info["prior"]["mean"])
         if term or trunc:
             obs, info = env.reset()
-    model.predict(*states[0][:1], deterministic=True, prior=states[0][1])  # warm-up
+    model.predict(states[0][0], deterministic=True, prior=states[0][1])  # warm-up
     t0 = time.perf_counter()
     for o, p in states:
         model.predict(o, deterministic=True, prior=p)
     per_call = (time.perf_counter() - t0) / calls
     return {"threads": torch.get_num_threads(), "ms_per_call": 1e3 * per_call}
-
-
-def _label(threads: int) -> str:
-    return f"threads {threads}"
 
 
 def main() -> int:
@@ -92,8 +87,8 @@ def main() -> int:
             for _ in range(a.repeats):
                 row = {}
                 for threads in (default, 1):
-                    args, env = (threads, a.calls, a.nice), common.thread_env(threads)
-                    row[threads] = common.run_isolated(_run, args, _label(threads), env)["ms_per_call"]
+                    args, label = (threads, a.calls, a.nice), f"threads {threads}"
+                    row[threads] = common.run_isolated(_run, args, label, common.thread_env(threads))["ms_per_call"]
                 rows.append(row)
         finally:
             stop.set()

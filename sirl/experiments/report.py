@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from sirl import registry
+from sirl.experiments.stats import SAFETY_LABELS
 
 BLOCK = re.compile(r"(<!-- BEGIN generated: (\w+) -->\n)(.*?)(<!-- END generated: \2 -->)", re.S)
 
@@ -260,8 +261,7 @@ def gaps_block(data_dir: str | Path) -> str:
 
 def _names(metrics: str) -> str:
     """A verdict's metrics (``collisions_pedestrian, red_lights``) as the tables' column names."""
-    words = {"driving_score": "driving score", "collisions_vehicle": "vehicles", "collisions_pedestrian":
-             "pedestrians", "collisions_static": "static", "red_lights": "red lights"}  # fmt: skip
+    words = {**SAFETY_LABELS, "driving_score": "driving score"}
     return ", ".join(words.get(m, m) for m in str(metrics).split(", "))
 
 

@@ -74,6 +74,15 @@ def verdict(ours_mean: float, ours_ci: float, threshold: float, higher: bool = T
 
 SAFETY_KINDS = ("collisions_vehicle", "collisions_pedestrian", "collisions_static", "red_lights")
 TIE = 1e-9  # means this close are equal: the same counts averaged in another order differ in their last bits
+SAFETY_LABELS = {"collisions_vehicle": "vehicles", "collisions_pedestrian": "pedestrians",
+                 "collisions_static": "static", "red_lights": "red lights"}  # fmt: skip
+
+
+def worse_side(kind: str, mean: float, half: float) -> tuple[float, float]:
+    """A paired difference (policy less its reference) of ``kind``, ``mean`` +- ``half``, as its interval on the
+    side where more is worse: a count's as it is, the driving score's negated (a lower score is worse)."""
+    worse = -mean if kind == "driving_score" else mean
+    return worse - half, worse + half
 
 
 def _reward_terms(completion_bonus: float | None, deviation_penalty: float | None) -> tuple[float, float]:
@@ -181,13 +190,12 @@ def paired_safety(ours, ref, confidence: float = 0.95) -> dict:
     for kind in (*SAFETY_KINDS, "driving_score"):
         mean, half, _ = mean_ci(ours[kind] - ref[kind], confidence)
         diff[kind] = (mean, half)
-        sign = -1 if kind == "driving_score" else 1  # more infractions are worse, a lower driving score is
-        if np.isfinite(half) and sign * mean - half > TIE:
+        low, _ = worse_side(kind, mean, half)
+        if np.isfinite(half) and low > TIE:
             less = True
-        if sign * mean > TIE:
+        if worse_side(kind, mean, 0.0)[0] > TIE:
             worse_mean = True
     verdict_ = "less safe" if less else "no less safe" if not worse_mean else "inconclusive"
-    names = {"collisions_vehicle": "vehicles", "collisions_pedestrian": "pedestrians", "collisions_static": "static",
-             "red_lights": "red lights", "driving_score": "DS"}  # fmt: skip
+    names = {**SAFETY_LABELS, "driving_score": "DS"}
     parts = [f"{names[k]} {ours[k].mean():.2f}/{ref[k].mean():.2f}" for k in (*SAFETY_KINDS, "driving_score")]
     return {"verdict": verdict_, "text": ", ".join(parts), "diff": diff}

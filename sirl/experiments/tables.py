@@ -24,6 +24,7 @@ from sirl.experiments.stats import (
     per_seed,
     probability_of_improvement,
     summarise,
+    worse_side,
 )
 
 
@@ -554,11 +555,10 @@ def safety_ci_verdicts(gaps):
     worse, unsure = [], []
     for _, r in gaps.iterrows():
         if not r["n_seeds"] >= 2:
-            worse.append(np.nan), unsure.append(np.nan)
+            worse.append(np.nan)
+            unsure.append(np.nan)
             continue
-        # each metric's CI as (low, high) on the side where more is worse: the driving score's negated
-        ci = {m: sign * np.array([r[f"{m}_diff"] - r[f"{m}_ci95"], r[f"{m}_diff"] + r[f"{m}_ci95"]])[::sign]
-              for m, sign in [("driving_score", -1), *((k, 1) for k in SAFETY_KINDS)]}  # fmt: skip
+        ci = {m: worse_side(m, r[f"{m}_diff"], r[f"{m}_ci95"]) for m in ("driving_score", *SAFETY_KINDS)}
         worse.append(", ".join(m for m, (low, _) in ci.items() if low > TIE) or "nothing")
         unsure.append(", ".join(m for m, (_, high) in ci.items() if high > TIE) or "nothing")
     return gaps.assign(shown_worse_on=worse, not_shown_at_most_on=unsure)
