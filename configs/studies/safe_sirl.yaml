@@ -52,6 +52,13 @@
 #     hazard_keys {hazard: [1], swerve: [0, 1], pedestrian: [0, 1]}. One change on steering at speed hazards, its
 #     ablation; on route00 (and test) and on route03, where that design missed the goal on pedestrians, all fixed
 #     before any run. Once it had met the whole goal on route00, it was set to run, unchanged, on route01-02 too.
+# Which design is the final one (2026-12-23, fixed while seeds 2-4 of pedestrian hold on route01-02 were running,
+#   before any of their results): the goal read over the four training routes together, as the paper's statistic
+#   reads TR (safe_sirl_pooled: each count per episode against the sparse expert's on the same episodes, by means;
+#   training infractions summed over the routes). If pedestrian hold meets the whole goal so, it is the final design
+#   (it has met it on route00 alone too); otherwise steering at speed hazards is, if it does, with pedestrian hold
+#   its extension. Either way the label "safe sirl (final)" goes to that design, and the first design (hazard
+#   prior, infraction reward, swerve flag) and the designs built on it are named "first".
 # The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
 # with the infraction reward alone; the base. The paper's SIRL and the experts drive the same evaluation episodes.
 # The final design also on route01-03, and on the unseen test route.
