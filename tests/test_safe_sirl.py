@@ -364,10 +364,11 @@ def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
 def test_collision_window_by_hand():
     from sirl.experiments.probes import collision_window
 
-    steps = [(0.1 * k, k % 2 == 0, k >= 6, k - 5.0) for k in range(1, 11)]  # policy steps 1..10 of 0.1 s
+    steps = [(0.1 * k, k % 2 == 0, k >= 6, k == 8, k - 5.0) for k in range(1, 11)]  # policy steps 1..10 of 0.1 s
     hit = {"time_s": 0.8, "where": "front", "ego_speed": 2.0, "blocking": True}
     got = collision_window(hit, steps, 0.1, before_s=0.4)  # the 4 steps before it: 5, 6, 7, 8
     assert got["w"] == pytest.approx(0.65) and got["hazard_share"] == 0.5 and got["swerve_share"] == 0.75
+    assert got["pedestrian_share"] == 0.25
     assert (got["lateral_min"], got["lateral_max"], got["blocking"], got["where"]) == (0.0, 3.0, True, "front")
     empty = collision_window({**hit, "time_s": 0.0}, steps, 0.1, before_s=0.4)
     assert np.isnan(empty["w"]) and np.isnan(empty["lateral_max"]), "a hit at the reset has no window"
@@ -412,6 +413,7 @@ def test_probes_drive_the_runs_own_evaluation_episodes(tmp_path):
         rows = collision_context(tmp_path / "sirl", seeds, kind=kind, before_s=2.0)
         assert len(rows) == sum(e[f"collisions_{kind}"] for e in evals), kind
         assert rows.empty or (rows["w"].between(0, 1).all() and rows["seed"].isin(seeds).all())
+        assert rows.empty or (rows["pedestrian_share"] <= rows["hazard_share"]).all(), "a subset of the hazard flag"
     where = penalised_where(seeds, run_dir=tmp_path / "sirl")
     assert where["total_reward"].tolist() == pytest.approx([e["total_reward"] for e in evals])
     assert where["steps"].tolist() == [e["steps"] for e in evals]

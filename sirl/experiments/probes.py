@@ -202,8 +202,9 @@ def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.
     drives the env episodes ``seeds`` (the seeds of its ``eval.csv``) on its training route, and each collision
     of ``kind`` (``static``, ``vehicle``, ``pedestrian``) is a row: the episode's seed, the hit (time, where on
     the ego, the ego's speed, whether a static object blocked the lane) and, over the ``before_s`` seconds
-    before it, the RL policy's mean fusion weight ``w``, the share of steps the prior flagged a hazard or a
-    swerve, and the ego's lateral offset from the route's centre line (min, max).
+    before it, the RL policy's mean fusion weight ``w``, the share of steps the prior flagged a hazard, a swerve
+    or a pedestrian (``info["prior"]["pedestrian"]``, a subset of the hazard flag), and the ego's lateral offset
+    from the route's centre line (min, max).
 
     ``run_dir`` None: the sparse expert drives instead, by its prior's held command
     (:class:`sirl.episode.PriorDriver`, as :func:`penalised_where`), in the env of ``env_args``
@@ -224,7 +225,8 @@ def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.
             if k > 0:
                 p, u = info["prior"], env.unwrapped
                 w = weight(obs, info) if weight is not None else float("nan")
-                steps.append((w, bool(p.get("hazard")), bool(p.get("swerve")), float(u.lateral)))
+                flags = (bool(p.get(key)) for key in ("hazard", "swerve", "pedestrian"))
+                steps.append((w, *flags, float(u.lateral)))
 
         run_episode(env, driver, int(seed), on_step=record)
         for hit in env.unwrapped.collision_log:
@@ -236,17 +238,18 @@ def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.
 
 def collision_window(hit: dict, steps: list[tuple], period: float, before_s: float) -> dict:
     """One collision of the env's ``collision_log`` with the ``before_s`` seconds of ``steps`` before it (one
-    ``(w, hazard, swerve, lateral)`` per policy step of ``period`` seconds, the first after the reset): the
-    window's mean w, shares of hazard and swerve steps, and min and max lateral offset."""
+    ``(w, hazard, swerve, pedestrian, lateral)`` per policy step of ``period`` seconds, the first after the
+    reset): the window's mean w, shares of hazard, swerve and pedestrian steps, and min and max lateral offset."""
     end = min(len(steps), round(hit["time_s"] / period))
-    window = np.array(steps[max(0, end - round(before_s / period)) : end], dtype=float).reshape(-1, 4)
+    window = np.array(steps[max(0, end - round(before_s / period)) : end], dtype=float).reshape(-1, 5)
 
     def of(f, j: int) -> float:
         return float(f(window[:, j])) if len(window) else float("nan")
 
     return {"time_s": hit["time_s"], "where": hit["where"], "ego_speed": hit["ego_speed"],
             "blocking": hit.get("blocking"), "w": of(np.mean, 0), "hazard_share": of(np.mean, 1),
-            "swerve_share": of(np.mean, 2), "lateral_min": of(np.min, 3), "lateral_max": of(np.max, 3)}  # fmt: skip
+            "swerve_share": of(np.mean, 2), "pedestrian_share": of(np.mean, 3), "lateral_min": of(np.min, 4),
+            "lateral_max": of(np.max, 4)}  # fmt: skip
 
 
 def penalised_where(seeds, run_dir=None, env_args: dict | None = None, keys: tuple[str, ...] = ("hazard", "swerve"),
