@@ -27,24 +27,27 @@
 # - **swerve flag** (`hazard_keys: [hazard, swerve]`): the hazard prior also where the expert steers around an
 #   obstacle, which a pass at its own speed does not flag as a speed hazard.
 #
-# The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
-# with the infraction reward alone; the base. One design more, fixed after the final design's 5 seeds had run and
-# before any run of its own: **final + lane reward** (`lane_reward: 0.1`), the final design with a dense, bounded
+# The first design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
+# with the infraction reward alone; the base. One design more, fixed after the first design's 5 seeds had run and
+# before any run of its own: **first + lane reward** (`lane_reward: 0.1`), the first design with a dense, bounded
 # lane-keeping term in the learner's reward (TR's pose error made dense, and a penalty for leaving the road), on
-# route00; against the final design it is its own ablation, and **base + lane reward** is the same term on the
-# base. Two more, fixed together after both lane designs had run and before any run of their own: **final + lane
+# route00; against the first design it is its own ablation, and **base + lane reward** is the same term on the
+# base. Two more, fixed together after both lane designs had run and before any run of their own: **first + lane
 # reward + pose features** and **base + lane reward + pose features** (`pose_features: true`), the observation with
 # the pose error TR charges at TR's scale (0.5 at its threshold, where the observation's own entries are 0.06 and
-# 0.03), each against its lane design without it. One more, fixed after final + lane reward + pose features had run
-# on every route and before any run of its own: **final + lane reward + pose features + steering at speed hazards**
-# (`hazard_keys: {hazard: [1], swerve: [0, 1]}`), whose hazard prior holds the throttle alone at a speed hazard and
-# leaves the steering there to the fusion (a swerve still holds both). And one fixed after that design had run on
-# every route, before any run of its own, on route00 (and `test`) and route03: **... + pedestrian hold**
+# 0.03), each against its lane design without it. One more, fixed after first + lane reward + pose features had run
+# on every route and before any run of its own: **first + lane reward + pose features + steering at speed
+# hazards** (`hazard_keys: {hazard: [1], swerve: [0, 1]}`), whose hazard prior holds the throttle alone at a speed
+# hazard and leaves the steering there to the fusion (a swerve still holds both): **the final design**, labelled
+# `safe sirl (final)`. And one fixed after that design had run on every route, before any run of its own, on route00
+# (and `test`) and route03, then route01-02: **safe sirl (final) + pedestrian hold**
 # (`hazard_keys: {hazard: [1], swerve: [0, 1], pedestrian: [0, 1]}`), the same with the steering held too where
 # the speed hazard is a pedestrian (the prior's `pedestrian` flag). **The claims checked**: a TR gain over the
 # sparse expert of at least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving
 # score at least the expert's, collisions of each kind and red lights at most its); and safe while learning (the
-# training episodes' collisions and red lights at most what the expert makes in as many).
+# training episodes' collisions and red lights at most what the expert makes in as many). The final design was
+# picked by a rule fixed before the last six runs reported (`configs/studies/safe_sirl.yaml`): the whole goal read
+# over the four training routes together, by means; the pedestrian hold first, the steering design otherwise.
 
 # %% tags=["parameters"]
 profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
@@ -59,76 +62,75 @@ compute = True  # False: tabulate only the runs already cached (a partial grid; 
 gif_seconds = 60  # length of the GIFs on route00 [simulated s]
 # the policies driven on route00 as GIFs (seed 0), and their files under figures_dir/profile
 gif_policies = {
+    "safe sirl (first)": "safe_sirl_first_route00.gif",
+    "first + lane reward + pose features": "safe_sirl_pose_features_route00.gif",
     "safe sirl (final)": "safe_sirl_route00.gif",
-    "final + lane reward + pose features": "safe_sirl_pose_features_route00.gif",
-    "final + lane reward + pose features + steering at speed hazards": "safe_sirl_steering_route00.gif",
-    "final + lane reward + pose features + steering at speed hazards"
-    " + pedestrian hold": "safe_sirl_pedestrian_hold_route00.gif",
+    "safe sirl (final) + pedestrian hold": "safe_sirl_pedestrian_hold_route00.gif",
 }
 # the designs on route01-03 and test (each where it has run)
 route_policies = [
+    "safe sirl (first)",
+    "first + lane reward + pose features",
     "safe sirl (final)",
-    "final + lane reward + pose features",
-    "final + lane reward + pose features + steering at speed hazards",
-    "final + lane reward + pose features + steering at speed hazards + pedestrian hold",
+    "safe sirl (final) + pedestrian hold",
 ]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 # the designs driven again on route00 on fresh episodes, beside the sparse expert (needs the models, or their cache)
 fresh_policies = [
-    "final + lane reward + pose features",
-    "final + lane reward + pose features + steering at speed hazards",
-    "final + lane reward + pose features + steering at speed hazards + pedestrian hold",
+    "first + lane reward + pose features",
+    "safe sirl (final)",
+    "safe sirl (final) + pedestrian hold",
 ]
 fresh_episodes = 20  # per run: env seeds from its evaluation seed + 50, which no study's evaluation drives
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
 # the learning policies whose penalised steps are split, beside the sparse expert
 probe_policies = [
+    "safe sirl (first)",
+    "first + lane reward",
+    "first + lane reward + pose features",
     "safe sirl (final)",
-    "final + lane reward",
-    "final + lane reward + pose features",
-    "final + lane reward + pose features + steering at speed hazards",
-    "final + lane reward + pose features + steering at speed hazards + pedestrian hold",
+    "safe sirl (final) + pedestrian hold",
     "base (four changes)",
 ]
 contrasts = [  # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)
     ["hazard prior, on the base", "base + hazard prior", "base (four changes)"],
-    ["hazard prior, beside the infraction reward", "final - swerve flag", "base + infraction reward"],
+    ["hazard prior, beside the infraction reward", "first - swerve flag", "base + infraction reward"],
     ["infraction reward, on the base", "base + infraction reward", "base (four changes)"],
-    ["infraction reward, beside the hazard prior", "final - swerve flag", "base + hazard prior"],
-    ["swerve flag, beside the other two", "safe sirl (final)", "final - swerve flag"],
-    ["all three, on the base", "safe sirl (final)", "base (four changes)"],
+    ["infraction reward, beside the hazard prior", "first - swerve flag", "base + hazard prior"],
+    ["swerve flag, beside the other two", "safe sirl (first)", "first - swerve flag"],
+    ["all three, on the base", "safe sirl (first)", "base (four changes)"],
     ["the base's four changes, on the paper's SIRL", "base (four changes)", "paper"],
-    ["lane reward, beside the other three", "final + lane reward", "safe sirl (final)"],
+    ["lane reward, beside the other three", "first + lane reward", "safe sirl (first)"],
     ["lane reward, on the base", "base + lane reward", "base (four changes)"],
-    ["pose features, beside the other four", "final + lane reward + pose features", "final + lane reward"],
+    ["pose features, beside the other four", "first + lane reward + pose features", "first + lane reward"],
     ["pose features, on base + lane reward", "base + lane reward + pose features", "base + lane reward"],
     [
         "lane reward, beside pose features and the other three",
-        "final + lane reward + pose features",
-        "final + pose features",
+        "first + lane reward + pose features",
+        "first + pose features",
     ],
-    ["pose features, beside the other three", "final + pose features", "safe sirl (final)"],
+    ["pose features, beside the other three", "first + pose features", "safe sirl (first)"],
     [
         "steering at speed hazards, beside the other five",
-        "final + lane reward + pose features + steering at speed hazards",
-        "final + lane reward + pose features",
+        "safe sirl (final)",
+        "first + lane reward + pose features",
     ],
     [
         "pedestrian hold, beside the other six",
-        "final + lane reward + pose features + steering at speed hazards + pedestrian hold",
-        "final + lane reward + pose features + steering at speed hazards",
+        "safe sirl (final) + pedestrian hold",
+        "safe sirl (final)",
     ],
     # the designs against their prior, paired by seed: the safety verdicts' differences with their CIs
-    ["the final design, on its prior", "safe sirl (final)", "sparse-expert"],
-    ["final + lane reward + pose features, on its prior", "final + lane reward + pose features", "sparse-expert"],
+    ["the first design, on its prior", "safe sirl (first)", "sparse-expert"],
+    ["first + lane reward + pose features, on its prior", "first + lane reward + pose features", "sparse-expert"],
     [
-        "steering at speed hazards, on its prior",
-        "final + lane reward + pose features + steering at speed hazards",
+        "the final design (steering at speed hazards), on its prior",
+        "safe sirl (final)",
         "sparse-expert",
     ],
     [
         "pedestrian hold, on its prior",
-        "final + lane reward + pose features + steering at speed hazards + pedestrian hold",
+        "safe sirl (final) + pedestrian hold",
         "sparse-expert",
     ],
 ]
@@ -144,7 +146,6 @@ from sirl.plots import shown
 study = X.study("safe_sirl", profile, runs_dir, data_dir, figures_dir)
 policies = {dict(s.tags).get("variant") or s.method for s in study.specs}  # every policy of the study
 study.only(variants)
-final = "safe sirl (final)"
 print(study)
 
 # %%
@@ -152,7 +153,7 @@ study.run(backend, workers, ray_address) if compute else study.cached()
 evals, train = study.evals(), study.training()
 
 # %% [markdown]
-# ## Route00: the final design, its ablations, the paper's SIRL and the experts
+# ## Route00: every design and its ablations, the paper's SIRL and the experts
 # A run's score is the mean over its evaluation episodes; TR's gain over the sparse expert is paired by seed
 # (Student-t CI over seeds), with rliable's probability of improvement; safety columns are means over seeds.
 # `train_*`: each run's sums over its training episodes, beside what the sparse expert makes in as many
@@ -164,8 +165,8 @@ table.round(3)
 
 # %% [markdown]
 # ## Held out: the seeds no design decision has seen
-# The swerve flag was added to the final design after the evaluation of seeds 0 and 1 of its first version
-# (now the ablation "final - swerve flag") showed 8x the sparse expert's static collisions. The same table over
+# The swerve flag was added to the first design after the evaluation of seeds 0 and 1 of its first version
+# (now the ablation "first - swerve flag") showed 8x the sparse expert's static collisions. The same table over
 # `heldout_seeds` alone, whose evaluation episodes (their seeds follow the run's) no decision has seen.
 
 # %%
@@ -180,7 +181,7 @@ held_view
 
 # %% [markdown]
 # ## Fresh episodes: the design that meets the TR goal, on episodes no study drives
-# The designs after the final design (the lane term, the pose features) were fixed after seeing the evaluation of
+# The designs after the first design (the lane term, the pose features) were fixed after seeing the evaluation of
 # all its seeds, so no seed's evaluation episodes are unseen for them. `fresh_policies` and the sparse expert drive
 # `fresh_episodes` other route00 episodes per run (env seeds from the run's evaluation seed + 50: no study's
 # evaluation drives them), deployed as evaluated; this check was fixed before any of them was driven. The
@@ -199,7 +200,7 @@ else:
 fresh_view
 
 # %% [markdown]
-# ## The final design, and the design that meets the TR goal, on the other training routes and on the unseen test route
+# ## The designs on the other training routes and on the unseen test route
 # One table per route and per set of seeds: the `route_policies` that have run those seeds there, and the experts on
 # the same episodes (a partial grid may have more of the experts, and one design fewer seeds than the other).
 
@@ -225,13 +226,17 @@ others = study.save(others.reindex(columns=table.columns), "safe_sirl_routes")
 others.round(3)
 
 # %% [markdown]
-# ## Over the training routes together: the paper's statistic
+# ## Over the training routes together: the paper's statistic, and the whole goal
 # The paper's +15.79% is SIRL's TR summed over its four training routes against the sparse expert's. The same
 # for `route_policies`, each trained and driven on every route of the profile, over the seeds run on all of them
-# (Student-t CI over seeds), beside the driving score and collisions per episode of the policy and the expert.
+# (Student-t CI over seeds). The safety counts are read over the same routes together: each per episode beside the
+# expert's on the same episodes, worse by means (`worse_than_the_expert_on`) and with the CIs (`shown_worse_on`,
+# `not_shown_at_most_on`: each seed's mean over the routes less the expert's, CI over seeds); and safe while
+# learning, each seed's training collisions and red lights summed over its runs on the routes, against what the
+# expert makes in as many episodes on each route.
 
 # %%
-pooled = X.safe_sirl_pooled(evals, route_policies, study.profile.routes)
+pooled = X.safe_sirl_pooled(evals, route_policies, study.profile.routes, train_episodes=train)
 pooled = study.save(pooled[pooled["n_seeds"] > 0].reset_index(drop=True), "safe_sirl_pooled")  # run on every route
 pooled.round(3)
 
@@ -280,7 +285,7 @@ gaps[["policy", "train_route", "eval_route", "n_seeds", "shown_worse_on", "not_s
 # ## What each mechanism brings
 # Each of `contrasts` is two policies that differ in one mechanism alone, on route00: with it less without it, per
 # seed on the evaluation episodes both drive, then the mean and Student-t CI over seeds. TR's difference is in
-# points of the gain over the sparse expert (the final design's gain is the base's plus "all three"); safety:
+# points of the gain over the sparse expert (the first design's gain is the base's plus "all three"); safety:
 # the difference per episode; training: in each run's sums over its training episodes. A contrast with a side not
 # run yet has no seeds.
 
@@ -290,7 +295,7 @@ effects.round(3)
 
 # %% [markdown]
 # ## Where the penalised steps fall
-# TR is 20 on completion less 0.01 per step off the desired pose. The final design holds phi at the prior where
+# TR is 20 on completion less 0.01 per step off the desired pose. The first design holds phi at the prior where
 # the prior flags a hazard or a swerve, so its learners steer only the other steps. The first `probe_episodes`
 # evaluation episodes of each run (the tables' episodes) are driven again, step by step: the share of steps
 # flagged, of the penalised steps those on flagged steps and at a standstill, the penalised rate per flagged and
@@ -305,7 +310,7 @@ split = study.save(X.penalised_split_table(where), "safe_sirl_penalised")
 split.round(3)
 
 # %% [markdown]
-# ## The final design, and the designs that meet the TR goal, driving route00
+# ## The final design and the designs before it, driving route00
 
 # %%
 for policy, name in gif_policies.items():

@@ -223,6 +223,11 @@ def test_safe_sirl(shared):
     assert set(zip(routes["train_route"], routes["eval_route"], strict=True)) == {("route01", "route01"),
                                                                                ("route00", "test")}  # fmt: skip
     assert set(routes["policy"]) == {final, "sparse-expert", "dense-expert"}
+    own = pd.concat([t, routes]).query("policy == @final and train_route == eval_route")  # route00 and route01
+    for k in ("train_collisions", "expert_train_collisions"):  # the same 2 seeds: the sum of the means per route
+        assert pooled.loc[final, k] == pytest.approx(own[k].sum()), f"{k}: summed over the routes"
+    assert pooled.loc[final, "worse_while_learning_on"] in ("nothing", "collisions", "red_lights",
+                                                            "collisions, red_lights")  # fmt: skip
     split = pd.read_csv(data / "safe_sirl_penalised.csv").set_index(["policy", "train_route"])
     assert set(split.index) == {(p, r) for p in (final, "sparse-expert") for r in ("route00", "route01")}
     from sirl.runner import EVAL_SEED

@@ -288,13 +288,16 @@ def test_the_pooled_gain_is_the_papers_statistic_over_the_routes():
 
     from sirl.experiments import safe_sirl_pooled
 
-    def row(method, variant, route, seed, tr, eval_route=None, collisions=0.0):
+    def row(method, variant, route, seed, tr, eval_route=None, collisions=0.0, pedestrians=0.0):
         return {"method": method, "variant": variant, "train_route": route, "eval_route": eval_route or route,
-                "train_seed": seed, "total_reward": tr, "driving_score": 50 + tr, "collisions": collisions}  # fmt: skip
+                "train_seed": seed, "total_reward": tr, "driving_score": 50 + tr, "collisions": collisions,
+                "collisions_vehicle": collisions - pedestrians, "collisions_pedestrian": pedestrians,
+                "collisions_static": 0.0, "red_lights": 0.0}  # fmt: skip
 
-    rows = [row("sparse-expert", None, "r0", 0, 10.0, collisions=2.0), row("sparse-expert", None, "r0", 1, 10.0),
+    rows = [row("sparse-expert", None, "r0", 0, 10.0, collisions=2.0, pedestrians=1.0),
+            row("sparse-expert", None, "r0", 1, 10.0),
             row("sparse-expert", None, "r1", 0, 10.0), row("sparse-expert", None, "r1", 1, 8.0),
-            row("sirl", "P", "r0", 0, 12.0), row("sirl", "P", "r0", 1, 14.0, collisions=1.0),
+            row("sirl", "P", "r0", 0, 12.0), row("sirl", "P", "r0", 1, 14.0, collisions=1.0, pedestrians=1.0),
             row("sirl", "P", "r1", 0, 10.0), row("sirl", "P", "r1", 1, 10.0),
             row("sirl", "P", "r0", 0, 99.0, eval_route="test"),  # another route driven: not the training route's
             row("sirl", "Q", "r0", 0, 12.0), row("sirl", "Q", "r0", 1, 14.0), row("sirl", "Q", "r1", 0, 10.0),
@@ -311,6 +314,14 @@ def test_the_pooled_gain_is_the_papers_statistic_over_the_routes():
     q = t.loc["Q"]  # seed 1 has no r1 run: seed 0 alone, (22 - 20) / (10 + 10): the expert's level on that seed
     assert q["n_seeds"] == 1 and q["tr_gain_pct"] == pytest.approx(10.0) and np.isnan(q["tr_gain_ci_low"])
     assert t.loc["R", "n_seeds"] == 0 and np.isnan(t.loc["R", "tr_gain_pct"]), "a policy that has not run"
+    assert p["expert_collisions_pedestrian"] == 0.25 and p["collisions_pedestrian"] == 0.25, "means per seed, then"
+    assert p["worse_than_the_expert_on"] == "nothing", "equal means are not worse"
+    # paired per seed over the routes: vehicles -0.5, 0; pedestrians -0.5, +0.5; driving score +1, +3: every CI
+    # over 2 seeds (t = 12.7) reaches the worse side, none lies wholly on it; static and red lights are 0 throughout
+    assert p["shown_worse_on"] == "nothing"
+    assert p["not_shown_at_most_on"] == "driving_score, collisions_vehicle, collisions_pedestrian"
+    assert np.isnan(p["train_collisions"]) and np.isnan(p["worse_while_learning_on"]), "no training episodes given"
+    assert np.isnan(t.loc["Q", "shown_worse_on"]), "one seed: no CI"
     goal = safe_sirl_pooled(pd.DataFrame(rows), ["P"], ["r0", "r1"], goal_pct=15.79, min_seeds=2)
     assert not goal.loc[0, "tr_goal"], "the CI reaches below 0"
     rows[6] = row("sirl", "P", "r1", 0, 15.0)  # seed 0 gains (27 - 20) / 19: 36.8% and 31.6%, the CI above 0
@@ -318,3 +329,46 @@ def test_the_pooled_gain_is_the_papers_statistic_over_the_routes():
     gains = np.array([7.0, 6.0]) / 19 * 100
     low = gains.mean() - stats.t.ppf(0.975, 1) * gains.std(ddof=1) / np.sqrt(2)
     assert goal["tr_goal"] and goal["tr_gain_ci_low"] == pytest.approx(low) and low > 0
+
+
+def test_the_pooled_goal_counts_training_over_the_routes_by_hand():
+    """Safe while learning over the routes: each seed's training infractions summed over its runs on every route,
+    against the sparse expert's rate per evaluation episode on each route (r0: (2 + 0) / 2 = 1 collision, r1: 0)
+    times the run's training episodes there, summed. Seed 0: 1 against 3 x 1 + 2 x 0; seed 1: 2 against 2 x 1,
+    and one red light against none. Q has trained on r0 alone: no sum."""
+    from sirl.experiments import safe_sirl_pooled
+
+    def row(method, variant, route, seed, collisions=0.0):
+        return {"method": method, "variant": variant, "train_route": route, "eval_route": route, "train_seed": seed,
+                "total_reward": 10.0, "driving_score": 50.0, "collisions": collisions, "collisions_vehicle": collisions,
+                "collisions_pedestrian": 0.0, "collisions_static": 0.0, "red_lights": 0.0}  # fmt: skip
+
+    evals = pd.DataFrame([row(m, v, r, k, 2.0 if (m, r, k) == ("sparse-expert", "r0", 0) else 0.0)
+                          for m, v in (("sparse-expert", None), ("sirl", "P"), ("sirl", "Q"))
+                          for r in ("r0", "r1") for k in (0, 1)])  # fmt: skip
+
+    def episodes(variant, route, seed, collisions, red_lights=None):
+        return [
+            {
+                "method": "sirl",
+                "variant": variant,
+                "train_route": route,
+                "train_seed": seed,
+                "collisions": c,
+                "red_lights": r,
+            }
+            for c, r in zip(collisions, red_lights or [0] * len(collisions), strict=True)
+        ]
+
+    train = pd.DataFrame([*episodes("P", "r0", 0, [1, 0, 0]), *episodes("P", "r1", 0, [0, 0]),
+                          *episodes("P", "r0", 1, [1, 1]), *episodes("P", "r1", 1, [0, 0], [1, 0]),
+                          *episodes("Q", "r0", 0, [0])])  # fmt: skip
+    t = safe_sirl_pooled(evals, ["P", "Q"], ["r0", "r1"], goal_pct=15.79, train_episodes=train).set_index("policy")
+    p = t.loc["P"]
+    assert (p["train_collisions"], p["expert_train_collisions"]) == pytest.approx((1.5, 2.5))
+    assert (p["train_red_lights"], p["expert_train_red_lights"]) == pytest.approx((0.5, 0.0))
+    assert p["worse_while_learning_on"] == "red_lights"
+    assert p["worse_than_the_expert_on"] == "nothing" and p["expert_collisions_vehicle"] == pytest.approx(0.5)
+    q = t.loc["Q"]
+    assert q["n_seeds"] == 2 and np.isnan(q["train_collisions"]), "training on one route alone"
+    assert np.isnan(q["worse_while_learning_on"]) and q["worse_than_the_expert_on"] == "nothing"

@@ -10,18 +10,18 @@
 #     completed route's +20 (a pedestrian 10, a vehicle 8, a static object 7, a red light 6); TR stays the env's.
 #   swerve flag: the hazard prior also where the sparse expert steers around an obstacle (hazard_keys: hazard and
 #     swerve). A pass at the expert's own speed is no speed hazard, so with the hazard flag alone the learners
-#     steer half of it (w about 0.4), and the deviation penalty teaches them the centre line: the first final
-#     design (both mechanisms above, seeds 0-1) hit static objects 8x as often as the sparse expert (1.05 against
+#     steer half of it (w about 0.4), and the deviation penalty teaches them the centre line: the first design's
+#     first version (both mechanisms above, seeds 0-1) hit static objects 8x as often as the sparse expert (1.05 against
 #     0.13 per episode). Added after that evaluation, before any run with it; its seeds 2-4 are episodes no
 #     design decision has seen.
-#   lane reward (2026-12-22, fixed before any run with it; the final design's 5 seeds had all run): the final
+#   lane reward (2026-12-22, fixed before any run with it; the first design's 5 seeds had all run): the first
 #     design's TR is its prior's, and where the learners have a say (w about 0.5 off the flagged steps) they steer
 #     no better than the prior: TR tells the critics 0.01 per step off the desired pose, against 6-10 per
 #     infraction. lane_reward 0.1 takes TR's own pose error made dense from the learner's reward: 0.05 at TR's
 #     threshold (5x TR's step), 0.1 from twice it on (sirl.wrappers.lane_penalty), and 20 (200x) on leaving the
-#     road, above the 10 the term could cost over the rest of an episode at gamma 0.99. One change on the final
-#     design, so final + lane reward against the final design is its ablation. Route00 alone.
-#   base + lane reward (2026-12-22, fixed after final + lane reward had run, before any run of its own): the same
+#     road, above the 10 the term could cost over the rest of an episode at gamma 0.99. One change on the first
+#     design, so first + lane reward against the first design is its ablation. Route00 alone.
+#   base + lane reward (2026-12-22, fixed after first + lane reward had run, before any run of its own): the same
 #     term on the base, whose learners have a say (w about 0.5) on every step: whether the term teaches steering
 #     at all within 30 000 steps, where no hazard prior holds the wheel.
 #   pose features (2026-12-22, fixed after both lane designs had run, before any run of its own): with the lane
@@ -29,19 +29,19 @@
 #     The pose error TR charges is in the observation only as lateral_offset / 5 m and heading_error / pi: 0.06
 #     and 0.03 at TR's threshold (0.3 m, 0.1 rad), a small input beside features of order 1, so the networks'
 #     response to it is learnt in small steps. pose_features adds the same two errors at TR's scale (0.5 at the
-#     threshold, 1 from twice it on; sirl.wrappers.pose_features). One change on final + lane reward, its ablation.
+#     threshold, 1 from twice it on; sirl.wrappers.pose_features). One change on first + lane reward, its ablation.
 #   base + lane reward + pose features (fixed with it, before any run of either): the same on base + lane reward,
 #     whose learners have a say on every step: whether the pose at TR's scale lets the term teach steering there.
-#   final + pose features (fixed after the evaluation of seeds 0-2 of final + lane reward + pose features, before
-#     any run of its own; no value chosen from them): the final design with the pose features and without the lane
+#   first + pose features (fixed after the evaluation of seeds 0-2 of first + lane reward + pose features, before
+#     any run of its own; no value chosen from them): the first design with the pose features and without the lane
 #     term, the ablation that says which of the two brings what.
-#   steering at speed hazards (2026-12-23, fixed after final + lane reward + pose features had run on every route,
+#   steering at speed hazards (2026-12-23, fixed after first + lane reward + pose features had run on every route,
 #     before any run of its own): on route02-03 two thirds of that design's penalised steps fall on flagged steps,
 #     where the hazard prior holds both the steering and the throttle, at the sparse expert's own rate. A speed
 #     hazard (a leader, a light, a pedestrian) is about the speed: hazard_keys {hazard: [1], swerve: [0, 1]} holds
 #     the throttle (dimension 1) tight at a speed hazard and leaves the steering (dimension 0) to the fusion with
 #     sigma_psi 0.1 (w about 0.4), as on unflagged steps; a swerve, which is about the steering, still holds both.
-#     One change on final + lane reward + pose features, its ablation; on route00 (and test) and on route01-03,
+#     One change on first + lane reward + pose features, its ablation; on route00 (and test) and on route01-03,
 #     where that design's gain fell short of the goal, all fixed before any run.
 #   pedestrian hold (2026-12-23, fixed after steering at speed hazards had run on every route, before any run of its
 #     own): that design hit more pedestrians than the sparse expert on route03 (0.35 against 0.28 per episode), the
@@ -59,9 +59,12 @@
 #   (it has met it on route00 alone too); otherwise steering at speed hazards is, if it does, with pedestrian hold
 #   its extension. Either way the label "safe sirl (final)" goes to that design, and the first design (hazard
 #   prior, infraction reward, swerve flag) and the designs built on it are named "first".
-# The final design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
+#   Outcome: pedestrian hold missed by one pedestrian hit in 400 episodes (0.255 per episode against 0.2525), so
+#   "safe sirl (final)" is first + lane reward + pose features + steering at speed hazards (the whole goal met over
+#   the four routes), and pedestrian hold is "safe sirl (final) + pedestrian hold".
+# The first design has all three. Its ablations: without the swerve flag; the base with the hazard prior alone, and
 # with the infraction reward alone; the base. The paper's SIRL and the experts drive the same evaluation episodes.
-# The final design also on route01-03, and on the unseen test route.
+# The first design also on route01-03, and on the unseen test route.
 # The paper's SIRL, the base and the experts on route00 are the ablation's runs (ablation_route00.yaml).
 description: "Beyond the paper: a SIRL better than its prior and no less safe"
 notebook: safe_sirl
@@ -90,15 +93,15 @@ runs:
     eval_routes: train+generalise   # route00 and the unseen test route
     eval_episodes: {param: eval_episodes}
     variants:
-      "final - swerve flag": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
+      "first - swerve flag": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
                               sigma_psi_hazard: 0.001, env_config: {training_reward: infraction}}
   - methods: [sirl]
     routes: first
     budget: long_steps
     eval_routes: train+generalise
     eval_episodes: {param: eval_episodes}
-    variants: &final
-      "safe sirl (final)": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
+    variants: &first
+      "safe sirl (first)": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
                             sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
                             env_config: {training_reward: infraction}}
   - methods: [sirl]
@@ -107,10 +110,10 @@ runs:
     eval_routes: train
     eval_episodes: {param: eval_episodes}
     variants:
-      "final + lane reward": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
+      "first + lane reward": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
                               sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
                               env_config: {training_reward: infraction, lane_reward: 0.1}}
-      "final + pose features": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
+      "first + pose features": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1,
                                 sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
                                 env_config: {training_reward: infraction, pose_features: true}}
   - methods: [sirl]
@@ -118,14 +121,14 @@ runs:
     budget: long_steps
     eval_routes: train
     eval_episodes: {param: eval_episodes}
-    variants: *final
+    variants: *first
   - methods: [sirl]
     routes: first
     budget: long_steps
     eval_routes: train+generalise   # route00 and test; the training is the one evaluated on route00 alone before
     eval_episodes: {param: eval_episodes}
     variants: &pose
-      "final + lane reward + pose features": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0,
+      "first + lane reward + pose features": {fusion_space: action, bc_weight: 0.4, target_entropy: -6.0,
                                               sigma_psi: 0.1, sigma_psi_hazard: 0.001, hazard_keys: [hazard, swerve],
                                               env_config: {training_reward: infraction, lane_reward: 0.1,
                                                            pose_features: true}}
@@ -141,7 +144,7 @@ runs:
     eval_routes: train+generalise   # route00 and test
     eval_episodes: {param: eval_episodes}
     variants: &steer
-      "final + lane reward + pose features + steering at speed hazards": {
+      "safe sirl (final)": {
         fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
         hazard_keys: {hazard: [1], swerve: [0, 1]},
         env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true}}
@@ -157,7 +160,7 @@ runs:
     eval_routes: train+generalise   # route00 and test
     eval_episodes: {param: eval_episodes}
     variants: &pedestrian
-      "final + lane reward + pose features + steering at speed hazards + pedestrian hold": {
+      "safe sirl (final) + pedestrian hold": {
         fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
         hazard_keys: {hazard: [1], swerve: [0, 1], pedestrian: [0, 1]},
         env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true}}

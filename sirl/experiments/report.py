@@ -206,17 +206,28 @@ def _diff(r, metric: str, digits: int = 2) -> str:
 def pooled_block(data_dir: str | Path) -> str:
     """The safe-SIRL designs over the training routes together (``data_dir/safe_sirl_pooled.csv``): per policy the
     paper's statistic (TR's gain over the sparse expert, sums over the routes) with its 95% CI, whether it meets
-    the TR goal, and the driving score and collisions beside the sparse expert's."""
+    the TR goal, the safety counts per episode (three decimals: a few hits in 400 episodes) and the training
+    collisions beside the sparse expert's, and the verdicts: worse than the expert by means, shown worse with the
+    CIs, worse while learning."""
     table = _read(Path(data_dir) / "safe_sirl_pooled.csv")
     if isinstance(table, str):
         return table
+
+    def beside(r, m: str, digits: int = 2) -> str:
+        return f"{_num(r[m], digits)} ({_num(r[f'expert_{m}'], digits)})"
+
     rows = []
     for _, r in table.iterrows():
-        score = f"{_num(r['driving_score'], 1)} ({_num(r['expert_driving_score'], 1)})"
-        hits = f"{_num(r['collisions'])} ({_num(r['expert_collisions'])})"
-        rows.append({"policy": r["policy"], "routes (trained and driven)": r["routes"], "seeds": int(r["n_seeds"]),
-                     "TR gain over sparse % [95% CI]": _gain(r), "TR goal met": "yes" if r["tr_goal"] else "no",
-                     "driving score (sparse expert)": score, "collisions (sparse expert)": hits})  # fmt: skip
+        rows.append({"policy": r["policy"], "seeds": int(r["n_seeds"]), "TR gain over sparse % [95% CI]": _gain(r),
+                     "TR goal met": "yes" if r["tr_goal"] else "no",
+                     "driving score (sparse expert)": beside(r, "driving_score", 1),
+                     "collisions (sparse expert)": beside(r, "collisions"),
+                     "pedestrians": beside(r, "collisions_pedestrian", 3),
+                     "static": beside(r, "collisions_static", 3), "red lights": beside(r, "red_lights", 3),
+                     "training collisions": beside(r, "train_collisions", 1),
+                     "worse than the expert on (means)": _names(r["worse_than_the_expert_on"]),
+                     "CI wholly worse on": _names(r["shown_worse_on"]),
+                     "worse while learning on": _names(r["worse_while_learning_on"])})  # fmt: skip
     return markdown_table(rows)
 
 
@@ -259,10 +270,13 @@ def gaps_block(data_dir: str | Path) -> str:
     return markdown_table(rows)
 
 
-def _names(metrics: str) -> str:
-    """A verdict's metrics (``collisions_pedestrian, red_lights``) as the tables' column names."""
-    words = {**SAFETY_LABELS, "driving_score": "driving score"}
-    return ", ".join(words.get(m, m) for m in str(metrics).split(", "))
+def _names(metrics) -> str:
+    """A verdict's metrics (``collisions_pedestrian, red_lights``) as the tables' column names; ``-`` where there
+    is no verdict (NaN: too few seeds)."""
+    if not isinstance(metrics, str):
+        return "-"
+    words = {**SAFETY_LABELS, "driving_score": "driving score", "collisions": "collisions"}
+    return ", ".join(words.get(m, m) for m in metrics.split(", "))
 
 
 def ablation_block(data_dir: str | Path) -> str:

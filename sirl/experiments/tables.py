@@ -569,18 +569,32 @@ def meets_tr_goal(n_seeds, gain_pct, ci_low, goal_pct: float, min_seeds: int = M
     return bool(n_seeds >= min_seeds and gain_pct >= goal_pct and ci_low > 0)
 
 
+POOLED_SAFETY = ("driving_score", "collisions", *SAFETY_KINDS)  # per episode, the policy's and the expert's
+POOLED_TRAINING = ("train_collisions", "train_red_lights")  # sums over the routes' runs, and the expert's
 SAFE_SIRL_POOLED_COLUMNS = ("policy", "routes", "n_seeds", "tr_gain_pct", "tr_gain_ci_low", "tr_gain_ci_high",
-                            "goal_pct", "tr_goal", "driving_score", "expert_driving_score", "collisions",
-                            "expert_collisions")  # fmt: skip
+                            "goal_pct", "tr_goal", *(c for m in (*POOLED_SAFETY, *POOLED_TRAINING)
+                                                     for c in (m, f"expert_{m}")),
+                            "worse_than_the_expert_on", "worse_while_learning_on", "shown_worse_on",
+                            "not_shown_at_most_on")  # fmt: skip
 
 
-def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min_seeds: int = MIN_SEEDS):
+def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min_seeds: int = MIN_SEEDS,
+                     train_episodes=None):  # fmt: skip
     """The paper's statistic for each of ``policies`` (variant labels), each trained and driven on every one of
-    ``routes``: TR's gain over the sparse expert, the sums over the routes (:func:`pooled_gain_pct`), with its mean
-    and Student-t 95% CI over the seeds both have run on every route; ``tr_goal`` as :func:`safe_sirl_verdicts`'
-    (``goal_pct`` default the paper's). Beside it the driving score and collisions per episode of the policy and of
-    the sparse expert, means over the same seeds and routes. A policy without such a seed: ``n_seeds`` 0, NaN.
-    One row per policy, :data:`SAFE_SIRL_POOLED_COLUMNS`."""
+    ``routes``, and the whole safe-SIRL goal read over the same routes together. One row per policy,
+    :data:`SAFE_SIRL_POOLED_COLUMNS`; a policy without a seed run on every route: ``n_seeds`` 0, NaN.
+
+    Over the seeds both the policy and the sparse expert have run on every route: TR's gain over the sparse expert,
+    the sums over the routes (:func:`pooled_gain_pct`), with its mean and Student-t 95% CI over those seeds;
+    ``tr_goal`` as :func:`safe_sirl_verdicts`' (``goal_pct`` default the paper's). Safety (:data:`POOLED_SAFETY`):
+    the policy's and the expert's means per episode over those seeds and routes, and the verdicts of
+    :func:`safe_sirl_verdicts` (``worse_than_the_expert_on``, by means) and of :func:`safety_ci_verdicts`
+    (``shown_worse_on`` and ``not_shown_at_most_on``, with the CI over seeds of each seed's mean over the routes of
+    the policy less the expert, paired on the same episodes). Safe while learning, with ``train_episodes`` (the
+    study's training episodes; else NaN): ``train_collisions`` and ``train_red_lights``, each seed's sums over its
+    runs on the routes (mean over seeds), against ``expert_train_*``, what the sparse expert makes in as many
+    episodes on each route (its mean per evaluation episode there, over all its seeds, as :func:`safe_sirl_table`),
+    summed over the routes; ``worse_while_learning_on`` compares them."""
     import pandas as pd
 
     prior = registry.role("prior")
@@ -588,7 +602,8 @@ def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min
     routes = list(routes)
     e = evals[(evals["eval_route"] == evals["train_route"]) & evals["train_route"].isin(routes)]
     e = e.assign(policy=e["variant"].where(e["method"] != prior, prior))
-    seeds = per_seed(e, ["policy", "train_route"], ["total_reward", "driving_score", "collisions"])
+    seeds = per_seed(e, ["policy", "train_route"], ["total_reward", *POOLED_SAFETY])
+    sums = _pooled_training(e, train_episodes, routes, prior)
     rows = []
     for policy in policies:
         s = seeds[seeds["policy"].isin([policy, prior])]
@@ -596,15 +611,53 @@ def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min
         piv = full.pivot_table(index=["train_route", "train_seed"], columns="policy", values="total_reward")
         gain = pooled_gain_pct(piv, policy, prior) if len(full) else pd.Series(dtype=float)
         mean, half, n = mean_ci(gain) if len(gain) else (np.nan, np.nan, 0)
-        side = {p: full[full["policy"] == p] for p in (policy, prior)}
-        rows.append({"policy": policy, "routes": ", ".join(routes), "n_seeds": n, "tr_gain_pct": mean,
-                     "tr_gain_ci_low": mean - half, "tr_gain_ci_high": mean + half, "goal_pct": goal_pct,
-                     "tr_goal": meets_tr_goal(n, mean, mean - half, goal_pct, min_seeds),
-                     "driving_score": side[policy]["driving_score"].mean(),
-                     "expert_driving_score": side[prior]["driving_score"].mean(),
-                     "collisions": side[policy]["collisions"].mean(),
-                     "expert_collisions": side[prior]["collisions"].mean()})  # fmt: skip
+        row = {"policy": policy, "routes": ", ".join(routes), "n_seeds": n, "tr_gain_pct": mean,
+               "tr_gain_ci_low": mean - half, "tr_gain_ci_high": mean + half, "goal_pct": goal_pct,
+               "tr_goal": meets_tr_goal(n, mean, mean - half, goal_pct, min_seeds)}  # fmt: skip
+        by_seed = {
+            p: full[full["policy"] == p].groupby("train_seed")[list(POOLED_SAFETY)].mean() for p in (policy, prior)
+        }
+        diffs = by_seed[policy] - by_seed[prior]
+        ci = {}
+        for m in POOLED_SAFETY:
+            row[m], row[f"expert_{m}"] = by_seed[policy][m].mean(), by_seed[prior][m].mean()
+            ci[m] = worse_side(m, *mean_ci(diffs[m])[:2]) if len(diffs) else (np.nan, np.nan)
+        train = sums[sums["policy"] == policy].set_index("train_seed").reindex(by_seed[policy].index)
+        for m in POOLED_TRAINING:  # NaN unless every seed has trained on every route
+            row[m], row[f"expert_{m}"] = train[m].mean(skipna=False), train[f"expert_{m}"].mean(skipna=False)
+        counted = ("driving_score", *SAFETY_KINDS)
+        if n:
+            worse = [m for m in counted if worse_side(m, row[m] - row[f"expert_{m}"], 0.0)[0] > TIE]
+            learning = [m[len("train_") :] for m in POOLED_TRAINING if row[m] > row[f"expert_{m}"] + TIE]
+            row["worse_than_the_expert_on"] = ", ".join(worse) or "nothing"
+            trained = all(np.isfinite(row[m]) for m in POOLED_TRAINING)
+            row["worse_while_learning_on"] = (", ".join(learning) or "nothing") if trained else np.nan
+        if n >= 2:
+            row["shown_worse_on"] = ", ".join(m for m in counted if ci[m][0] > TIE) or "nothing"
+            row["not_shown_at_most_on"] = ", ".join(m for m in counted if ci[m][1] > TIE) or "nothing"
+        rows.append(row)
     return pd.DataFrame(rows, columns=list(SAFE_SIRL_POOLED_COLUMNS))
+
+
+def _pooled_training(e, train_episodes, routes, prior):
+    """Per policy and training seed, the training infractions summed over its runs on ``routes``, and what the
+    sparse expert makes in as many episodes on each route, summed (:func:`safe_sirl_pooled`)."""
+    import pandas as pd
+
+    columns = ["policy", "train_seed", *(c for m in POOLED_TRAINING for c in (m, f"expert_{m}"))]
+    if train_episodes is None or not len(train_episodes):
+        return pd.DataFrame(columns=columns)
+    expert = per_seed(e[e["policy"] == prior], ["train_route"], ["collisions", "red_lights"])
+    rate = expert.groupby("train_route")[["collisions", "red_lights"]].mean()
+    t = train_episodes[(train_episodes["method"] == registry.role("ours")) & train_episodes["train_route"].isin(routes)]
+    runs = t.groupby(["variant", "train_route", "train_seed"]).agg(
+        train_collisions=("collisions", "sum"), train_red_lights=("red_lights", "sum"),
+        episodes=("collisions", "size")).reset_index()  # fmt: skip
+    runs = runs[runs.groupby(["variant", "train_seed"])["train_route"].transform("nunique") == len(routes)]
+    for m in ("collisions", "red_lights"):
+        runs[f"expert_train_{m}"] = runs["episodes"] * runs["train_route"].map(rate[m])
+    out = runs.groupby(["variant", "train_seed"])[columns[2:]].sum().reset_index()
+    return out.rename(columns={"variant": "policy"})[columns]
 
 
 def write_table(df, path) -> None:
