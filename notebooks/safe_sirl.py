@@ -60,11 +60,12 @@ ray_address = None  # a Ray cluster's address; None: a local Ray instance
 variants = None  # labels of the study's variants to run (a subset: a screen); None: all
 compute = True  # False: tabulate only the runs already cached (a partial grid; rl-only episodes are still driven)
 gif_seconds = 60  # length of the GIFs on route00 [simulated s]
-# the policies driven on route00 as GIFs (seed 0), and their files under figures_dir/profile
+# the policies driven on route00 as GIFs (seed 0), and their files under figures_dir/profile; the first is shown
+# here, the others are files alone (each GIF is about 1 MB, and the executed notebook is committed)
 gif_policies = {
+    "safe sirl (final)": "safe_sirl_route00.gif",
     "safe sirl (first)": "safe_sirl_first_route00.gif",
     "first + lane reward + pose features": "safe_sirl_pose_features_route00.gif",
-    "safe sirl (final)": "safe_sirl_route00.gif",
     "safe sirl (final) + pedestrian hold": "safe_sirl_pedestrian_hold_route00.gif",
 }
 # the designs on route01-03 and test (each where it has run)
@@ -313,7 +314,7 @@ split.round(3)
 # ## The final design and the designs before it, driving route00
 
 # %%
-for policy, name in gif_policies.items():
+for k, (policy, name) in enumerate(gif_policies.items()):
     done = [s for s in study.specs if dict(s.tags).get("variant") == policy and s.route == "route00"
             and (study.runs / s.name() / "model.zip").exists()]  # fmt: skip
     gif = study.figures / name
@@ -322,5 +323,7 @@ for policy, name in gif_policies.items():
         assert sirl_cli([*args, "--seconds", str(gif_seconds), "--out", str(gif)]) == 0
     elif gif.exists():  # no model here (a restored run): the GIF rendered when it was trained
         print(f"{policy}: {gif.name}, rendered by an earlier run of this notebook (no model of it here)")
-    if gif.exists():
+    if gif.exists() and k == 0:
         display(shown(gif))
+    elif gif.exists():
+        print(f"{policy}: {gif}")
