@@ -414,6 +414,16 @@ def test_probes_drive_the_runs_own_evaluation_episodes(tmp_path):
         assert len(rows) == sum(e[f"collisions_{kind}"] for e in evals), kind
         assert rows.empty or (rows["w"].between(0, 1).all() and rows["seed"].isin(seeds).all())
         assert rows.empty or (rows["pedestrian_share"] <= rows["hazard_share"]).all(), "a subset of the hazard flag"
+    from sirl.experiments.probes import _probe_driver
+
+    _, args, _ = _probe_driver(tmp_path / "sirl", None, "route01")  # another route, in the run's own env config
+    assert args == {"route": "route01", "traffic": "light", **env}
+    other = evaluate(tmp_path / "sirl", "route01", len(seeds), seeds[0])  # its evaluation there, the same seeds
+    elsewhere = sum(len(collision_context(tmp_path / "sirl", seeds, kind=k, route="route01"))
+                    for k in ("static", "vehicle", "pedestrian"))  # fmt: skip
+    assert elsewhere == sum(e["collisions"] for e in other), "route: the episodes of its evaluation there"
+    with pytest.raises(ValueError, match=r"route: bad value 'test' without a run_dir"):
+        collision_context(None, seeds, route="test")
     where = penalised_where(seeds, run_dir=tmp_path / "sirl")
     assert where["total_reward"].tolist() == pytest.approx([e["total_reward"] for e in evals])
     assert where["steps"].tolist() == [e["steps"] for e in evals]

@@ -184,20 +184,23 @@ def composite_driver(run_dir):
     return ModelDriver(model, spec.method, "fused", deterministic=True), spec
 
 
-def _probe_driver(run_dir, env_args: dict | None):
+def _probe_driver(run_dir, env_args: dict | None, route: str | None = None):
     """``(driver, env_args, weight)`` of a probe: the trained composite run in ``run_dir`` (deterministic, as
-    evaluated) in its training env, with its fusion weight ``(obs, info) -> w``; or, ``run_dir`` None, the sparse
-    expert's held command (:class:`sirl.episode.PriorDriver`) in the env of ``env_args`` (route00 by default),
-    with no weight (None)."""
+    evaluated) in its training env, on ``route`` if given (as its evaluation drives another route), with its
+    fusion weight ``(obs, info) -> w``; or, ``run_dir`` None, the sparse expert's held command
+    (:class:`sirl.episode.PriorDriver`) in the env of ``env_args`` (route00 by default), with no weight (None)."""
     from sirl.episode import PriorDriver
 
     if run_dir is None:
+        if route is not None:
+            raise ValueError(f"route: bad value {route!r} without a run_dir; allowed: None (give env_args)")
         return PriorDriver(), {"route": "route00"} if env_args is None else env_args, None
     driver, spec = composite_driver(run_dir)
-    return driver, spec.env_args(), driver.fusion_weight
+    return driver, {**spec.env_args(), **({} if route is None else {"route": route})}, driver.fusion_weight
 
 
-def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.0, env_args: dict | None = None):
+def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.0, env_args: dict | None = None,
+                      route: str | None = None):  # fmt: skip
     """Who was driving when a run collided: a trained SIRL run's composite policy (deterministic, as evaluated)
     drives the env episodes ``seeds`` (the seeds of its ``eval.csv``) on its training route, and each collision
     of ``kind`` (``static``, ``vehicle``, ``pedestrian``) is a row: the episode's seed, the hit (time, where on
@@ -208,13 +211,16 @@ def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.
 
     ``run_dir`` None: the sparse expert drives instead, by its prior's held command
     (:class:`sirl.episode.PriorDriver`, as :func:`penalised_where`), in the env of ``env_args``
-    (:func:`sirl.training.make_env`'s arguments; route00 by default); its rows' ``w`` is NaN."""
+    (:func:`sirl.training.make_env`'s arguments; route00 by default); its rows' ``w`` is NaN.
+
+    ``route``: a trained run drives this route instead, in its own env config (the episodes of its evaluation
+    there, e.g. ``test``, with those seeds)."""
     import pandas as pd
 
     from sirl.episode import run_episode
     from sirl.training import make_env
 
-    driver, env_args, weight = _probe_driver(run_dir, env_args)
+    driver, env_args, weight = _probe_driver(run_dir, env_args, route)
     env = make_env(seed=int(seeds[0]), **env_args)
     period = 1.0 / env.unwrapped.config["policy_frequency"]
     rows = []
