@@ -275,7 +275,7 @@ def _names(metrics) -> str:
     is no verdict (NaN: too few seeds)."""
     if not isinstance(metrics, str):
         return "-"
-    words = {**SAFETY_LABELS, "driving_score": "driving score", "collisions": "collisions"}
+    words = {**SAFETY_LABELS, "driving_score": "driving score"}
     return ", ".join(words.get(m, m) for m in metrics.split(", "))
 
 

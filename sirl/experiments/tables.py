@@ -534,15 +534,36 @@ def safe_sirl_verdicts(table, prior: str | None = None, goal_pct: float | None =
     for policy, r in rows.iterrows():
         if policy in registry.experts():
             continue
-        safety = ["driving_score"] if r["driving_score"] < ref["driving_score"] - TIE else []
-        safety += [k for k in SAFETY_KINDS if r[k] > ref[k] + TIE]
-        learning = [k for k in ("collisions", "red_lights") if r[f"train_{k}"] > r[f"expert_train_{k}"] + TIE]
         goal = meets_tr_goal(r["n_seeds"], r["tr_gain_pct"], r["tr_gain_ci_low"], goal_pct, min_seeds)
         out.append({"policy": policy, "n_seeds": r["n_seeds"], "tr_gain_pct": r["tr_gain_pct"],
                     "tr_gain_ci_low": r["tr_gain_ci_low"], "tr_goal": bool(goal),
-                    "worse_than_the_expert_on": ", ".join(safety) or "nothing",
-                    "worse_while_learning_on": ", ".join(learning) or "nothing"})  # fmt: skip
+                    "worse_than_the_expert_on": _worse_by_means(r, ref),
+                    "worse_while_learning_on": _worse_while_learning(r)})  # fmt: skip
     return pd.DataFrame(out)
+
+
+VERDICT_COUNTS = ("driving_score", *SAFETY_KINDS)  # what "no less safe" compares with the prior
+
+
+def _worse_by_means(r, ref) -> str:
+    """The counts of :data:`VERDICT_COUNTS` where ``r``'s mean is worse than ``ref``'s (the driving score lower, a
+    collision kind or red lights higher; within :data:`TIE` equal), or "nothing"."""
+    return ", ".join(m for m in VERDICT_COUNTS if worse_side(m, r[m] - ref[m], 0.0)[0] > TIE) or "nothing"
+
+
+def _worse_while_learning(r) -> str:
+    """``collisions`` and/or ``red_lights`` where ``r``'s ``train_*`` is above its ``expert_train_*``, or "nothing"."""
+    learning = [k for k in ("collisions", "red_lights") if r[f"train_{k}"] > r[f"expert_train_{k}"] + TIE]
+    return ", ".join(learning) or "nothing"
+
+
+def _ci_verdicts(r) -> tuple[str, str]:
+    """``(shown_worse_on, not_shown_at_most_on)`` of a paired difference's row (``METRIC_diff``, ``METRIC_ci95``
+    for each of :data:`VERDICT_COUNTS`): the counts whose CI lies wholly on the worse side, and those whose CI
+    reaches it (:func:`safety_ci_verdicts`)."""
+    ci = {m: worse_side(m, r[f"{m}_diff"], r[f"{m}_ci95"]) for m in VERDICT_COUNTS}
+    worse = ", ".join(m for m, (low, _) in ci.items() if low > TIE) or "nothing"
+    return worse, ", ".join(m for m, (_, high) in ci.items() if high > TIE) or "nothing"
 
 
 def safety_ci_verdicts(gaps):
@@ -558,9 +579,9 @@ def safety_ci_verdicts(gaps):
             worse.append(np.nan)
             unsure.append(np.nan)
             continue
-        ci = {m: worse_side(m, r[f"{m}_diff"], r[f"{m}_ci95"]) for m in ("driving_score", *SAFETY_KINDS)}
-        worse.append(", ".join(m for m, (low, _) in ci.items() if low > TIE) or "nothing")
-        unsure.append(", ".join(m for m, (_, high) in ci.items() if high > TIE) or "nothing")
+        shown, reached = _ci_verdicts(r)
+        worse.append(shown)
+        unsure.append(reached)
     return gaps.assign(shown_worse_on=worse, not_shown_at_most_on=unsure)
 
 
@@ -618,23 +639,19 @@ def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min
             p: full[full["policy"] == p].groupby("train_seed")[list(POOLED_SAFETY)].mean() for p in (policy, prior)
         }
         diffs = by_seed[policy] - by_seed[prior]
-        ci = {}
+        paired = {}  # each count's paired difference and CI half-width, as safety_ci_verdicts reads them
         for m in POOLED_SAFETY:
             row[m], row[f"expert_{m}"] = by_seed[policy][m].mean(), by_seed[prior][m].mean()
-            ci[m] = worse_side(m, *mean_ci(diffs[m])[:2]) if len(diffs) else (np.nan, np.nan)
+            paired[f"{m}_diff"], paired[f"{m}_ci95"] = mean_ci(diffs[m])[:2] if len(diffs) else (np.nan, np.nan)
         train = sums[sums["policy"] == policy].set_index("train_seed").reindex(by_seed[policy].index)
         for m in POOLED_TRAINING:  # NaN unless every seed has trained on every route
             row[m], row[f"expert_{m}"] = train[m].mean(skipna=False), train[f"expert_{m}"].mean(skipna=False)
-        counted = ("driving_score", *SAFETY_KINDS)
         if n:
-            worse = [m for m in counted if worse_side(m, row[m] - row[f"expert_{m}"], 0.0)[0] > TIE]
-            learning = [m[len("train_") :] for m in POOLED_TRAINING if row[m] > row[f"expert_{m}"] + TIE]
-            row["worse_than_the_expert_on"] = ", ".join(worse) or "nothing"
+            row["worse_than_the_expert_on"] = _worse_by_means(row, {m: row[f"expert_{m}"] for m in VERDICT_COUNTS})
             trained = all(np.isfinite(row[m]) for m in POOLED_TRAINING)
-            row["worse_while_learning_on"] = (", ".join(learning) or "nothing") if trained else np.nan
+            row["worse_while_learning_on"] = _worse_while_learning(row) if trained else np.nan
         if n >= 2:
-            row["shown_worse_on"] = ", ".join(m for m in counted if ci[m][0] > TIE) or "nothing"
-            row["not_shown_at_most_on"] = ", ".join(m for m in counted if ci[m][1] > TIE) or "nothing"
+            row["shown_worse_on"], row["not_shown_at_most_on"] = _ci_verdicts(paired)
         rows.append(row)
     return pd.DataFrame(rows, columns=list(SAFE_SIRL_POOLED_COLUMNS))
 
