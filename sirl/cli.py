@@ -221,6 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="beyond the paper: 2 observation entries more, the pose error TR charges at TR's scale "
                    "(0.5 at its threshold; the observation's own entries are 0.06 and 0.03 there) "
                    "(default: off)")  # fmt: skip
+    t.add_argument("--flagged-interval-m", type=_positive_float("--flagged-interval-m"), default=None,
+                   help="beyond the paper: the prior's query interval [m] while its last query flagged a swerve "
+                   "round an obstacle or a pedestrian (every 5 m elsewhere; None: off)")  # fmt: skip
     t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=None,
                    help="SIRL: learners in the ensemble (None: configs/methods.yaml, 3)")  # fmt: skip
     t.add_argument("--fusion-space", choices=["pretanh", "action"], default=None,
@@ -313,6 +316,8 @@ def train_cmd(args) -> int:
         env_config["lane_reward"] = args.lane_reward  # a make_env argument too
     if args.pose_features:
         env_config["pose_features"] = True  # a make_env argument too
+    if args.flagged_interval_m is not None:
+        env_config["flagged_interval_m"] = args.flagged_interval_m  # a make_env argument: the prior's
     spec = train_spec(args.method, args.route, args.seed, args.steps, args.sigma_psi, args.traffic, env_config,
                       hyper)  # fmt: skip
     finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches

@@ -125,9 +125,18 @@ def evaluation_rows(run_dir: str | Path, route=None, episodes: int = 1, seed: in
         town = env.unwrapped
         conditions = {"route": info["route"], "traffic": args["traffic"], "weather": info["weather"],
                       "time_limit_s": round(float(town.time_limit), 3)}  # fmt: skip
-        rows.append({"episode": ep, "seed": seed + ep, "mode": mode, **conditions, **info["metrics"]})
+        rows.append({"episode": ep, "seed": seed + ep, "mode": mode, **conditions, **info["metrics"],
+                     **_queries(env.get_wrapper_attr("prior"))})  # fmt: skip
     env.close()
     return rows
+
+
+def _queries(prior) -> dict[str, int]:
+    """The prior's queries of the episode just driven (a :class:`~sirl.experts.SparseExpert`'s; none for another
+    prior): ``distance_queries`` and ``standstill_queries``, as an expert's episode reports them."""
+    if not hasattr(prior, "query_odometer"):
+        return {}
+    return {"distance_queries": len(prior.query_odometer), "standstill_queries": prior.standstill_queries}
 
 
 def differs_from_training(run_dir: str | Path, route=None, traffic: str | None = None,

@@ -106,6 +106,12 @@ def spec(method: str, route: str, seed: int, steps: int = 0, *, sigma_psi: float
         clash = sorted({"route", "traffic"} & set(env_config or {}))
         if clash:
             raise InputError(f"env_config: bad value {clash!r}; allowed: keys other than 'route' and 'traffic'")
+        from sirl.training import PRIOR_OPTIONS
+
+        options = sorted(set(PRIOR_OPTIONS) & set(env_config or {}))
+        if options and method != registry.role("prior"):
+            raise InputError(f"env_config: bad value {options!r}; allowed: the prior's options "
+                             f"{list(PRIOR_OPTIONS)} only for {registry.role('prior')}, not {method}")  # fmt: skip
         env_items, hyper_items = freeze(env_config or {}), ()
     if isinstance(eval_episodes, bool) or not (isinstance(eval_episodes, int) and eval_episodes >= 0):
         raise InputError(f"eval_episodes: bad value {eval_episodes!r}; allowed: an integer >= 0")
@@ -219,15 +225,19 @@ def adopt_training(donor: str | Path, run_dir: str | Path) -> None:
 def drive_expert(s: RunSpec, first_seed: int | None = None, episodes: int | None = None) -> list[dict]:
     """The expert run ``s``'s evaluation episodes on each of its routes: ``episodes`` (default the spec's) from env
     seed ``first_seed`` on (default :meth:`RunSpec.eval_seed`: the seeds of a learning method's run with the same
-    spec seed), in the spec's traffic and env config. A row per episode, as ``eval.csv``'s."""
+    spec seed), in the spec's traffic and env config. The env config's prior options (``flagged_interval_m``, ...:
+    :data:`sirl.training.PRIOR_OPTIONS`) go to the sparse expert, as :func:`sirl.training.make_env` gives them to a
+    learner's prior. A row per episode, as ``eval.csv``'s."""
     from sirl.evaluation import EpisodeSpec, run_episode
+    from sirl.training import PRIOR_OPTIONS
 
     first = s.eval_seed() if first_seed is None else first_seed
     config = {"traffic": s.traffic, **thaw(s.env_config)}
+    expert = {k: config.pop(k) for k in PRIOR_OPTIONS if k in config}
     rows = []
     for route in s.routes:
         for ep in range(s.eval_episodes if episodes is None else episodes):
-            out = run_episode(EpisodeSpec(s.method, route, first + ep, config))
+            out = run_episode(EpisodeSpec(s.method, route, first + ep, config, expert))
             rows.append({"eval_route": route, "episode": ep, "seed": first + ep, "mode": "expert",
                          **{k: v for k, v in out.items() if not isinstance(v, list | dict)}})  # fmt: skip
     return rows

@@ -108,6 +108,107 @@ def test_an_expert_pickled_before_the_swerve_and_pedestrian_flags_resumes_withou
     assert not out["fresh"] and out["swerve"] is False and out["pedestrian"] is False and out["hazard"] is False
 
 
+def _swerve_trace(**kw):
+    """The sparse expert (``kw``: its options) passing a blocking obstacle on an empty road, driving its own
+    prior: per call, ``(odometer, fresh, swerve)``, and the expert."""
+    env = make_env(3, route="route00", traffic="none", pedestrians=False, obstacles=1)
+    s_obs = float(env.route.polyline.project_many(np.c_[env.obstacles.x, env.obstacles.y], 0, 1e4)[0][0])
+    expert = SparseExpert(env, n_samples=1, seed=0, **kw)
+    trace = []
+    for _ in range(1500):
+        p = expert()
+        trace.append((expert._odometer, p["fresh"], p["swerve"]))
+        env.step(p["mean"])
+        if env.route_s > s_obs + 40:
+            break
+    return np.array(trace, dtype=float), expert
+
+
+def test_a_prior_flagged_at_its_last_query_is_queried_every_flagged_interval_and_elsewhere_every_interval():
+    """``flagged_interval_m``: 1 m between queries from a query that flags a swerve on, until one that does not;
+    5 m before and after. Off (the paper's), the queries are the plain sparse expert's."""
+    plain, p0 = _swerve_trace()
+    off, _ = _swerve_trace(flagged_interval_m=None)
+    np.testing.assert_array_equal(plain, off)
+    trace, expert = _swerve_trace(flagged_interval_m=1.0)
+    odo, fresh, swerve = trace.T
+    q = np.flatnonzero((fresh == 1) & np.isin(odo, expert.query_odometer))  # distance-triggered, not standstill
+    gaps, flagged_before = np.diff(odo[q]), swerve[q[:-1]] == 1  # a gap follows the flag its first query raised
+    assert flagged_before.sum() >= 10, "the pass is queried often"
+    step = np.diff(odo).max()  # one step of driving (about 0.9 m at the pass's speed)
+    assert np.all(np.abs(gaps[flagged_before] - 1.0) <= step), "1 m apart, give or take a step, from a flagged query"
+    assert abs(gaps[flagged_before].mean() - 1.0) < 0.15, "scheduled from where they were due: no drift"
+    assert np.all(np.abs(gaps[~flagged_before] - 5.0) < 1.5), "5 m apart elsewhere"
+    assert len(expert.query_odometer) > len(p0.query_odometer) + 10, "the queries it adds are counted"
+    assert expert.dense.hold_m == 5.0, "the stop-line margin stays interval_m's"
+    assert expert.env.unwrapped.m["collisions_static"] == 0
+
+
+def test_flagged_interval_follows_only_the_flags_it_is_given():
+    """``flagged_keys`` without the swerve flag: a pass round an obstacle at the road's speed raises none of them,
+    so the queries stay 5 m apart."""
+    trace, _ = _swerve_trace(flagged_interval_m=1.0, flagged_keys=["pedestrian"])
+    plain, _ = _swerve_trace()
+    np.testing.assert_array_equal(trace, plain)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "bad"),
+    [
+        ({"flagged_interval_m": 0.0}, "flagged_interval_m: bad value 0.0"),
+        ({"flagged_interval_m": -1.0}, "flagged_interval_m: bad value -1.0"),
+        ({"flagged_interval_m": float("nan")}, "flagged_interval_m: bad value nan"),
+        ({"flagged_interval_m": True}, "flagged_interval_m: bad value True"),
+        ({"flagged_interval_m": 6.0}, r"flagged_interval_m: bad value 6.0; allowed: .* at most interval_m \(5.0\)"),
+        ({"flagged_interval_m": 1.0, "flagged_keys": ["cyclist"]}, "flagged_keys: bad value \\['cyclist'\\]"),
+        ({"flagged_interval_m": 1.0, "flagged_keys": []}, "flagged_keys: bad value \\[\\]"),
+        ({"flagged_keys": ["swerve", "swerve"]}, "flagged_keys: bad value"),
+    ],
+)
+def test_the_flagged_interval_rejects_bad_values(kwargs, bad):
+    with pytest.raises(ValueError, match=bad):
+        SparseExpert(make_env(0, route="route00", **QUIET), **kwargs)
+
+
+def test_make_env_gives_the_prior_its_flagged_interval_and_an_old_pickle_resumes_without_it():
+    import pickle
+
+    from sirl.training import make_env as make_town
+    from sirl.wrappers import PriorInfoWrapper
+
+    env = make_town("route00", "light", 0, flagged_interval_m=1.0, flagged_keys=["swerve"], pedestrians=False)
+    prior = next(w.prior for w in _wrappers(env) if isinstance(w, PriorInfoWrapper))
+    assert (prior.flagged_interval_m, prior.flagged_keys) == (1.0, ("swerve",))
+    expert = SparseExpert(make_env(0, route="route00", **QUIET), n_samples=1, seed=0)
+    expert()
+    del expert.__dict__["flagged_interval_m"], expert.__dict__["flagged_keys"]  # as a checkpoint before the option
+    old = pickle.loads(pickle.dumps(expert))
+    assert old._interval() == 5.0 and not old()["fresh"]
+
+
+def test_an_expert_run_gives_the_prior_options_of_its_env_config_to_the_sparse_expert(monkeypatch):
+    """The study's "sparse expert + flagged queries" row: the env config's prior options go to the sparse
+    expert (as make_env gives them to a learner's prior), the rest to the env; the dense expert has no prior."""
+    import sirl.evaluation
+    from sirl.runner import drive_expert, spec
+
+    seen = []
+    monkeypatch.setattr(sirl.evaluation, "run_episode", lambda e: seen.append(e) or {"total_reward": 1.0})
+    s = spec("sparse-expert", "route00", 1, eval_episodes=2, env_config={"flagged_interval_m": 1.0, "weather": "fog"})
+    rows = drive_expert(s)
+    assert [e.seed for e in seen] == [s.eval_seed(), s.eval_seed() + 1] and len(rows) == 2
+    assert all(e.expert == {"flagged_interval_m": 1.0} for e in seen)
+    assert all(e.config == {"traffic": "dense", "weather": "fog"} for e in seen)
+    with pytest.raises(InputError, match=r"env_config: bad value \['flagged_interval_m'\]; allowed: the prior's"):
+        spec("dense-expert", "route00", 0, env_config={"flagged_interval_m": 1.0})
+
+
+def _wrappers(env):
+    while env is not None:
+        yield env
+        env = getattr(env, "env", None)
+
+
 def _sirl(sigma_psi_hazard, **kw):
     from sirl.agents import SIRL
     from sirl.training import make_env as make_town
@@ -352,13 +453,18 @@ def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
     out = tmp_path / "run"
     args = ["train", "--steps", "120", "--out", str(out), "--traffic", "none", "--no-progress",
             "--sigma-psi-hazard", "0.001", "--hazard-keys", "hazard,swerve", "--training-reward", "infraction",
-            "--lane-reward", "0.1", "--pose-features", "--env-config", '{"time_limit_s": 4}']  # fmt: skip
+            "--lane-reward", "0.1", "--pose-features", "--flagged-interval-m", "1", "--env-config",
+            '{"time_limit_s": 4}']  # fmt: skip
     assert main(args) == 0
     spec = json.loads((out / "run.json").read_text())
     assert spec["hyper"]["sigma_psi_hazard"] == 0.001 and spec["env_config"]["training_reward"] == "infraction"
     assert spec["hyper"]["hazard_keys"] == ["hazard", "swerve"] and spec["env_config"]["lane_reward"] == 0.1
-    assert spec["env_config"]["pose_features"] is True
+    assert spec["env_config"]["pose_features"] is True and spec["env_config"]["flagged_interval_m"] == 1.0
     assert main(["evaluate", str(out), "--episodes", "1"]) == 0, "its evaluation builds the env with them"
+    from sirl.evaluation import evaluate
+
+    row = evaluate(out)[0]  # the prior's queries of the episode, as an expert's episode reports them
+    assert row["distance_queries"] >= 1 and row["standstill_queries"] >= 0
 
 
 def test_collision_window_by_hand():

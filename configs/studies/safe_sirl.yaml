@@ -52,6 +52,22 @@
 #     hazard_keys {hazard: [1], swerve: [0, 1], pedestrian: [0, 1]}. One change on steering at speed hazards, its
 #     ablation; on route00 (and test) and on route03, where that design missed the goal on pedestrians, all fixed
 #     before any run. Once it had met the whole goal on route00, it was set to run, unchanged, on route01-02 too.
+#   flagged queries (2026-12-23, session 27, fixed before any run of it): the final design's remaining misses are
+#     its prior's own. Its static hits looked at (seeds 0-1, route00 and test) are all the prior's passes round a
+#     blocking obstacle, with the swerve flag up and w at most 0.01, and route03's pedestrian hits come after the
+#     prior flagged the pedestrian about 2 s before. Between queries the prior holds its command for 5 m (1.7 s at
+#     3 m/s): the dense expert, which replans every step, hit nothing in 30 episodes. flagged_interval_m 1.0 queries
+#     the prior every 1 m while its last query flagged a swerve or a pedestrian (flagged_keys' default), every 5 m
+#     elsewhere (sirl.experts.SparseExpert). The value is a priori: about 3 policy steps at the 3 m/s of a pass or a
+#     pedestrian stop, 5x the paper's rate where the prior knows best. The mechanism was checked on the prior alone
+#     before any SIRL run, on 20 episodes per route of seeds 30000-30019 (no study's evaluation episodes) on route00,
+#     route03 and test, 60 in all: static hits 0.40 -> 0.03 per episode, pedestrians 0.27 -> 0.22, vehicles 1.08 ->
+#     1.20, TR 12.42 -> 13.34, at 68% more queries. The prior changes, so "better than its prior" also reads against
+#     the prior alone with the option (the sparse expert + flagged queries, on the same evaluation episodes), while
+#     the goal stays against the paper's sparse expert. One change on safe sirl (final), its ablation; route00 (and
+#     test) and route03 first, where the final design missed, then route01-02.
+#     Rule, fixed with it: if it meets the whole goal over the four training routes together (the pick's reading,
+#     below) and route by route on every route where the final design meets it, it becomes the final design.
 # Which design is the final one (2026-12-23, fixed while seeds 2-4 of pedestrian hold on route01-02 were running,
 #   before any of their results): the goal read over the four training routes together, as the paper's statistic
 #   reads TR (safe_sirl_pooled: each count per episode against the sparse expert's on the same episodes, by means;
@@ -176,6 +192,22 @@ runs:
     eval_routes: train
     eval_episodes: {param: eval_episodes}
     variants: *pedestrian
+  - methods: [sirl]
+    routes: first
+    budget: long_steps
+    eval_routes: train+generalise   # route00 and test
+    eval_episodes: {param: eval_episodes}
+    variants: &flagged
+      "safe sirl (final) + flagged queries": {
+        fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
+        hazard_keys: {hazard: [1], swerve: [0, 1]},
+        env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true, flagged_interval_m: 1.0}}
+  - methods: [sirl]
+    routes: [route03, route01, route02]   # route03 first (where the final design missed), then the others
+    budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants: *flagged
   - methods: [sparse-expert, dense-expert]
     routes: train
     eval_routes: train

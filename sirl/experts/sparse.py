@@ -27,6 +27,7 @@ from sirl.experts.perception import ExpertParams, Perception
 HAZARDS = ("caution", "obstacle", "light", "vehicle", "pedestrian", "crossing")
 HAZARD_SLOWDOWN = 0.5  # m/s^2
 PEDESTRIAN_HAZARDS = ("caution", "pedestrian")  # slowed near a waiting pedestrian, or braking for one
+FLAGS = ("hazard", "swerve", "pedestrian")  # the flags a query raises (SparseExpert.query)
 
 
 class ControlPrior(Protocol):
@@ -55,13 +56,21 @@ class SparseExpert:
     MODES = ("hold", "gap")
     swerve = False  # also for an expert restored from a checkpoint written before the flag existed
     pedestrian = False  # the same
+    flagged_interval_m = None  # the same, for the option
+    flagged_keys = ("swerve", "pedestrian")
 
     def __init__(self, env: gym.Env, interval_m: float = 5.0, mode: str = "hold", n_samples: int = 8,
                  sigma: float = 0.01, noise_scale: float = 1.0, standstill_requery_s: float = 1.0,
-                 params: ExpertParams | None = None, seed: int | None = None) -> None:  # fmt: skip
-        ok = isinstance(interval_m, Real) and not isinstance(interval_m, bool)
-        if not (ok and np.isfinite(interval_m) and interval_m > 0):
+                 params: ExpertParams | None = None, seed: int | None = None, flagged_interval_m: float | None = None,
+                 flagged_keys: tuple[str, ...] | list[str] = ("swerve", "pedestrian")) -> None:  # fmt: skip
+        if not _metres(interval_m):
             raise ValueError(f"interval_m: bad value {interval_m!r}; allowed: a number of metres > 0")
+        if flagged_interval_m is not None and not (_metres(flagged_interval_m) and flagged_interval_m <= interval_m):
+            raise ValueError(f"flagged_interval_m: bad value {flagged_interval_m!r}; allowed: None or a number of "
+                             f"metres > 0 and at most interval_m ({interval_m})")  # fmt: skip
+        keys = [flagged_keys] if isinstance(flagged_keys, str) else list(flagged_keys)
+        if not keys or any(k not in FLAGS for k in keys) or len(set(keys)) < len(keys):
+            raise ValueError(f"flagged_keys: bad value {flagged_keys!r}; allowed: distinct names of {list(FLAGS)}")
         if mode not in self.MODES:
             raise ValueError(f"mode: bad value {mode!r}; allowed: {list(self.MODES)}")
         if not (isinstance(n_samples, int) and not isinstance(n_samples, bool) and n_samples >= 1):
@@ -72,6 +81,8 @@ class SparseExpert:
             raise ValueError(f"noise_scale: bad value {noise_scale!r}; allowed: a number >= 0")
         self.env = env
         self.interval_m, self.mode, self.n_samples = float(interval_m), mode, n_samples
+        self.flagged_interval_m = None if flagged_interval_m is None else float(flagged_interval_m)
+        self.flagged_keys = tuple(keys)
         self.dense = DenseExpert(env, params, hold_m=self.interval_m)
         self.sigma, self.noise_scale, self.standstill_requery_s = float(sigma), float(noise_scale), standstill_requery_s
         self.rng = _expert_rng(seed)
@@ -132,11 +143,17 @@ class SparseExpert:
             if due:
                 self.query_odometer.append(self._odometer)
                 # from where the query was due, so that the mean interval is interval_m, not more
-                self._next_query = max(self._next_query + self.interval_m, self._odometer)
+                self._next_query = max(self._next_query + self._interval(), self._odometer)
             else:
                 self.standstill_queries += 1
         self.fresh = bool(due or standstill)
         return self.fresh
+
+    def _interval(self) -> float:
+        """The distance [m] to the next query: ``flagged_interval_m`` while the last query raised one of
+        ``flagged_keys``, ``interval_m`` otherwise."""
+        flagged = self.flagged_interval_m is not None and any(getattr(self, k) for k in self.flagged_keys)
+        return self.flagged_interval_m if flagged else self.interval_m
 
     def __call__(self) -> dict[str, Any]:
         """The prior at the env's current state: ``{"mean", "std", "fresh", "sample_std", "hazard", "swerve",
@@ -196,6 +213,11 @@ def monte_carlo_action(acts: np.ndarray, brake_threshold: float = BRAKE_THRESHOL
         if (mean[1] < brake_threshold) != majority_brakes:  # the mean says otherwise: the majority's mean
             mean[1] = acts[brakes == majority_brakes, 1].astype(np.float64).mean()
     return mean.astype(np.float32), std.astype(np.float32)
+
+
+def _metres(x) -> bool:
+    """Whether ``x`` is a finite number > 0 (not a bool)."""
+    return isinstance(x, Real) and not isinstance(x, bool) and bool(np.isfinite(x)) and x > 0
 
 
 def _expert_rng(seed: int | None) -> np.random.Generator:
