@@ -67,6 +67,7 @@ gif_policies = {
     "safe sirl (first)": "safe_sirl_first_route00.gif",
     "first + lane reward + pose features": "safe_sirl_pose_features_route00.gif",
     "safe sirl (final) + pedestrian hold": "safe_sirl_pedestrian_hold_route00.gif",
+    "safe sirl (final) + flagged queries": "safe_sirl_flagged_queries_route00.gif",
 }
 # the designs on route01-03 and test (each where it has run)
 route_policies = [
@@ -74,6 +75,8 @@ route_policies = [
     "first + lane reward + pose features",
     "safe sirl (final)",
     "safe sirl (final) + pedestrian hold",
+    "safe sirl (final) + flagged queries",
+    "sparse expert + flagged queries",  # its prior alone, on the same episodes
 ]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 # the designs driven again on route00 on fresh episodes, beside the sparse expert (needs the models, or their cache)
@@ -134,6 +137,14 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
         "safe sirl (final) + pedestrian hold",
         "sparse-expert",
     ],
+    ["flagged queries, beside the other six", "safe sirl (final) + flagged queries", "safe sirl (final)"],
+    ["flagged queries, on the sparse expert alone", "sparse expert + flagged queries", "sparse-expert"],
+    ["flagged queries, on the paper's prior", "safe sirl (final) + flagged queries", "sparse-expert"],
+    [
+        "flagged queries, on its own prior alone",
+        "safe sirl (final) + flagged queries",
+        "sparse expert + flagged queries",
+    ],
 ]
 
 # %%
@@ -189,8 +200,9 @@ held_view
 # training columns are the runs' own, as above.
 
 # %%
+plain_expert = [s for s in study.specs if s.method == "sparse-expert" and not s.tags]  # the baseline's runs alone
 fresh_specs = [s for s in study.specs if s.route == "route00"
-               and (s.method == "sparse-expert" or dict(s.tags).get("variant") in fresh_policies)]  # fmt: skip
+               and (s in plain_expert or dict(s.tags).get("variant") in fresh_policies)]  # fmt: skip
 fresh = X.fresh_evals(fresh_specs, study.runs, fresh_episodes)
 if len(fresh) and fresh["method"].eq("sirl").any():
     fresh_table = study.save(X.safe_sirl_table(fresh, train, "route00"), "safe_sirl_fresh")
@@ -305,7 +317,7 @@ effects.round(3)
 # models are gone (restored from the archive) are left out unless their split was cached before.
 
 # %%
-probed = [s for s in study.specs if not s.learns or dict(s.tags).get("variant") in probe_policies]
+probed = [s for s in study.specs if not (s.learns or s.tags) or dict(s.tags).get("variant") in probe_policies]
 where = X.penalised_where_runs(probed, study.runs, probe_episodes)
 split = study.save(X.penalised_split_table(where), "safe_sirl_penalised")
 split.round(3)

@@ -178,21 +178,27 @@ def test_ablation_route00(shared):
 
 
 def test_safe_sirl(shared):
-    """The final design alone (a screen), on both smoke routes and the test route, the experts beside."""
+    """The final design alone (a screen), on both smoke routes and the test route, the experts beside, and the sparse
+    expert with flagged queries: an expert run with options of its own, a policy beside the baseline."""
     from sirl.experiments.tables import SAFE_SIRL_COLUMNS
 
-    final = "safe sirl (final)"
-    contrasts = [["all three, on the base", final, "base (four changes)"], ["on its prior", final, "sparse-expert"]]
-    data = execute("safe_sirl", shared, variants=[final], gif_seconds=2, heldout_seeds=[1], contrasts=contrasts,
+    final, alone = "safe sirl (final)", "sparse expert + flagged queries"
+    contrasts = [["all three, on the base", final, "base (four changes)"], ["on its prior", final, "sparse-expert"],
+                 ["the option alone", alone, "sparse-expert"]]  # fmt: skip
+    data = execute("safe_sirl", shared, variants=[final, alone], gif_seconds=2, heldout_seeds=[1], contrasts=contrasts,
                    fresh_policies=[final], fresh_episodes=1)  # fmt: skip
     t = pd.read_csv(data / "safe_sirl.csv")
     assert list(t.columns[: len(SAFE_SIRL_COLUMNS)]) == list(SAFE_SIRL_COLUMNS)
-    assert set(t["policy"]) == {final, "sparse-expert", "dense-expert"} and (t["n_seeds"] == 2).all()
+    assert set(t["policy"]) == {final, alone, "sparse-expert", "dense-expert"} and (t["n_seeds"] == 2).all()
+    assert np.isnan(t.set_index("policy").loc[alone, "train_collisions"]), "the option alone does not learn"
     row = t.set_index("policy").loc[final]
     assert row["train_episodes"] >= 2 and row["train_collisions"] >= 0 and np.isfinite(row["tr_gain_pct"])
     assert row["expert_train_collisions"] >= 0 and np.isfinite(row["expert_train_red_lights"])
     effects = pd.read_csv(data / "safe_sirl_mechanisms.csv").set_index("mechanism")
     assert effects.loc["all three, on the base", "n_seeds"] == 0, "the base is not run in this screen"
+    assert effects.loc["the option alone", "n_seeds"] == 2, "paired with the baseline on the same episodes"
+    gain = t.set_index("policy").loc[alone, "tr_gain_pct"]
+    assert effects.loc["the option alone", "tr_gain_pts"] == pytest.approx(gain), "the table's gain, paired"
     on_prior = effects.loc["on its prior"]  # the paired gain over the prior is the table's gain, by definition
     assert on_prior["n_seeds"] == 2 and on_prior["tr_gain_pts"] == pytest.approx(row["tr_gain_pct"])
     assert on_prior["driving_score_diff"] == pytest.approx(
@@ -212,9 +218,10 @@ def test_safe_sirl(shared):
     assert pooled.loc[final, "n_seeds"] == 2 and pooled.loc[final, "routes"] == "route00, route01"
     assert np.isfinite(pooled.loc[final, "tr_gain_pct"]) and not pooled.loc[final, "tr_goal"]
     gaps = pd.read_csv(data / "safe_sirl_gaps.csv")  # the safety verdicts with CIs, every route the final ran
-    assert set(gaps["policy"]) == {final} and (gaps["n_seeds"] == 2).all()
+    assert set(gaps["policy"]) == {final, alone} and (gaps["n_seeds"] == 2).all()
     assert set(zip(gaps["train_route"], gaps["eval_route"], strict=True)) == {("route00", "route00"), ("route01",
            "route01"), ("route00", "test")}  # fmt: skip
+    gaps = gaps[gaps["policy"] == final]
     gap, expert = gaps.set_index("eval_route").loc["route00"], t.set_index("policy").loc["sparse-expert"]
     for k in ("collisions_pedestrian", "collisions_static", "driving_score"):
         assert gap[f"{k}_diff"] == pytest.approx(row[k] - expert[k]), f"{k}: the table's difference, paired"
@@ -222,8 +229,9 @@ def test_safe_sirl(shared):
     routes = pd.read_csv(data / "safe_sirl_routes.csv")
     assert set(zip(routes["train_route"], routes["eval_route"], strict=True)) == {("route01", "route01"),
                                                                                ("route00", "test")}  # fmt: skip
-    assert set(routes["policy"]) == {final, "sparse-expert", "dense-expert"}
+    assert set(routes["policy"]) == {final, alone, "sparse-expert", "dense-expert"}
     own = pd.concat([t, routes]).query("policy == @final and train_route == eval_route")  # route00 and route01
+    assert pooled.loc[alone, "n_seeds"] == 2 and np.isnan(pooled.loc[alone, "train_collisions"])
     for k in ("train_collisions", "expert_train_collisions"):  # the same 2 seeds: the sum of the means per route
         assert pooled.loc[final, k] == pytest.approx(own[k].sum()), f"{k}: summed over the routes"
     assert pooled.loc[final, "worse_while_learning_on"] in ("nothing", "collisions", "red_lights",

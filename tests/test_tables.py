@@ -88,6 +88,30 @@ def test_the_safe_sirl_table_sums_training_infractions_per_run(evals, train):
     assert v["expert_train_collisions"] == pytest.approx(0.75) and v["expert_train_red_lights"] == 0
 
 
+def test_an_expert_run_with_a_variant_is_a_policy_of_its_own_and_not_the_baseline(evals, train):
+    """The sparse expert driven with options of its own (a variant tag): a row of its own, paired with the plain
+    sparse expert on the same episodes; the baseline's rows, the learners' gains and the pooled reading unchanged."""
+    from sirl.experiments.tables import policy_names, safe_sirl_pooled
+
+    alone = evals[evals["method"] == "sparse-expert"].assign(variant="prior + option", total_reward=11.0)
+    both = pd.concat([evals, alone], ignore_index=True)
+    assert list(policy_names(both)) == ["sparse-expert"] * 4 + ["v"] * 4 + ["prior + option"] * 4
+    t, plain = (safe_sirl_table(x, train, "route00", reps=200).set_index("policy") for x in (both, evals))
+    assert t.loc["prior + option", "tr_mean"] == pytest.approx(11.0)
+    # against the expert's 10 and 12 on seeds 0 and 1, over its mean 11: gains +1/11 and -1/11
+    assert t.loc["prior + option", "tr_gain_pct"] == pytest.approx(0.0, abs=1e-9)
+    assert t.loc["prior + option", "tr_gain_ci_high"] == pytest.approx(
+        12.7062 * np.std([100 / 11, -100 / 11], ddof=1) / np.sqrt(2), rel=1e-4
+    )
+    pd.testing.assert_series_equal(t.loc["v"], plain.loc["v"])
+    pd.testing.assert_series_equal(t.loc["sparse-expert"], plain.loc["sparse-expert"])
+    pooled = (safe_sirl_pooled(x, ["v"], ["route00"], train_episodes=train) for x in (both, evals))
+    pd.testing.assert_frame_equal(*pooled)
+    verdicts = safe_sirl_verdicts(t.reset_index()).set_index("policy")
+    assert verdicts.loc["v", "worse_while_learning_on"] == "collisions, red_lights", "the learner's, as before"
+    assert np.isnan(verdicts.loc["prior + option", "worse_while_learning_on"]), "it does not learn: no verdict"
+
+
 def test_penalised_steps_are_recovered_from_tr_and_completion():
     # completed: 20 - 0.01 x 794 = 12.06; not completed (no bonus): -0.01 x 405 = -4.05
     assert penalised_steps(12.06, 100.0) == pytest.approx(794)

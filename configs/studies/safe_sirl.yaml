@@ -208,6 +208,12 @@ runs:
     eval_routes: train
     eval_episodes: {param: eval_episodes}
     variants: *flagged
+  - methods: [sparse-expert]         # the prior of flagged queries alone, on the same evaluation episodes
+    routes: train
+    eval_routes: train+generalise
+    eval_episodes: {param: eval_episodes}
+    variants:
+      "sparse expert + flagged queries": {env_config: {flagged_interval_m: 1.0}}
   - methods: [sparse-expert, dense-expert]
     routes: train
     eval_routes: train

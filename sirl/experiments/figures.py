@@ -13,6 +13,7 @@ import textwrap
 import numpy as np
 
 from sirl import registry
+from sirl.experiments.tables import policy_names
 
 SEED_MARKERS = "os^Dv<>p"
 MEAN_LW = 1.9
@@ -249,7 +250,7 @@ def variant_curves(train_episodes, evals, path, route: str = "route00", bins: in
     colours = [registry.get(ours).colour or "C0", *VARIANT_COLOURS]
     per_seed_tr = None
     if _has(evals, "eval_route", "method", "train_seed", "total_reward"):
-        e = evals[(evals["eval_route"] == route) & (evals["method"] == prior)]
+        e = evals[(evals["eval_route"] == route) & (policy_names(evals) == prior)]
         per_seed_tr = e.groupby("train_seed")["total_reward"].mean() if len(e) else None
     n = max(len(variants), 1)
     ncols = min(n, 2)

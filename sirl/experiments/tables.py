@@ -200,7 +200,7 @@ def variant_table(evals, train_episodes=None, route: str = "route00"):
     prior = registry.role("prior")
 
     def label(df):
-        return np.where(df["method"] == prior, prior, df["variant"])
+        return np.where((df["method"] == prior) & ~_tagged(df), prior, df["variant"])
 
     e = evals[evals["eval_route"] == route].copy()
     e["policy"] = label(e)
@@ -233,11 +233,24 @@ ABLATION_EXTRA = ("collisions_vehicle", "collisions_pedestrian", "collisions_sta
                   "route_completion", "steps", "penalised_steps", "penalised_share")  # fmt: skip
 
 
+def _tagged(df):
+    """Whether each row's run has a variant label (a column the runs without any lack)."""
+    return df["variant"].notna() if "variant" in df else np.zeros(len(df), dtype=bool)
+
+
+def policy_names(df):
+    """Each row's policy: a learner's run by its variant; an expert's run by its variant where it has one (an
+    expert driven with options of its own, e.g. the sparse expert with flagged queries: a policy beside the
+    baseline, not the baseline), else by its method, so that the prior's name is the baseline alone."""
+    learns = df["method"].map(lambda m: registry.get(m).learns).to_numpy(dtype=bool)
+    variant = df["variant"] if "variant" in df else df["method"]
+    return np.where(learns | _tagged(df), variant, df["method"])
+
+
 def _by_config(evals, route: str):
-    """The episodes on ``route``, named in ``config``: a learner's run by its variant, an expert's by its method."""
+    """The episodes on ``route``, named in ``config`` (:func:`policy_names`)."""
     e = evals[evals["eval_route"] == route].copy()
-    variant = e["variant"] if "variant" in e else e["method"]  # the experts' runs alone have no variant column
-    e["config"] = np.where(e["method"].map(lambda m: registry.get(m).learns), variant, e["method"])
+    e["config"] = policy_names(e)
     return e
 
 
@@ -442,7 +455,7 @@ def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_ro
     table.insert(1, "train_route", train_route)
     table.insert(2, "eval_route", eval_route)
     prior = registry.role("prior")
-    expert = evals[(evals["method"] == prior) & (evals["train_route"] == train_route)
+    expert = evals[(policy_names(evals) == prior) & (evals["train_route"] == train_route)
                    & (evals["eval_route"] == train_route)]  # fmt: skip
     rate = {k: float(per_seed(expert, ["method"], [k])[k].mean()) if len(expert) else float("nan")
             for k in ("collisions", "red_lights")}  # fmt: skip
@@ -538,7 +551,7 @@ def safe_sirl_verdicts(table, prior: str | None = None, goal_pct: float | None =
         out.append({"policy": policy, "n_seeds": r["n_seeds"], "tr_gain_pct": r["tr_gain_pct"],
                     "tr_gain_ci_low": r["tr_gain_ci_low"], "tr_goal": bool(goal),
                     "worse_than_the_expert_on": _worse_by_means(r, ref),
-                    "worse_while_learning_on": _worse_while_learning(r)})  # fmt: skip
+                    "worse_while_learning_on": _worse_while_learning(r) if _trained(r) else np.nan})  # fmt: skip
     return pd.DataFrame(out)
 
 
@@ -549,6 +562,11 @@ def _worse_by_means(r, ref) -> str:
     """The counts of :data:`VERDICT_COUNTS` where ``r``'s mean is worse than ``ref``'s (the driving score lower, a
     collision kind or red lights higher; within :data:`TIE` equal), or "nothing"."""
     return ", ".join(m for m in VERDICT_COUNTS if worse_side(m, r[m] - ref[m], 0.0)[0] > TIE) or "nothing"
+
+
+def _trained(r) -> bool:
+    """Whether ``r`` has training sums (not a policy that does not learn, e.g. an expert driven with options)."""
+    return bool(np.isfinite(r.get("train_collisions", np.nan)))
 
 
 def _worse_while_learning(r) -> str:
@@ -622,7 +640,7 @@ def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min
     goal_pct = paper()["tr_gain_over_sparse_pct"] if goal_pct is None else goal_pct
     routes = list(routes)
     e = evals[(evals["eval_route"] == evals["train_route"]) & evals["train_route"].isin(routes)]
-    e = e.assign(policy=e["variant"].where(e["method"] != prior, prior))
+    e = e.assign(policy=policy_names(e))
     seeds = per_seed(e, ["policy", "train_route"], ["total_reward", *POOLED_SAFETY])
     sums = _pooled_training(e, train_episodes, routes, prior)
     rows = []

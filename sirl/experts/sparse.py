@@ -51,6 +51,13 @@ class SparseExpert:
     ``mean`` is the prior's mu_psi, ``sample_std`` the spread across samples. ``sigma`` (the paper's
     sigma_psi, a hyper-parameter in the agent's normalised action units) is what ``__call__`` reports as
     ``std`` in ``hold`` mode and at query points.
+
+    ``flagged_interval_m`` (beyond the paper; ``None``, the paper's, is off): the query interval [m] while the
+    last query raised one of the flags ``flagged_keys`` (of :data:`FLAGS`; default the swerve and pedestrian
+    flags), so that the prior is queried more often where it steers round an obstacle or slows for a pedestrian,
+    and every ``interval_m`` elsewhere. The stop-line margin (:class:`DenseExpert`'s ``hold_m``) stays
+    ``interval_m``. The queries it adds are counted as any other (:attr:`query_odometer`). The interval is set at
+    each distance-triggered query; a standstill re-query that raises a flag leaves the next one where it was due.
     """
 
     MODES = ("hold", "gap")
