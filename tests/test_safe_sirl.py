@@ -174,10 +174,9 @@ def test_make_env_gives_the_prior_its_flagged_interval_and_an_old_pickle_resumes
     import pickle
 
     from sirl.training import make_env as make_town
-    from sirl.wrappers import PriorInfoWrapper
 
     env = make_town("route00", "light", 0, flagged_interval_m=1.0, flagged_keys=["swerve"], pedestrians=False)
-    prior = next(w.prior for w in _wrappers(env) if isinstance(w, PriorInfoWrapper))
+    prior = env.get_wrapper_attr("prior")
     assert (prior.flagged_interval_m, prior.flagged_keys) == (1.0, ("swerve",))
     expert = SparseExpert(make_env(0, route="route00", **QUIET), n_samples=1, seed=0)
     expert()
@@ -201,12 +200,6 @@ def test_an_expert_run_gives_the_prior_options_of_its_env_config_to_the_sparse_e
     assert all(e.config == {"traffic": "dense", "weather": "fog"} for e in seen)
     with pytest.raises(InputError, match=r"env_config: bad value \['flagged_interval_m'\]; allowed: the prior's"):
         spec("dense-expert", "route00", 0, env_config={"flagged_interval_m": 1.0})
-
-
-def _wrappers(env):
-    while env is not None:
-        yield env
-        env = getattr(env, "env", None)
 
 
 def _sirl(sigma_psi_hazard, **kw):
