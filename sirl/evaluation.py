@@ -84,6 +84,8 @@ def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
         out["mean_query_interval_m"] = expert.mean_query_interval()
         out["distance_queries"] = len(expert.query_odometer)
         out["standstill_queries"] = expert.standstill_queries
+        if expert.requery_on_light_change:
+            out["light_queries"] = expert.light_queries
     env.close()
     return out
 
@@ -133,10 +135,12 @@ def evaluation_rows(run_dir: str | Path, route=None, episodes: int = 1, seed: in
 
 def _queries(prior) -> dict[str, int]:
     """The prior's queries of the episode just driven (a :class:`~sirl.experts.SparseExpert`'s; none for another
-    prior): ``distance_queries`` and ``standstill_queries``, as an expert's episode reports them."""
+    prior): ``distance_queries`` and ``standstill_queries``, and ``light_queries`` where it re-queries on a light's
+    change, as an expert's episode reports them."""
     if not hasattr(prior, "query_odometer"):
         return {}
-    return {"distance_queries": len(prior.query_odometer), "standstill_queries": prior.standstill_queries}
+    light = {"light_queries": prior.light_queries} if prior.requery_on_light_change else {}
+    return {"distance_queries": len(prior.query_odometer), "standstill_queries": prior.standstill_queries, **light}
 
 
 def differs_from_training(run_dir: str | Path, route=None, traffic: str | None = None,

@@ -28,14 +28,16 @@ from sirl.runlock import locked
 from sirl.spec import TRAFFIC_DEFAULT, TrainSpec
 from sirl.threads import set_training_threads
 
-PRIOR_OPTIONS = ("interval_m", "mode", "n_samples", "flagged_interval_m", "flagged_keys")  # make_env's, for the prior
+# make_env's arguments that are the prior's
+PRIOR_OPTIONS = ("interval_m", "mode", "n_samples", "flagged_interval_m", "flagged_keys", "requery_on_light_change")
 
 
 def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT, seed: int = 0, mode: str = "hold",
              interval_m: float = 5.0, n_samples: int = 8, record_to: str | Path | None = None,
              render_mode: str | None = None, training_reward: str = "tr", lane_reward: float | None = None,
              pose_features: bool = False, flagged_interval_m: float | None = None,
-             flagged_keys: tuple[str, ...] | list[str] = ("swerve", "pedestrian"), **config) -> gym.Env:  # fmt: skip
+             flagged_keys: tuple[str, ...] | list[str] = ("swerve", "pedestrian"),
+             requery_on_light_change: bool = False, **config) -> gym.Env:  # fmt: skip
     """``sirl/Town-v0`` with the sparse expert's prior in ``info["prior"]``.
 
     ``record_to``: a CSV path for the executed actions and the prior of the first episode
@@ -47,7 +49,8 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
     ``pose_features``: ``False`` (the paper's observation) or ``True``: 2 entries more, the pose error TR charges
     at TR's scale (beyond the paper: :class:`sirl.wrappers.PoseFeaturesWrapper`). ``flagged_interval_m`` and
     ``flagged_keys``: the prior queried more often while it flags a swerve or a pedestrian (beyond the paper;
-    ``None`` is off: :class:`sirl.experts.SparseExpert`).
+    ``None`` is off: :class:`sirl.experts.SparseExpert`). ``requery_on_light_change``: the prior queried also
+    where the next light changes its state (beyond the paper; ``False`` is off).
     """
     import sirl  # noqa: F401
     from sirl.experts import SparseExpert
@@ -79,6 +82,7 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
         seed=seed,
         flagged_interval_m=flagged_interval_m,
         flagged_keys=flagged_keys,
+        requery_on_light_change=requery_on_light_change,
     )
     env = PriorInfoWrapper(env, prior)
     if record_to is not None:

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sirl.envs.dynamics import INFRACTION_FACTORS, driving_score
+from sirl.envs.dynamics import AMBER, GREEN, INFRACTION_FACTORS, RED, driving_score
 from sirl.errors import InputError
 from sirl.experts import SparseExpert
-from sirl.experts.sparse import HAZARD_SLOWDOWN, PEDESTRIAN_HAZARDS, is_hazard
+from sirl.experts.sparse import HAZARD_SLOWDOWN, PEDESTRIAN_HAZARDS, is_hazard, light_changed
 from sirl.wrappers import OFF_ROAD_FACTOR, InfractionPenaltyWrapper, PoseFeaturesWrapper, lane_penalty, pose_features
-from tests.helpers import LONG_GREEN, QUIET, force_light, make_env
+from tests.helpers import LONG_GREEN, LONG_PERIOD, QUIET, force_light, make_env
 
 
 def test_is_hazard_by_hand():
@@ -185,6 +185,78 @@ def test_make_env_gives_the_prior_its_flagged_interval_and_an_old_pickle_resumes
     assert old._interval() == 5.0 and not old()["fresh"]
 
 
+def test_light_changed_by_hand():
+    assert light_changed((0, GREEN), (0, AMBER)) and light_changed((2, RED), (2, GREEN))
+    assert not light_changed((0, GREEN), (0, GREEN)), "no change"
+    assert not light_changed((0, RED), (1, GREEN)), "the next line coming into view is no change"
+    assert not light_changed(None, (0, RED)) and not light_changed((0, GREEN), None)
+
+
+def _to_amber(env, junction: str, arm: int) -> None:
+    """With :data:`LONG_GREEN` timings, ``arm`` of ``junction`` turns amber now."""
+    jid = env.town.junction_names.index(junction)
+    cycle = LONG_PERIOD * int(env.town.junction_arms[jid])
+    env.light_offsets[jid] = (arm * LONG_PERIOD + LONG_GREEN["light_green_s"] - env.time) % cycle
+    env.lights = env._lights()
+    assert env.lights[jid, arm] == AMBER
+
+
+def _amber_trace(**kw):
+    """The sparse expert (``kw``: its options) driving its own prior on an empty route00 towards a green light that
+    turns amber about 25 m before the line: per call ``(route s, fresh)``, the call at the change, and the expert."""
+    env = make_env(0, route="route00", **QUIET, **LONG_GREEN)
+    s_stop, junction, arm = env.route.stop_lines[0]
+    force_light(env, junction, arm, True)
+    expert = SparseExpert(env, n_samples=1, seed=0, **kw)
+    trace, change = [], None
+    for k in range(400):
+        # between two distance queries (the next at least 2 m on, about two steps), so no other query is due
+        if change is None and env.route_s >= s_stop - 25.0 and expert._next_query - expert._odometer >= 2.0:
+            _to_amber(env, junction, arm)
+            change = k
+        p = expert()
+        trace.append((env.route_s, p["fresh"]))
+        env.step(p["mean"])
+    return np.array(trace, dtype=float), change, expert
+
+
+def test_the_prior_requeried_on_a_light_change_redecides_a_held_go_at_amber():
+    """``requery_on_light_change``: the light of the next stop line turning amber between two distance queries is a
+    query at once (counted apart), and the prior stops before the line; before it, the queries are the plain
+    expert's. Off (the paper's), that call is no query."""
+    on, change, expert = _amber_trace(requery_on_light_change=True)
+    off, change_off, plain = _amber_trace()
+    assert change == change_off and change > 10
+    np.testing.assert_array_equal(on[:change], off[:change])
+    assert on[change, 1] == 1 and expert.light_queries >= 1, "a query at the change (and at red, 3 s on, if due)"
+    assert off[change, 1] == 0 and plain.light_queries == 0
+    assert len(expert.query_odometer) <= len(plain.query_odometer), "no distance query more"
+    s_stop = expert.env.unwrapped.route.stop_lines[0][0]
+    u = expert.env.unwrapped
+    assert u.m["red_lights"] == 0 and u.route_s < s_stop and u.ego[3] < 0.1, "it stops before the line"
+
+
+def test_make_env_gives_the_prior_the_light_requery_and_an_old_pickle_resumes_without_it():
+    import pickle
+
+    from sirl.training import make_env as make_town
+
+    prior = make_town("route00", "light", 0, requery_on_light_change=True).get_wrapper_attr("prior")
+    assert prior.requery_on_light_change is True and prior.light_queries == 0
+    expert = SparseExpert(make_env(0, route="route00", **QUIET), n_samples=1, seed=0)
+    expert()
+    for k in ("requery_on_light_change", "light_queries", "_light_at_query"):
+        del expert.__dict__[k]  # as a checkpoint written before the option
+    old = pickle.loads(pickle.dumps(expert))
+    assert not old()["fresh"] and old.light_queries == 0
+
+
+@pytest.mark.parametrize("bad", [1, "yes", None])
+def test_a_bad_light_requery_is_named(bad):
+    with pytest.raises(ValueError, match=f"requery_on_light_change: bad value {bad!r}; allowed: true or false"):
+        SparseExpert(make_env(0, route="route00", **QUIET), requery_on_light_change=bad)
+
+
 def test_an_expert_run_gives_the_prior_options_of_its_env_config_to_the_sparse_expert(monkeypatch):
     """The study's "sparse expert + flagged queries" row: the env config's prior options go to the sparse
     expert (as make_env gives them to a learner's prior), the rest to the env; the dense expert has no prior."""
@@ -200,6 +272,19 @@ def test_an_expert_run_gives_the_prior_options_of_its_env_config_to_the_sparse_e
     assert all(e.config == {"traffic": "dense", "weather": "fog"} for e in seen)
     with pytest.raises(InputError, match=r"env_config: bad value \['flagged_interval_m'\]; allowed: the prior's"):
         spec("dense-expert", "route00", 0, env_config={"flagged_interval_m": 1.0})
+
+
+def test_an_expert_run_with_the_light_requery_reports_its_light_queries():
+    """The study's "sparse expert + flagged queries + light re-query" row: the option reaches the driving expert,
+    whose episode rows count its light queries; a run without it has no such column."""
+    from sirl.runner import drive_expert, spec
+
+    short = {"eval_episodes": 1, "traffic": "none"}
+    (on,) = drive_expert(spec("sparse-expert", "route00", 0, **short,
+                              env_config={"requery_on_light_change": True, "time_limit_s": 5.0}))  # fmt: skip
+    (off,) = drive_expert(spec("sparse-expert", "route00", 0, **short, env_config={"time_limit_s": 5.0}))
+    assert on["light_queries"] == 0 and on["distance_queries"] >= 1, "no light changes state in 5 s here"
+    assert "light_queries" not in off and on["total_reward"] == off["total_reward"]
 
 
 def _sirl(sigma_psi_hazard, **kw):
@@ -446,18 +531,20 @@ def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
     out = tmp_path / "run"
     args = ["train", "--steps", "120", "--out", str(out), "--traffic", "none", "--no-progress",
             "--sigma-psi-hazard", "0.001", "--hazard-keys", "hazard,swerve", "--training-reward", "infraction",
-            "--lane-reward", "0.1", "--pose-features", "--flagged-interval-m", "1", "--env-config",
+            "--lane-reward", "0.1", "--pose-features", "--flagged-interval-m", "1",
+            "--requery-on-light-change", "--env-config",
             '{"time_limit_s": 4}']  # fmt: skip
     assert main(args) == 0
     spec = json.loads((out / "run.json").read_text())
     assert spec["hyper"]["sigma_psi_hazard"] == 0.001 and spec["env_config"]["training_reward"] == "infraction"
     assert spec["hyper"]["hazard_keys"] == ["hazard", "swerve"] and spec["env_config"]["lane_reward"] == 0.1
     assert spec["env_config"]["pose_features"] is True and spec["env_config"]["flagged_interval_m"] == 1.0
+    assert spec["env_config"]["requery_on_light_change"] is True
     assert main(["evaluate", str(out), "--episodes", "1"]) == 0, "its evaluation builds the env with them"
     from sirl.evaluation import evaluate
 
     row = evaluate(out)[0]  # the prior's queries of the episode, as an expert's episode reports them
-    assert row["distance_queries"] >= 1 and row["standstill_queries"] >= 0
+    assert row["distance_queries"] >= 1 and row["standstill_queries"] >= 0 and row["light_queries"] >= 0
 
 
 def test_collision_window_by_hand():

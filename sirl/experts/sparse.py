@@ -58,6 +58,11 @@ class SparseExpert:
     and every ``interval_m`` elsewhere. The stop-line margin (:class:`DenseExpert`'s ``hold_m``) stays
     ``interval_m``. The queries it adds are counted as any other (:attr:`query_odometer`). The interval is set at
     each distance-triggered query; a standstill re-query that raises a flag leaves the next one where it was due.
+
+    ``requery_on_light_change`` (beyond the paper; ``False``, the paper's, is off): a query also where the light of
+    the next stop line ahead (within the dense expert's ``horizon``) has changed its state since the last query,
+    so that a held "go" is re-decided when that light turns amber, and a held stop when it turns green. These
+    queries are counted in :attr:`light_queries` and leave the distance schedule as it was.
     """
 
     MODES = ("hold", "gap")
@@ -65,11 +70,15 @@ class SparseExpert:
     pedestrian = False  # the same
     flagged_interval_m = None  # the same, for the option
     flagged_keys = ("swerve", "pedestrian")
+    requery_on_light_change = False  # the same
+    light_queries = 0
+    _light_at_query = None
 
     def __init__(self, env: gym.Env, interval_m: float = 5.0, mode: str = "hold", n_samples: int = 8,
                  sigma: float = 0.01, noise_scale: float = 1.0, standstill_requery_s: float = 1.0,
                  params: ExpertParams | None = None, seed: int | None = None, flagged_interval_m: float | None = None,
-                 flagged_keys: tuple[str, ...] | list[str] = ("swerve", "pedestrian")) -> None:  # fmt: skip
+                 flagged_keys: tuple[str, ...] | list[str] = ("swerve", "pedestrian"),
+                 requery_on_light_change: bool = False) -> None:  # fmt: skip
         if not _metres(interval_m):
             raise ValueError(f"interval_m: bad value {interval_m!r}; allowed: a number of metres > 0")
         if flagged_interval_m is not None and not (_metres(flagged_interval_m) and flagged_interval_m <= interval_m):
@@ -78,6 +87,8 @@ class SparseExpert:
         keys = [flagged_keys] if isinstance(flagged_keys, str) else list(flagged_keys)
         if not keys or any(k not in FLAGS for k in keys) or len(set(keys)) < len(keys):
             raise ValueError(f"flagged_keys: bad value {flagged_keys!r}; allowed: distinct names of {list(FLAGS)}")
+        if not isinstance(requery_on_light_change, bool):
+            raise ValueError(f"requery_on_light_change: bad value {requery_on_light_change!r}; allowed: true or false")
         if mode not in self.MODES:
             raise ValueError(f"mode: bad value {mode!r}; allowed: {list(self.MODES)}")
         if not (isinstance(n_samples, int) and not isinstance(n_samples, bool) and n_samples >= 1):
@@ -90,6 +101,7 @@ class SparseExpert:
         self.interval_m, self.mode, self.n_samples = float(interval_m), mode, n_samples
         self.flagged_interval_m = None if flagged_interval_m is None else float(flagged_interval_m)
         self.flagged_keys = tuple(keys)
+        self.requery_on_light_change = requery_on_light_change
         self.dense = DenseExpert(env, params, hold_m=self.interval_m)
         self.sigma, self.noise_scale, self.standstill_requery_s = float(sigma), float(noise_scale), standstill_requery_s
         self.rng = _expert_rng(seed)
@@ -108,6 +120,8 @@ class SparseExpert:
         self._last_query_time = -np.inf
         self.query_odometer: list[float] = []  # odometer [m] at each distance-triggered query
         self.standstill_queries = 0
+        self.light_queries = 0  # queries on a change of the next light's state (requery_on_light_change)
+        self._light_at_query: tuple[int, int] | None = None  # (stop line, its light's state) at the last query
 
     def reset(self, seed: int | None = None) -> None:
         """Forget the held command; call after ``env.reset`` (the wrapper does)."""
@@ -144,17 +158,32 @@ class SparseExpert:
         self._last_xy = xy
         due = self._odometer >= self._next_query
         standstill = not due and u.ego[3] < 0.3 and u.time - self._last_query_time >= self.standstill_requery_s - 1e-9
-        if due or standstill:
+        light = self._next_light() if self.requery_on_light_change else None
+        changed = light_changed(self._light_at_query, light) and not (due or standstill)
+        if due or standstill or changed:
             self.mean, self.sample_std = self.query()
             self._last_query_time = u.time
+            self._light_at_query = light
             if due:
                 self.query_odometer.append(self._odometer)
                 # from where the query was due, so that the mean interval is interval_m, not more
                 self._next_query = max(self._next_query + self._interval(), self._odometer)
-            else:
+            elif standstill:
                 self.standstill_queries += 1
-        self.fresh = bool(due or standstill)
+            else:
+                self.light_queries += 1
+        self.fresh = bool(due or standstill or changed)
         return self.fresh
+
+    def _next_light(self) -> tuple[int, int] | None:
+        """The next stop line of the route ahead of the ego within the dense expert's ``horizon``, as ``(its index
+        in the route's stop lines, its light's state)``; ``None`` without one."""
+        u = self.env.unwrapped
+        for i, (s_stop, j, arm) in enumerate(u.route.stop_lines):
+            if s_stop >= u.route_s - 0.5:  # as DenseExpert._light_gaps: a line just crossed is behind
+                seen = s_stop - u.route_s <= self.dense.params.horizon
+                return (i, int(u.lights[u.town.junction_id[j], arm])) if seen else None
+        return None
 
     def _interval(self) -> float:
         """The distance [m] to the next query: ``flagged_interval_m`` while the last query raised one of
@@ -181,6 +210,12 @@ class SparseExpert:
         """Mean distance [m] between consecutive distance-triggered queries of this episode."""
         q = np.asarray(self.query_odometer)
         return float(np.diff(q).mean()) if len(q) > 1 else float("nan")
+
+
+def light_changed(at_query: tuple[int, int] | None, now: tuple[int, int] | None) -> bool:
+    """Whether the light of the same stop line has changed its state since the last query (each ``(stop line,
+    state)`` or ``None``, :meth:`SparseExpert._next_light`); a line coming into view or left behind is no change."""
+    return at_query is not None and now is not None and at_query[0] == now[0] and at_query[1] != now[1]
 
 
 def is_hazard(reasons: np.ndarray, slowdown: np.ndarray, kinds: tuple[str, ...] = HAZARDS) -> bool:
