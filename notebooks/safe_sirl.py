@@ -42,7 +42,11 @@
 # `safe sirl (final)`. And one fixed after that design had run on every route, before any run of its own, on route00
 # (and `test`) and route03, then route01-02: **safe sirl (final) + pedestrian hold**
 # (`hazard_keys: {hazard: [1], swerve: [0, 1], pedestrian: [0, 1]}`), the same with the steering held too where
-# the speed hazard is a pedestrian (the prior's `pedestrian` flag). **The claims checked**: a TR gain over the
+# the speed hazard is a pedestrian (the prior's `pedestrian` flag). Two more aimed at the prior, each fixed before any
+# run of its own: **safe sirl (final) + flagged queries** (`flagged_interval_m: 1.0`, the prior queried every 1 m
+# while it flags a swerve or a pedestrian) and on it **flagged queries + light re-query**
+# (`requery_on_light_change: true`, the prior queried too where the next light changes its state), each with its
+# prior alone on the same episodes (`sparse expert + ...`). **The claims checked**: a TR gain over the
 # sparse expert of at least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving
 # score at least the expert's, collisions of each kind and red lights at most its); and safe while learning (the
 # training episodes' collisions and red lights at most what the expert makes in as many). The final design was
@@ -77,6 +81,8 @@ route_policies = [
     "safe sirl (final) + pedestrian hold",
     "safe sirl (final) + flagged queries",
     "sparse expert + flagged queries",  # its prior alone, on the same episodes
+    "flagged queries + light re-query",
+    "sparse expert + flagged queries + light re-query",  # its prior alone
 ]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 # the designs driven again on route00 on fresh episodes, beside the sparse expert (needs the models, or their cache)
@@ -84,6 +90,7 @@ fresh_policies = [
     "first + lane reward + pose features",
     "safe sirl (final)",
     "safe sirl (final) + pedestrian hold",
+    "safe sirl (final) + flagged queries",  # added after its runs, before any of its fresh episodes was driven
 ]
 fresh_episodes = 20  # per run: env seeds from its evaluation seed + 50, which no study's evaluation drives
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
@@ -94,6 +101,7 @@ probe_policies = [
     "first + lane reward + pose features",
     "safe sirl (final)",
     "safe sirl (final) + pedestrian hold",
+    "safe sirl (final) + flagged queries",
     "base (four changes)",
 ]
 contrasts = [  # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)
@@ -144,6 +152,22 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
         "flagged queries, on its own prior alone",
         "safe sirl (final) + flagged queries",
         "sparse expert + flagged queries",
+    ],
+    [
+        "light re-query, beside the other seven",
+        "flagged queries + light re-query",
+        "safe sirl (final) + flagged queries",
+    ],
+    [
+        "light re-query, on the sparse expert with flagged queries alone",
+        "sparse expert + flagged queries + light re-query",
+        "sparse expert + flagged queries",
+    ],
+    ["light re-query, on the paper's prior", "flagged queries + light re-query", "sparse-expert"],
+    [
+        "light re-query, on its own prior alone",
+        "flagged queries + light re-query",
+        "sparse expert + flagged queries + light re-query",
     ],
 ]
 

@@ -68,6 +68,23 @@
 #     test) and route03 first, where the final design missed, then route01-02.
 #     Rule, fixed with it: if it meets the whole goal over the four training routes together (the pick's reading,
 #     below) and route by route on every route where the final design meets it, it becomes the final design.
+#     Outcome (2026-12-23, all 25 runs, AMD EPYC): over the four routes it meets the whole goal (TR +23.9% [17.9,
+#     29.8]; pedestrians 0.035, static 0.000, vehicles 0.54 per episode against the expert's 0.253, 0.198, 1.32; red
+#     lights 0.0025 against 0.0025; 28.0 training collisions against 82.2), and on route01; on route02 it misses by
+#     one red light in 100 episodes (0.01 against none, TR +33.5% [26.3, 40.8]). So by the rule it is not the final
+#     design: "safe sirl (final)" keeps its label, and flagged queries stays its extension.
+#   light re-query (2026-12-23, fixed after flagged queries had run on every route, before any run of its own): both
+#     of flagged queries' red lights (route02 seed 0 episode 11, `test` seed 0 episode 7) are a held "go": the
+#     learners held the car at or near a standstill (w about 0.8-0.9) while the prior's last query, made on green,
+#     said go; the light turned amber between two queries, and at the next one, 5 m on, the prior was too close to
+#     stop and went on into the red. The dense expert, which replans every step, runs no red light. requery_on_light_
+#     change queries the prior also where the light of the next stop line ahead (within the dense expert's 60 m
+#     horizon) has changed its state since the last query (sirl.experts.SparseExpert), so a held go is re-decided at
+#     amber, when the car can still stop; no value to choose. One change on flagged queries, its ablation; on
+#     route02 first (where flagged queries missed), route00 (and test), then route01 and route03; its prior alone
+#     (the sparse expert with both options) on the same episodes. Rule, fixed with it: the same as flagged queries':
+#     if it meets the whole goal over the four training routes together and route by route on route01 and route02,
+#     it becomes the final design.
 # Which design is the final one (2026-12-23, fixed while seeds 2-4 of pedestrian hold on route01-02 were running,
 #   before any of their results): the goal read over the four training routes together, as the paper's statistic
 #   reads TR (safe_sirl_pooled: each count per episode against the sparse expert's on the same episodes, by means;
@@ -208,12 +225,31 @@ runs:
     eval_routes: train
     eval_episodes: {param: eval_episodes}
     variants: *flagged
-  - methods: [sparse-expert]         # the prior of flagged queries alone, on the same evaluation episodes
+  - methods: [sirl]
+    routes: first
+    budget: long_steps
+    eval_routes: train+generalise   # route00 and test
+    eval_episodes: {param: eval_episodes}
+    variants: &light
+      "flagged queries + light re-query": {
+        fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
+        hazard_keys: {hazard: [1], swerve: [0, 1]},
+        env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true, flagged_interval_m: 1.0,
+                     requery_on_light_change: true}}
+  - methods: [sirl]
+    routes: [route02, route01, route03]   # route02 first (where flagged queries missed), then the others
+    budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants: *light
+  - methods: [sparse-expert]         # the priors of flagged queries and of light re-query alone, on the same episodes
     routes: train
     eval_routes: train+generalise
     eval_episodes: {param: eval_episodes}
     variants:
       "sparse expert + flagged queries": {env_config: {flagged_interval_m: 1.0}}
+      "sparse expert + flagged queries + light re-query": {env_config: {flagged_interval_m: 1.0,
+                                                                        requery_on_light_change: true}}
   - methods: [sparse-expert, dense-expert]
     routes: train
     eval_routes: train
