@@ -560,6 +560,23 @@ def test_collision_window_by_hand():
     assert np.isnan(empty["w"]) and np.isnan(empty["lateral_max"]), "a hit at the reset has no window"
 
 
+def test_red_light_windows_by_hand():
+    from sirl.experiments.probes import red_light_windows
+
+    lights = [(0, GREEN)] * 3 + [(0, AMBER)] * 3 + [(0, RED)] * 2 + [(1, GREEN)]  # crossing line 0 at step 8
+    speeds, ws = [3.0, 2.0, 1.0, 0.2, 0.3, 1.0, 2.0, 3.0, 4.0], [0.9, 0.9, 0.9, 0.8, 0.6, 0.4, 0.4, 0.4, 0.5]
+    fresh = [False, True, False, False, True, False, False, False, False]
+    steps = [(0.1 * k, speeds[k], ws[k], fresh[k], lights[k], k == 8) for k in range(9)]
+    (got,) = red_light_windows(steps)
+    assert got["time_s"] == pytest.approx(0.8) and got["ego_speed"] == 4.0
+    assert got["not_green_s"] == pytest.approx(0.5) and got["speed_then"] == 0.2, "amber from step 3"
+    assert got["queries_since"] == 1 and got["last_query_s"] == pytest.approx(0.4)
+    assert got["w_since"] == pytest.approx(np.mean([0.8, 0.6, 0.4, 0.4, 0.4]))
+    never = red_light_windows([(0.1 * k, 1.0, 0.5, False, (0, RED), k == 3) for k in range(4)])[0]
+    assert np.isnan(never["not_green_s"]) and np.isnan(never["last_query_s"]), "never seen green, never queried"
+    assert red_light_windows([(*s[:5], False) for s in steps]) == [], "no red light, no row"
+
+
 def test_penalised_split_counts_by_hand():
     from sirl.experiments import penalised_split
 
@@ -585,7 +602,7 @@ def test_probes_drive_the_runs_own_evaluation_episodes(tmp_path):
     """The probes' episodes are the evaluation's: as many collisions of each kind as the run's evaluation there,
     and as many penalised steps as its TR charges."""
     from sirl.evaluation import evaluate
-    from sirl.experiments import collision_context, penalised_where
+    from sirl.experiments import collision_context, penalised_where, red_light_context
     from sirl.experiments.stats import penalised_steps
     from sirl.spec import train_spec
     from sirl.training import train
@@ -600,6 +617,8 @@ def test_probes_drive_the_runs_own_evaluation_episodes(tmp_path):
         assert len(rows) == sum(e[f"collisions_{kind}"] for e in evals), kind
         assert rows.empty or (rows["w"].between(0, 1).all() and rows["seed"].isin(seeds).all())
         assert rows.empty or (rows["pedestrian_share"] <= rows["hazard_share"]).all(), "a subset of the hazard flag"
+    reds = red_light_context(tmp_path / "sirl", seeds)
+    assert len(reds) == sum(e["red_lights"] for e in evals), "as many red lights as its evaluation"
     from sirl.experiments.probes import _probe_driver
 
     _, args, _ = _probe_driver(tmp_path / "sirl", None, "route01")  # another route, in the run's own env config

@@ -35,6 +35,7 @@ from sirl.experiments.probes import (
     penalised_split,
     penalised_where,
     penalised_where_runs,
+    red_light_context,
     rl_only_evals,
 )
 from sirl.experiments.stats import fmt, mean_ci, per_seed, summarise, verdict
@@ -68,7 +69,7 @@ __all__ = [
     "ensemble_spread", "fmt", "fresh_evals",
     "learning_curves", "load_study", "mean_ci", "mechanism_effects", "paired_episodes", "paper", "penalised_split",
     "penalised_split_table", "penalised_where", "penalised_where_runs",
-    "per_seed", "profile", "profiles",
+    "per_seed", "profile", "profiles", "red_light_context",
     "rl_only_evals",
     "safe_sirl_pooled", "safe_sirl_table", "safe_sirl_verdicts", "safety_ci_verdicts", "show",
     "study", "study_specs", "summarise", "table1", "table2", "table2_variance", "table3", "table4",

@@ -258,6 +258,69 @@ def collision_window(hit: dict, steps: list[tuple], period: float, before_s: flo
             "lateral_max": of(np.max, 4)}  # fmt: skip
 
 
+def red_light_context(run_dir, seeds, env_args: dict | None = None, route: str | None = None):
+    """Why a run crossed a red light: a trained SIRL run's composite policy (deterministic, as evaluated) drives
+    the env episodes ``seeds`` on its training route (or ``route``), and each red light it runs is a row
+    (:func:`red_light_windows`): the episode's seed, the crossing, and what happened from the moment that light
+    left green: its ego speed then, the prior's queries since, and the RL policy's mean fusion weight ``w``.
+    ``run_dir`` None: the sparse expert's prior drives instead, in the env of ``env_args``, as in
+    :func:`collision_context` (``w`` NaN)."""
+    import pandas as pd
+
+    from sirl.episode import run_episode
+    from sirl.training import make_env
+
+    driver, env_args, weight = _probe_driver(run_dir, env_args, route)
+    env = make_env(seed=int(seeds[0]), **env_args)
+    prior = env.get_wrapper_attr("prior")
+    rows = []
+    for seed in seeds:
+        steps = []
+
+        def record(k, obs, info, done, steps=steps):
+            if k > 0:
+                w = weight(obs, info) if weight is not None else float("nan")
+                steps.append((env.unwrapped.time, float(env.unwrapped.ego[3]), w, bool(info["prior"]["fresh"]),
+                              prior.next_light(), bool(info["events"].get("red_lights"))))  # fmt: skip
+
+        run_episode(env, driver, int(seed), on_step=record)
+        rows += [{"seed": int(seed), **r} for r in red_light_windows(steps)]
+    env.close()
+    return pd.DataFrame(rows)
+
+
+def red_light_windows(steps: list[tuple]) -> list[dict]:
+    """The red lights of an episode's ``steps`` (one ``(time, speed, w, fresh, light, red)`` per policy step: the
+    prior's query at that step, the next stop line and its light's state ``(line, state)`` or None,
+    :meth:`sirl.experts.SparseExpert.next_light`, and whether the step crossed a line on red), each a dict: the
+    crossing's ``time_s`` and ``ego_speed``; ``not_green_s``, how long before it that line's light left green,
+    and ``speed_then``, the ego's speed at that step; ``queries_since``, the prior's queries from then up to the
+    crossing; ``last_query_s``, the time from the last query to the crossing; and ``w_since``, the mean w from
+    then on (all NaN where the light was never seen green)."""
+    from sirl.envs.dynamics import GREEN
+
+    def of(light, line) -> bool:  # a step's light is that stop line's
+        return light is not None and light[0] == line
+
+    nan, out = float("nan"), []
+    for i, (t, v, _, _, _, red) in enumerate(steps):
+        if not red:
+            continue
+        line = steps[i - 1][4][0] if i > 0 and steps[i - 1][4] is not None else None  # the line it crossed
+        j = i - 1
+        while j >= 0 and of(steps[j][4], line) and steps[j][4][1] != GREEN:
+            j -= 1
+        seen = j >= 0 and of(steps[j][4], line)  # that line's light green at step j, not green from j + 1 on
+        since = steps[j + 1 : i] if seen else []
+        queries = [k for k in range(i) if steps[k][3]]
+        out.append({"time_s": t, "ego_speed": v, "not_green_s": t - since[0][0] if since else nan,
+                    "speed_then": since[0][1] if since else nan,
+                    "queries_since": sum(s[3] for s in since) if since else nan,
+                    "last_query_s": t - steps[queries[-1]][0] if queries else nan,
+                    "w_since": float(np.mean([s[2] for s in since])) if since else nan})  # fmt: skip
+    return out
+
+
 def penalised_where(seeds, run_dir=None, env_args: dict | None = None, keys: tuple[str, ...] = ("hazard", "swerve"),
                     stopped_mps: float = 0.5):  # fmt: skip
     """Where the penalised steps of an episode fall (the steps off the desired pose, 0.01 of TR each): on the steps

@@ -158,7 +158,7 @@ class SparseExpert:
         self._last_xy = xy
         due = self._odometer >= self._next_query
         standstill = not due and u.ego[3] < 0.3 and u.time - self._last_query_time >= self.standstill_requery_s - 1e-9
-        light = self._next_light() if self.requery_on_light_change else None
+        light = self.next_light() if self.requery_on_light_change else None
         changed = light_changed(self._light_at_query, light) and not (due or standstill)
         if due or standstill or changed:
             self.mean, self.sample_std = self.query()
@@ -175,7 +175,7 @@ class SparseExpert:
         self.fresh = bool(due or standstill or changed)
         return self.fresh
 
-    def _next_light(self) -> tuple[int, int] | None:
+    def next_light(self) -> tuple[int, int] | None:
         """The next stop line of the route ahead of the ego within the dense expert's ``horizon``, as ``(its index
         in the route's stop lines, its light's state)``; ``None`` without one."""
         u = self.env.unwrapped
@@ -214,7 +214,7 @@ class SparseExpert:
 
 def light_changed(at_query: tuple[int, int] | None, now: tuple[int, int] | None) -> bool:
     """Whether the light of the same stop line has changed its state since the last query (each ``(stop line,
-    state)`` or ``None``, :meth:`SparseExpert._next_light`); a line coming into view or left behind is no change."""
+    state)`` or ``None``, :meth:`SparseExpert.next_light`); a line coming into view or left behind is no change."""
     return at_query is not None and now is not None and at_query[0] == now[0] and at_query[1] != now[1]
 
 
