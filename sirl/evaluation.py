@@ -82,10 +82,7 @@ def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
     if spec.driver == registry.role("prior"):  # the sparse expert's queries
         expert = driver.expert
         out["mean_query_interval_m"] = expert.mean_query_interval()
-        out["distance_queries"] = len(expert.query_odometer)
-        out["standstill_queries"] = expert.standstill_queries
-        if expert.requery_on_light_change:
-            out["light_queries"] = expert.light_queries
+        out.update(_queries(expert))
     env.close()
     return out
 
