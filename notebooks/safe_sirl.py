@@ -91,6 +91,7 @@ fresh_policies = [
     "safe sirl (final)",
     "safe sirl (final) + pedestrian hold",
     "safe sirl (final) + flagged queries",  # added after its runs, before any of its fresh episodes was driven
+    "flagged queries + light re-query",  # so too
 ]
 fresh_episodes = 20  # per run: env seeds from its evaluation seed + 50, which no study's evaluation drives
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)

@@ -85,6 +85,11 @@
 #     (the sparse expert with both options) on the same episodes. Rule, fixed with it: the same as flagged queries':
 #     if it meets the whole goal over the four training routes together and route by route on route01 and route02,
 #     it becomes the final design.
+#     Outcome (2026-12-24, all 20 runs, AMD EPYC): in deployment it meets the whole goal over the four routes (TR
+#     +25.0% [21.4, 28.6]; pedestrians 0.053, static 0.000, vehicles 0.53, red lights 0 per episode against the
+#     expert's 0.253, 0.198, 1.32, 0.0025) and on every route and test; while learning one run (route03, seed 1) ran
+#     one red light: 0.2 per seed over the four routes against the expert's 0.116 in as many episodes. So it misses
+#     the whole goal over the four routes on training red lights, and by the rule it is not the final design.
 # Which design is the final one (2026-12-23, fixed while seeds 2-4 of pedestrian hold on route01-02 were running,
 #   before any of their results): the goal read over the four training routes together, as the paper's statistic
 #   reads TR (safe_sirl_pooled: each count per episode against the sparse expert's on the same episodes, by means;
