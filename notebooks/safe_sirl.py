@@ -45,8 +45,10 @@
 # the speed hazard is a pedestrian (the prior's `pedestrian` flag). Two more aimed at the prior, each fixed before any
 # run of its own: **safe sirl (final) + flagged queries** (`flagged_interval_m: 1.0`, the prior queried every 1 m
 # while it flags a swerve or a pedestrian) and on it **flagged queries + light re-query**
-# (`requery_on_light_change: true`, the prior queried too where the next light changes its state), each with its
-# prior alone on the same episodes (`sparse expert + ...`). **The claims checked**: a TR gain over the
+# (`requery_on_light_change: true`, the prior queried too where the next light changes its state), and on that
+# **flagged queries + light re-query + stop-line hold** (`stop_line_hold: true`, the prior braking where the car
+# stands at a stop line on amber or red, whatever its noisy samples say), each with its prior alone on the same
+# episodes (`sparse expert + ...`). **The claims checked**: a TR gain over the
 # sparse expert of at least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving
 # score at least the expert's, collisions of each kind and red lights at most its); and safe while learning (the
 # training episodes' collisions and red lights at most what the expert makes in as many). The final design was
@@ -83,6 +85,8 @@ route_policies = [
     "sparse expert + flagged queries",  # its prior alone, on the same episodes
     "flagged queries + light re-query",
     "sparse expert + flagged queries + light re-query",  # its prior alone
+    "flagged queries + light re-query + stop-line hold",
+    "sparse expert + flagged queries + light re-query + stop-line hold",  # its prior alone
 ]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 # the designs driven again on route00 on fresh episodes, beside the sparse expert (needs the models, or their cache)
@@ -92,6 +96,7 @@ fresh_policies = [
     "safe sirl (final) + pedestrian hold",
     "safe sirl (final) + flagged queries",  # added after its runs, before any of its fresh episodes was driven
     "flagged queries + light re-query",  # so too
+    "flagged queries + light re-query + stop-line hold",  # added before any of its runs
 ]
 fresh_episodes = 20  # per run: env seeds from its evaluation seed + 50, which no study's evaluation drives
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
@@ -103,6 +108,7 @@ probe_policies = [
     "safe sirl (final)",
     "safe sirl (final) + pedestrian hold",
     "safe sirl (final) + flagged queries",
+    "flagged queries + light re-query",
     "base (four changes)",
 ]
 contrasts = [  # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)

@@ -227,6 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--requery-on-light-change", action="store_true", default=None,
                    help="beyond the paper: the prior queried also where the next light changes its state, so that "
                    "a held go is re-decided at amber (default: off)")  # fmt: skip
+    t.add_argument("--stop-line-hold", action="store_true", default=None,
+                   help="beyond the paper: the prior brakes where the car stands at a stop line on amber or red, "
+                   "whatever its noisy samples say (default: off)")  # fmt: skip
     t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=None,
                    help="SIRL: learners in the ensemble (None: configs/methods.yaml, 3)")  # fmt: skip
     t.add_argument("--fusion-space", choices=["pretanh", "action"], default=None,
@@ -323,6 +326,8 @@ def train_cmd(args) -> int:
         env_config["flagged_interval_m"] = args.flagged_interval_m  # a make_env argument: the prior's
     if args.requery_on_light_change:
         env_config["requery_on_light_change"] = True  # the same
+    if args.stop_line_hold:
+        env_config["stop_line_hold"] = True  # the same
     spec = train_spec(args.method, args.route, args.seed, args.steps, args.sigma_psi, args.traffic, env_config,
                       hyper)  # fmt: skip
     finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches

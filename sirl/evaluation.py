@@ -132,12 +132,14 @@ def evaluation_rows(run_dir: str | Path, route=None, episodes: int = 1, seed: in
 
 def _queries(prior) -> dict[str, int]:
     """The prior's queries of the episode just driven (a :class:`~sirl.experts.SparseExpert`'s; none for another
-    prior): ``distance_queries`` and ``standstill_queries``, and ``light_queries`` where it re-queries on a light's
-    change, as an expert's episode reports them."""
+    prior): ``distance_queries`` and ``standstill_queries``, ``light_queries`` where it re-queries on a light's
+    change and ``stop_line_holds`` where it holds at a stop line, as an expert's episode reports them."""
     if not hasattr(prior, "query_odometer"):
         return {}
     light = {"light_queries": prior.light_queries} if prior.requery_on_light_change else {}
-    return {"distance_queries": len(prior.query_odometer), "standstill_queries": prior.standstill_queries, **light}
+    hold = {"stop_line_holds": prior.stop_line_holds} if prior.stop_line_hold else {}
+    return {"distance_queries": len(prior.query_odometer), "standstill_queries": prior.standstill_queries, **light,
+            **hold}  # fmt: skip
 
 
 def differs_from_training(run_dir: str | Path, route=None, traffic: str | None = None,

@@ -29,7 +29,8 @@ from sirl.spec import TRAFFIC_DEFAULT, TrainSpec
 from sirl.threads import set_training_threads
 
 # make_env's arguments that are the prior's
-PRIOR_OPTIONS = ("interval_m", "mode", "n_samples", "flagged_interval_m", "flagged_keys", "requery_on_light_change")
+PRIOR_OPTIONS = ("interval_m", "mode", "n_samples", "flagged_interval_m", "flagged_keys", "requery_on_light_change",
+                 "stop_line_hold")  # fmt: skip
 
 
 def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT, seed: int = 0, mode: str = "hold",
@@ -37,7 +38,7 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
              render_mode: str | None = None, training_reward: str = "tr", lane_reward: float | None = None,
              pose_features: bool = False, flagged_interval_m: float | None = None,
              flagged_keys: tuple[str, ...] | list[str] = ("swerve", "pedestrian"),
-             requery_on_light_change: bool = False, **config) -> gym.Env:  # fmt: skip
+             requery_on_light_change: bool = False, stop_line_hold: bool = False, **config) -> gym.Env:  # fmt: skip
     """``sirl/Town-v0`` with the sparse expert's prior in ``info["prior"]``.
 
     ``record_to``: a CSV path for the executed actions and the prior of the first episode
@@ -50,7 +51,9 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
     at TR's scale (beyond the paper: :class:`sirl.wrappers.PoseFeaturesWrapper`). ``flagged_interval_m`` and
     ``flagged_keys``: the prior queried more often while it flags a swerve or a pedestrian (beyond the paper;
     ``None`` is off: :class:`sirl.experts.SparseExpert`). ``requery_on_light_change``: the prior queried also
-    where the next light changes its state (beyond the paper; ``False`` is off).
+    where the next light changes its state (beyond the paper; ``False`` is off). ``stop_line_hold``: the prior
+    brakes where the car stands at a stop line on amber or red, whatever its noisy samples say (beyond the paper;
+    ``False`` is off).
     """
     import sirl  # noqa: F401
     from sirl.experts import SparseExpert
@@ -83,6 +86,7 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
         flagged_interval_m=flagged_interval_m,
         flagged_keys=flagged_keys,
         requery_on_light_change=requery_on_light_change,
+        stop_line_hold=stop_line_hold,
     )
     env = PriorInfoWrapper(env, prior)
     if record_to is not None:

@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sirl.envs.dynamics import AMBER, GREEN, INFRACTION_FACTORS, RED, driving_score
+from sirl.envs.dynamics import AMBER, BRAKE_THRESHOLD, GREEN, INFRACTION_FACTORS, RED, driving_score
 from sirl.errors import InputError
 from sirl.experts import SparseExpert
-from sirl.experts.sparse import HAZARD_SLOWDOWN, PEDESTRIAN_HAZARDS, is_hazard, light_changed
+from sirl.experts.dense import STANDING_SPEED, STOP_GAP
+from sirl.experts.sparse import HAZARD_SLOWDOWN, PEDESTRIAN_HAZARDS, is_hazard, light_changed, stands_at_stop_line
 from sirl.wrappers import OFF_ROAD_FACTOR, InfractionPenaltyWrapper, PoseFeaturesWrapper, lane_penalty, pose_features
 from tests.helpers import LONG_GREEN, LONG_PERIOD, QUIET, force_light, make_env
 
@@ -257,6 +258,96 @@ def test_a_bad_light_requery_is_named(bad):
         SparseExpert(make_env(0, route="route00", **QUIET), requery_on_light_change=bad)
 
 
+def test_stands_at_stop_line_by_hand():
+    """The dense expert's light rule for a standing car, at the car's own position: brake where it has reached the
+    place it stops at (the gap there below STOP_GAP), before the line, on amber or red; not moving, past the line,
+    on green, or farther back (where it creeps up)."""
+    assert stands_at_stop_line(-6.0, 0.04, 0.0, RED), "stopped for another hazard with its centre on the line"
+    assert stands_at_stop_line(STOP_GAP - 1e-6, 9.0, STANDING_SPEED - 1e-6, AMBER)
+    assert not stands_at_stop_line(-6.0, 0.04, 0.0, GREEN)
+    assert not stands_at_stop_line(-6.0, 0.0, 0.0, RED) and not stands_at_stop_line(-6.0, -0.1, 0.0, RED), "crossed"
+    assert not stands_at_stop_line(-6.0, 0.04, STANDING_SPEED, RED), "moving: it may have committed"
+    assert not stands_at_stop_line(STOP_GAP, 9.0, 0.0, RED), "farther back the expert creeps up to its place"
+
+
+def _standing_on_the_line(seed: int, to_line: float, **kw):
+    """A sparse expert (``kw``: its options; 8 noisy samples) on an empty route00 whose ego stands with its centre
+    ``to_line`` m before the first stop line, that light red; the env and the expert."""
+    env = make_env(0, route="route00", **QUIET, **LONG_GREEN)
+    s_stop, junction, arm = env.route.stop_lines[0]
+    force_light(env, junction, arm, green=False)
+    (p,), (h,) = env.route.polyline.at(np.array([s_stop - to_line]))
+    env.ego[:] = [p[0], p[1], h, 0.0]
+    env._hint = int(np.searchsorted(env.route.polyline.s, s_stop - to_line))
+    env._track_route()
+    return env, SparseExpert(env, seed=seed, **kw)
+
+
+def test_the_stop_line_hold_keeps_a_car_standing_on_the_line_at_red_from_crossing_it():
+    """The failure it is for: the car stands with its centre 4 cm before the line at red. Without the hold, the
+    prior's samples read their own noisy positions and for some seeds their majority drives on, over the line on
+    red; with it, every seed brakes, raises the hazard flag and stays before the line, and a query it changes is
+    counted. Where the samples already brake, the hold changes nothing."""
+    went = 0
+    for seed in range(20):
+        env, plain = _standing_on_the_line(seed, 0.04)
+        p = plain()
+        _, held = _standing_on_the_line(seed, 0.04, stop_line_hold=True)
+        h = held()
+        assert h["fresh"] and h["mean"][1] == 0.0 and h["hazard"] is True
+        np.testing.assert_array_equal(h["mean"][0], p["mean"][0])
+        if p["mean"][1] >= BRAKE_THRESHOLD:
+            went += 1
+            assert held.stop_line_holds == 1
+            for _ in range(10):
+                env.step(plain.act())
+            assert env.m["red_lights"] == 1, "the plain prior's go crosses the line on red"
+        else:
+            assert held.stop_line_holds == 0 and h["hazard"] == p["hazard"]
+            np.testing.assert_array_equal(h["mean"], p["mean"])
+        for _ in range(10):
+            held.env.step(held.act())
+        u = held.env.unwrapped
+        assert u.m["red_lights"] == 0 and u.route_s < u.route.stop_lines[0][0]
+    assert 0 < went < 20, f"the samples split about the line: {went} of 20 seeds drove on without the hold"
+
+
+def test_the_stop_line_hold_changes_nothing_farther_back_or_on_green():
+    """Standing 20 m before a red line the expert creeps up to its place, and on green it drives: the hold's
+    prior is the plain prior's, bit for bit."""
+    for to_line, green in ((20.0, False), (0.04, True)):
+        env, plain = _standing_on_the_line(3, to_line)
+        _, held = _standing_on_the_line(3, to_line, stop_line_hold=True)
+        if green:
+            _, junction, arm = env.route.stop_lines[0]
+            force_light(env, junction, arm, green=True)
+            force_light(held.env, junction, arm, green=True)
+        p, h = plain(), held()
+        np.testing.assert_array_equal(h["mean"], p["mean"])
+        assert p["mean"][1] >= BRAKE_THRESHOLD and held.stop_line_holds == 0 and h["hazard"] == p["hazard"]
+
+
+def test_make_env_gives_the_prior_the_stop_line_hold_and_an_old_pickle_resumes_without_it():
+    import pickle
+
+    from sirl.training import make_env as make_town
+
+    prior = make_town("route00", "light", 0, stop_line_hold=True).get_wrapper_attr("prior")
+    assert prior.stop_line_hold is True and prior.stop_line_holds == 0
+    assert make_town("route00", "light", 0).get_wrapper_attr("prior").stop_line_hold is False, "off by default"
+    _, expert = _standing_on_the_line(0, 0.04, stop_line_hold=True)
+    for k in ("stop_line_hold", "stop_line_holds"):
+        del expert.__dict__[k]  # as a checkpoint written before the option
+    old = pickle.loads(pickle.dumps(expert))
+    assert old()["fresh"] and old.stop_line_holds == 0 and not old.stop_line_hold
+
+
+@pytest.mark.parametrize("bad", [1, "yes", None])
+def test_a_bad_stop_line_hold_is_named(bad):
+    with pytest.raises(ValueError, match=f"stop_line_hold: bad value {bad!r}; allowed: true or false"):
+        SparseExpert(make_env(0, route="route00", **QUIET), stop_line_hold=bad)
+
+
 def test_an_expert_run_gives_the_prior_options_of_its_env_config_to_the_sparse_expert(monkeypatch):
     """The study's "sparse expert + flagged queries" row: the env config's prior options go to the sparse
     expert (as make_env gives them to a learner's prior), the rest to the env; the dense expert has no prior."""
@@ -274,17 +365,20 @@ def test_an_expert_run_gives_the_prior_options_of_its_env_config_to_the_sparse_e
         spec("dense-expert", "route00", 0, env_config={"flagged_interval_m": 1.0})
 
 
-def test_an_expert_run_with_the_light_requery_reports_its_light_queries():
-    """The study's "sparse expert + flagged queries + light re-query" row: the option reaches the driving expert,
-    whose episode rows count its light queries; a run without it has no such column."""
+def test_an_expert_run_with_the_light_requery_and_the_stop_line_hold_reports_their_counts():
+    """The study's rows of the prior alone with the light re-query and the stop-line hold: the options reach the
+    driving expert, whose episode rows count its light queries and its stop-line holds; a run without them has no
+    such columns."""
     from sirl.runner import drive_expert, spec
 
     short = {"eval_episodes": 1, "traffic": "none"}
     (on,) = drive_expert(spec("sparse-expert", "route00", 0, **short,
-                              env_config={"requery_on_light_change": True, "time_limit_s": 5.0}))  # fmt: skip
+                              env_config={"requery_on_light_change": True, "stop_line_hold": True,
+                                          "time_limit_s": 5.0}))  # fmt: skip
     (off,) = drive_expert(spec("sparse-expert", "route00", 0, **short, env_config={"time_limit_s": 5.0}))
     assert on["light_queries"] == 0 and on["distance_queries"] >= 1, "no light changes state in 5 s here"
-    assert "light_queries" not in off and on["total_reward"] == off["total_reward"]
+    assert on["stop_line_holds"] == 0, "no stop line is reached in 5 s"
+    assert "light_queries" not in off and "stop_line_holds" not in off and on["total_reward"] == off["total_reward"]
 
 
 def _sirl(sigma_psi_hazard, **kw):
@@ -532,19 +626,20 @@ def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
     args = ["train", "--steps", "120", "--out", str(out), "--traffic", "none", "--no-progress",
             "--sigma-psi-hazard", "0.001", "--hazard-keys", "hazard,swerve", "--training-reward", "infraction",
             "--lane-reward", "0.1", "--pose-features", "--flagged-interval-m", "1",
-            "--requery-on-light-change", "--env-config",
+            "--requery-on-light-change", "--stop-line-hold", "--env-config",
             '{"time_limit_s": 4}']  # fmt: skip
     assert main(args) == 0
     spec = json.loads((out / "run.json").read_text())
     assert spec["hyper"]["sigma_psi_hazard"] == 0.001 and spec["env_config"]["training_reward"] == "infraction"
     assert spec["hyper"]["hazard_keys"] == ["hazard", "swerve"] and spec["env_config"]["lane_reward"] == 0.1
     assert spec["env_config"]["pose_features"] is True and spec["env_config"]["flagged_interval_m"] == 1.0
-    assert spec["env_config"]["requery_on_light_change"] is True
+    assert spec["env_config"]["requery_on_light_change"] is True and spec["env_config"]["stop_line_hold"] is True
     assert main(["evaluate", str(out), "--episodes", "1"]) == 0, "its evaluation builds the env with them"
     from sirl.evaluation import evaluate
 
     row = evaluate(out)[0]  # the prior's queries of the episode, as an expert's episode reports them
     assert row["distance_queries"] >= 1 and row["standstill_queries"] >= 0 and row["light_queries"] >= 0
+    assert row["stop_line_holds"] == 0, "no stop line is reached in 4 s"
 
 
 def test_collision_window_by_hand():

@@ -90,6 +90,23 @@
 #     expert's 0.253, 0.198, 1.32, 0.0025) and on every route and test; while learning one run (route03, seed 1) ran
 #     one red light: 0.2 per seed over the four routes against the expert's 0.116 in as many episodes. So it misses
 #     the whole goal over the four routes on training red lights, and by the rule it is not the final design.
+#   stop-line hold (2026-12-24, session 30, fixed after light re-query had run on every route, before any run of its
+#     own): its one red light, while learning (route03 seed 1, training episode 9), replayed step by step (the run's
+#     training again on the AMD EPYC, its episodes.csv rows bit-equal): the prior braked for another hazard at
+#     green and the car stood with its centre 4 cm before the stop line, its front past it; the light turned amber,
+#     then red; at a standstill re-query on red the prior said go (throttle 0.42, w on the throttle 0.004: the prior's
+#     own command) and the car crossed on red. The sparse expert's one red light in its 400 evaluation episodes
+#     (route00 seed 4, episode 12) is the same: stopped for a leader with its centre 9 cm before the line, on red a
+#     standstill re-query went on. The dense expert's light rule holds a standing car before the line, but each Monte
+#     Carlo sample reads its own noisy position (0.1 m std), so about half of them put the car past the line and no
+#     longer stop for it; where they are the majority the prior drives on. stop_line_hold makes that rule read the
+#     ego's own position and speed: a query that finds the car standing with its centre before the next stop line,
+#     where the expert stops for it, on amber or red, brakes (sirl.experts.sparse.stands_at_stop_line), and raises
+#     the hazard flag; elsewhere the prior is the plain one, bit for bit. No value to choose. One change on flagged
+#     queries + light re-query, its ablation; route03 first (where that design missed), then route00 (and test),
+#     route01 and route02; its prior alone (the sparse expert with the three options) on the same episodes. Rule,
+#     fixed with it: the same as light re-query's: if it meets the whole goal over the four training routes together
+#     (learning included) and route by route on route01 and route02, it becomes the final design.
 # Which design is the final one (2026-12-23, fixed while seeds 2-4 of pedestrian hold on route01-02 were running,
 #   before any of their results): the goal read over the four training routes together, as the paper's statistic
 #   reads TR (safe_sirl_pooled: each count per episode against the sparse expert's on the same episodes, by means;
@@ -247,7 +264,30 @@ runs:
     eval_routes: train
     eval_episodes: {param: eval_episodes}
     variants: *light
-  - methods: [sparse-expert]         # the priors of flagged queries and of light re-query alone, on the same episodes
+  - methods: [sirl]
+    routes: [route03]               # where light re-query ran its red light while learning
+    budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants: &hold
+      "flagged queries + light re-query + stop-line hold": {
+        fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
+        hazard_keys: {hazard: [1], swerve: [0, 1]},
+        env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true, flagged_interval_m: 1.0,
+                     requery_on_light_change: true, stop_line_hold: true}}
+  - methods: [sirl]
+    routes: first
+    budget: long_steps
+    eval_routes: train+generalise   # route00 and test
+    eval_episodes: {param: eval_episodes}
+    variants: *hold
+  - methods: [sirl]
+    routes: [route01, route02]
+    budget: long_steps
+    eval_routes: train
+    eval_episodes: {param: eval_episodes}
+    variants: *hold
+  - methods: [sparse-expert]         # the priors of flagged queries and of light re-query and of the stop-line hold alone, on the same episodes
     routes: train
     eval_routes: train+generalise
     eval_episodes: {param: eval_episodes}
@@ -255,6 +295,8 @@ runs:
       "sparse expert + flagged queries": {env_config: {flagged_interval_m: 1.0}}
       "sparse expert + flagged queries + light re-query": {env_config: {flagged_interval_m: 1.0,
                                                                         requery_on_light_change: true}}
+      "sparse expert + flagged queries + light re-query + stop-line hold": {
+        env_config: {flagged_interval_m: 1.0, requery_on_light_change: true, stop_line_hold: true}}
   - methods: [sparse-expert, dense-expert]
     routes: train
     eval_routes: train

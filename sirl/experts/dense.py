@@ -20,6 +20,9 @@ from sirl.envs.geometry import to_local, wrap_to_pi
 from sirl.envs.traffic import NPC_LENGTH, NPC_WIDTH, Pedestrians
 from sirl.experts.perception import ExpertParams, Perception
 
+STOP_GAP = 0.3  # [m] a gap to where the expert stops below this brakes at once (throttle 0)
+STANDING_SPEED = 0.5  # [m/s] below this a car before a stop line has not committed to cross it
+
 
 class DenseExpert:
     """Privileged autopilot for :class:`~sirl.envs.town_env.TownEnv` (wrapped or not).
@@ -129,7 +132,7 @@ class DenseExpert:
         def stop_accel(gap: np.ndarray) -> np.ndarray:  # approach no faster than a comfortable stop allows
             vv = v.reshape(-1, *([1] * (gap.ndim - 1)))
             a = np.minimum(a_free.reshape(vv.shape), 1.5 * (np.sqrt(2 * p.comfort_decel * np.maximum(gap, 0.0)) - vv))
-            return np.where(gap < 0.3, -10.0, a)
+            return np.where(gap < STOP_GAP, -10.0, a)
 
         gap_v, v_lead = self._vehicle_gaps(z0, sc, offset)
         brake_term = v[:, None] * (v[:, None] - v_lead) / (2 * np.sqrt(p.max_accel * p.comfort_decel))
@@ -169,7 +172,7 @@ class DenseExpert:
             if not here.any():
                 continue
             state = u.lights[u.town.junction_id[j], arm]
-            standing = (v < 0.5) & (s0 < s_stop)  # stopped before the line: it has not committed, whatever the gap
+            standing = (v < STANDING_SPEED) & (s0 < s_stop)  # before the line: not committed, whatever the gap
             stop = (state == RED) | ((state == AMBER) & ((gap > v * v / (2 * 0.8 * z.brake_decel) - 1.0) | standing))
             stop &= here & ((gap > -u.ego_params.length / 2) | standing)  # not yet past it
             gap_out = np.where(stop, gap, gap_out)

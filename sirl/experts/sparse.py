@@ -16,8 +16,8 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
-from sirl.envs.dynamics import BRAKE_THRESHOLD
-from sirl.experts.dense import DenseExpert
+from sirl.envs.dynamics import BRAKE_THRESHOLD, GREEN
+from sirl.experts.dense import STANDING_SPEED, STOP_GAP, DenseExpert
 from sirl.experts.perception import ExpertParams, Perception
 
 # What limits the dense expert's speed where it knows best (sirl.experts.dense: DenseExpert.reasons): anything
@@ -63,6 +63,15 @@ class SparseExpert:
     the next stop line ahead (within the dense expert's ``horizon``) has changed its state since the last query,
     so that a held "go" is re-decided when that light turns amber, and a held stop when it turns green. These
     queries are counted in :attr:`light_queries` and leave the distance schedule as it was.
+
+    ``stop_line_hold`` (beyond the paper; ``False``, the paper's, is off): a query that finds the car standing with
+    its centre before the next stop line, at the place where the dense expert stops for it, while that light is
+    not green, brakes, whatever its samples say (:func:`stands_at_stop_line`, read at the ego's own position and
+    speed, as :meth:`next_light` reads the light). The dense expert's light rule holds a standing car before the
+    line, but each Monte Carlo sample reads its own noisy position (0.1 m std): a car that stopped for another
+    hazard with its centre a few centimetres before the line has about half its samples past it, and where those
+    are the majority the prior drives over the line on red. A query the hold turns into a brake raises the hazard
+    flag (it is a light's stop) and is counted in :attr:`stop_line_holds`.
     """
 
     MODES = ("hold", "gap")
@@ -72,13 +81,15 @@ class SparseExpert:
     flagged_keys = ("swerve", "pedestrian")
     requery_on_light_change = False  # the same
     light_queries = 0
+    stop_line_hold = False  # the same
+    stop_line_holds = 0
     _light_at_query = None
 
     def __init__(self, env: gym.Env, interval_m: float = 5.0, mode: str = "hold", n_samples: int = 8,
                  sigma: float = 0.01, noise_scale: float = 1.0, standstill_requery_s: float = 1.0,
                  params: ExpertParams | None = None, seed: int | None = None, flagged_interval_m: float | None = None,
                  flagged_keys: tuple[str, ...] | list[str] = ("swerve", "pedestrian"),
-                 requery_on_light_change: bool = False) -> None:  # fmt: skip
+                 requery_on_light_change: bool = False, stop_line_hold: bool = False) -> None:  # fmt: skip
         if not _metres(interval_m):
             raise ValueError(f"interval_m: bad value {interval_m!r}; allowed: a number of metres > 0")
         if flagged_interval_m is not None and not (_metres(flagged_interval_m) and flagged_interval_m <= interval_m):
@@ -89,6 +100,8 @@ class SparseExpert:
             raise ValueError(f"flagged_keys: bad value {flagged_keys!r}; allowed: distinct names of {list(FLAGS)}")
         if not isinstance(requery_on_light_change, bool):
             raise ValueError(f"requery_on_light_change: bad value {requery_on_light_change!r}; allowed: true or false")
+        if not isinstance(stop_line_hold, bool):
+            raise ValueError(f"stop_line_hold: bad value {stop_line_hold!r}; allowed: true or false")
         if mode not in self.MODES:
             raise ValueError(f"mode: bad value {mode!r}; allowed: {list(self.MODES)}")
         if not (isinstance(n_samples, int) and not isinstance(n_samples, bool) and n_samples >= 1):
@@ -102,6 +115,7 @@ class SparseExpert:
         self.flagged_interval_m = None if flagged_interval_m is None else float(flagged_interval_m)
         self.flagged_keys = tuple(keys)
         self.requery_on_light_change = requery_on_light_change
+        self.stop_line_hold = stop_line_hold
         self.dense = DenseExpert(env, params, hold_m=self.interval_m)
         self.sigma, self.noise_scale, self.standstill_requery_s = float(sigma), float(noise_scale), standstill_requery_s
         self.rng = _expert_rng(seed)
@@ -121,6 +135,7 @@ class SparseExpert:
         self.query_odometer: list[float] = []  # odometer [m] at each distance-triggered query
         self.standstill_queries = 0
         self.light_queries = 0  # queries on a change of the next light's state (requery_on_light_change)
+        self.stop_line_holds = 0  # queries the stop-line hold turned into a brake (stop_line_hold)
         self._light_at_query: tuple[int, int] | None = None  # (stop line, its light's state) at the last query
 
     def reset(self, seed: int | None = None) -> None:
@@ -147,7 +162,24 @@ class SparseExpert:
         self.hazard = is_hazard(self.dense.reasons, self.dense.slowdown)
         self.swerve = bool(np.any(self.dense.swerve))
         self.pedestrian = is_hazard(self.dense.reasons, self.dense.slowdown, PEDESTRIAN_HAZARDS)
+        if self.stop_line_hold and out[0][1] >= BRAKE_THRESHOLD and self._at_stop_line():
+            mean = out[0].copy()
+            mean[1] = 0.0
+            out = mean, out[1]
+            self.hazard = True
+            self.stop_line_holds += 1
         return out
+
+    def _at_stop_line(self) -> bool:
+        """Whether the car stands where the dense expert stops for the next stop line, before it, on amber or red
+        (:func:`stands_at_stop_line` at the ego's own position and speed)."""
+        light = self.next_light()
+        if light is None:
+            return False
+        u = self.env.unwrapped
+        to_line = u.route.stop_lines[light[0]][0] - u.route_s
+        gap = to_line - u.ego_params.length / 2 - self.dense.params.stop_margin - self.dense.hold_m
+        return stands_at_stop_line(gap, to_line, float(u.ego[3]), light[1])
 
     def update(self) -> bool:
         """Advance the odometer to the env's current state and query if due; returns ``fresh``."""
@@ -216,6 +248,15 @@ def light_changed(at_query: tuple[int, int] | None, now: tuple[int, int] | None)
     """Whether the light of the same stop line has changed its state since the last query (each ``(stop line,
     state)`` or ``None``, :meth:`SparseExpert.next_light`); a line coming into view or left behind is no change."""
     return at_query is not None and now is not None and at_query[0] == now[0] and at_query[1] != now[1]
+
+
+def stands_at_stop_line(gap_m: float, to_line_m: float, speed: float, state: int) -> bool:
+    """Whether a car brakes for a stop line by the dense expert's light rule for a standing car: it stands (speed
+    [m/s] below :data:`STANDING_SPEED`) with its centre ``to_line_m`` [m] before the line (> 0: it has not crossed
+    it), the light ``state`` is amber or red, and ``gap_m``, the gap [m] to where the expert stops (its front the
+    stop margin and the hold margin before the line), is below :data:`STOP_GAP`, where the expert brakes at once.
+    Farther back it creeps up to that place, as the expert does."""
+    return speed < STANDING_SPEED and to_line_m > 0.0 and state != GREEN and gap_m < STOP_GAP
 
 
 def is_hazard(reasons: np.ndarray, slowdown: np.ndarray, kinds: tuple[str, ...] = HAZARDS) -> bool:
