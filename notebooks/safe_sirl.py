@@ -176,6 +176,21 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
         "flagged queries + light re-query",
         "sparse expert + flagged queries + light re-query",
     ],
+    [
+        "stop-line hold, beside the other eight",
+        "flagged queries + light re-query + stop-line hold",
+        "flagged queries + light re-query",
+    ],
+    [
+        "stop-line hold, on the sparse expert with flagged queries and light re-query",
+        "sparse expert + flagged queries + light re-query + stop-line hold",
+        "sparse expert + flagged queries + light re-query",
+    ],
+    [
+        "stop-line hold, on its own prior alone",
+        "flagged queries + light re-query + stop-line hold",
+        "sparse expert + flagged queries + light re-query + stop-line hold",
+    ],
 ]
 
 # %%

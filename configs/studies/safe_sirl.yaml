@@ -107,6 +107,10 @@
 #     route01 and route02; its prior alone (the sparse expert with the three options) on the same episodes. Rule,
 #     fixed with it: the same as light re-query's: if it meets the whole goal over the four training routes together
 #     (learning included) and route by route on route01 and route02, it becomes the final design.
+#     Outcome so far (2026-12-24, route03 and route00 with test, 5 seeds each, AMD EPYC): the whole goal, learning
+#     included, on route03 (TR +21.4% [10.9, 31.9]), route00 (+29.5% [20.9, 38.2]) and test (+27.0% [20.0, 34.0]), no
+#     red light while learning or deployed; route03 seed 3 never met the hold and is light re-query's run bit for bit.
+#     Route01 and route02 are not run yet, so the rule is not read yet.
 # Which design is the final one (2026-12-23, fixed while seeds 2-4 of pedestrian hold on route01-02 were running,
 #   before any of their results): the goal read over the four training routes together, as the paper's statistic
 #   reads TR (safe_sirl_pooled: each count per episode against the sparse expert's on the same episodes, by means;
