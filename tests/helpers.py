@@ -30,6 +30,15 @@ def force_light(env: TownEnv, junction: str, arm: int, green: bool) -> None:
     assert (env.lights[jid, arm] == RED) != green
 
 
+def place_ego(env: TownEnv, s: float, speed: float = 0.0) -> None:
+    """Put the ego on its route's centre line at route position ``s`` [m], heading along it, at ``speed``."""
+    poly = env.route.polyline
+    (p,), (h,) = poly.at(np.array([s]))
+    env.ego[:] = [p[0], p[1], h, speed]
+    env._hint = int(np.searchsorted(poly.s, s))
+    env._track_route()
+
+
 def pursuit_action(env: TownEnv, target_speed: float = 10.0, offset: float = 0.0, curve_speed: float = 6.0):
     """Pure pursuit along the route centre line shifted ``offset`` m to the right, plus a speed controller.
 

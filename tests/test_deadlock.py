@@ -12,7 +12,7 @@ import sirl  # noqa: F401  (registers sirl/Town-v0)
 from sirl.episode import ExpertDriver, run_episode
 from sirl.evaluation import expert_specs
 from sirl.experts import SparseExpert
-from tests.helpers import make_env
+from tests.helpers import make_env, place_ego
 
 EGO_ROUTE_S = 135.5  # [m] where the ego stood on route00: 5.5 m into the straight connector A1 -> B1 -> C1
 NPC_TURN_S = 9.1  # [m] where the NPC stood, 9.1 m into its turn C1 -> B1 -> B2 (across the ego's lane)
@@ -22,14 +22,11 @@ def _the_seed_17_scene(env, ego_ahead: float = 0.0) -> None:
     """The two cars as route00 seed 17 left them at step 1000: the ego standing in junction B1, the turning
     NPC standing with its centre 6.3 m ahead of the ego's, across the ego's lane and at 130 degrees to it.
     ``ego_ahead``: the ego this far [m] further along its lane, its nose in the NPC's turn."""
-    town, t, poly = env.town, env.traffic, env.route.polyline
+    town, t = env.town, env.traffic
     assert env.route.lane_ids[1] == town._connector[("A1", "B1", "C1")]  # route00 enters B1 on this lane
     assert abs(env.route.lane_start_s[1] + 5.5 - EGO_ROUTE_S) < 1e-6
     t.place(np.arange(1, t.n), env.ego[:2], 150.0, 160.0, np.zeros((0, 2)))  # the other NPCs far away
-    (p,), (h,) = poly.at(np.array([EGO_ROUTE_S + ego_ahead]))
-    env.ego[:] = [p[0], p[1], h, 0.0]
-    env._hint = int(np.searchsorted(poly.s, EGO_ROUTE_S + ego_ahead))
-    env._track_route()
+    place_ego(env, EGO_ROUTE_S + ego_ahead)
     t.lane[0], t.s[0], t.v[0], t.v0[0], t.stopped[0] = town._connector[("C1", "B1", "B2")], NPC_TURN_S, 0.0, 9.0, 0.0
     t._pick_next(np.array([0]))
     t._pose()

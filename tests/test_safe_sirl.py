@@ -12,7 +12,7 @@ from sirl.experts import SparseExpert
 from sirl.experts.dense import STANDING_SPEED, STOP_GAP
 from sirl.experts.sparse import HAZARD_SLOWDOWN, PEDESTRIAN_HAZARDS, is_hazard, light_changed, stands_at_stop_line
 from sirl.wrappers import OFF_ROAD_FACTOR, InfractionPenaltyWrapper, PoseFeaturesWrapper, lane_penalty, pose_features
-from tests.helpers import LONG_GREEN, LONG_PERIOD, QUIET, force_light, make_env
+from tests.helpers import LONG_GREEN, LONG_PERIOD, QUIET, force_light, make_env, place_ego
 
 
 def test_is_hazard_by_hand():
@@ -276,10 +276,7 @@ def _standing_on_the_line(seed: int, to_line: float, **kw):
     env = make_env(0, route="route00", **QUIET, **LONG_GREEN)
     s_stop, junction, arm = env.route.stop_lines[0]
     force_light(env, junction, arm, green=False)
-    (p,), (h,) = env.route.polyline.at(np.array([s_stop - to_line]))
-    env.ego[:] = [p[0], p[1], h, 0.0]
-    env._hint = int(np.searchsorted(env.route.polyline.s, s_stop - to_line))
-    env._track_route()
+    place_ego(env, s_stop - to_line)
     return env, SparseExpert(env, seed=seed, **kw)
 
 

@@ -24,6 +24,12 @@ STOP_GAP = 0.3  # [m] a gap to where the expert stops below this brakes at once 
 STANDING_SPEED = 0.5  # [m/s] below this a car before a stop line has not committed to cross it
 
 
+def gap_to_stop_line(s_stop, s, length: float, stop_margin: float):
+    """The gap [m] from the ego's front to where it stops for the stop line at route position ``s_stop``,
+    ``stop_margin`` before the line, with the ego's centre at ``s`` (a number or an array) and its ``length``."""
+    return s_stop - s - length / 2 - stop_margin
+
+
 class DenseExpert:
     """Privileged autopilot for :class:`~sirl.envs.town_env.TownEnv` (wrapped or not).
 
@@ -167,7 +173,7 @@ class DenseExpert:
         gap_out = np.full(len(s0), np.inf)
         pending = np.ones(len(s0), dtype=bool)
         for s_stop, j, arm in u.route.stop_lines:
-            gap = s_stop - s0 - u.ego_params.length / 2 - p.stop_margin
+            gap = gap_to_stop_line(s_stop, s0, u.ego_params.length, p.stop_margin)
             here = pending & ~((s_stop < s0 - 0.5) | (gap > p.horizon))
             if not here.any():
                 continue

@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from sirl.envs.dynamics import BRAKE_THRESHOLD, GREEN
-from sirl.experts.dense import STANDING_SPEED, STOP_GAP, DenseExpert
+from sirl.experts.dense import STANDING_SPEED, STOP_GAP, DenseExpert, gap_to_stop_line
 from sirl.experts.perception import ExpertParams, Perception
 
 # What limits the dense expert's speed where it knows best (sirl.experts.dense: DenseExpert.reasons): anything
@@ -177,9 +177,11 @@ class SparseExpert:
         if light is None:
             return False
         u = self.env.unwrapped
-        to_line = u.route.stop_lines[light[0]][0] - u.route_s
-        gap = to_line - u.ego_params.length / 2 - self.dense.params.stop_margin - self.dense.hold_m
-        return stands_at_stop_line(gap, to_line, float(u.ego[3]), light[1])
+        s_stop = u.route.stop_lines[light[0]][0]
+        gap = (
+            gap_to_stop_line(s_stop, u.route_s, u.ego_params.length, self.dense.params.stop_margin) - self.dense.hold_m
+        )
+        return stands_at_stop_line(gap, s_stop - u.route_s, float(u.ego[3]), light[1])
 
     def update(self) -> bool:
         """Advance the odometer to the env's current state and query if due; returns ``fresh``."""
