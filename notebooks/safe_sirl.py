@@ -249,7 +249,8 @@ held_view
 plain_expert = [s for s in study.specs if s.method == "sparse-expert" and not s.tags]  # the baseline's runs alone
 fresh_specs = [s for s in study.specs if s.route == "route00"
                and (s in plain_expert or dict(s.tags).get("variant") in fresh_policies)]  # fmt: skip
-fresh = X.fresh_evals(fresh_specs, study.runs, fresh_episodes)
+probe_workers = workers if backend == "local" else None  # probes drive in local processes: one per core with Ray
+fresh = X.fresh_evals(fresh_specs, study.runs, fresh_episodes, workers=probe_workers)
 if len(fresh) and fresh["method"].eq("sirl").any():
     fresh_table = study.save(X.safe_sirl_table(fresh, train, "route00"), "safe_sirl_fresh")
     display(X.safe_sirl_verdicts(fresh_table))
@@ -364,7 +365,7 @@ effects.round(3)
 
 # %%
 probed = [s for s in study.specs if not (s.learns or s.tags) or dict(s.tags).get("variant") in probe_policies]
-where = X.penalised_where_runs(probed, study.runs, probe_episodes)
+where = X.penalised_where_runs(probed, study.runs, probe_episodes, workers=probe_workers)
 split = study.save(X.penalised_split_table(where), "safe_sirl_penalised")
 split.round(3)
 

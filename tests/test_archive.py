@@ -110,6 +110,22 @@ def test_fresh_evals_drive_episodes_no_evaluation_drives_paired_and_cached(grid,
     for offset, episodes in ((19, 1), (90, 11), (True, 1), (50.0, 1)):
         with pytest.raises(ValueError, match=rf"offset: bad value {offset!r} \(with episodes {episodes}\)"):
             probes.fresh_evals(done, root, episodes, offset=offset)
+    for workers in (0, True, 2.0):
+        with pytest.raises(ValueError, match=rf"workers: bad value {workers!r}; allowed: None \(one per core\)"):
+            probes.fresh_evals(done, root, 2, offset=50, workers=workers)
+
+
+def test_cached_per_run_drives_in_worker_processes_as_in_one(grid, tmp_path):
+    """workers=2 drives the uncached runs in two spawned processes: the same rows, written per run, as one."""
+    cache, done, _ = grid
+    roots = [tmp_path / "one", tmp_path / "two"]
+    for root in roots:
+        for s in done:
+            shutil.copytree(cache / s.name(), root / s.name())
+    one = probes.fresh_evals(done, roots[0], 1, offset=60)
+    two = probes.fresh_evals(done, roots[1], 1, offset=60, workers=2)
+    pd.testing.assert_frame_equal(two, one)
+    assert all((roots[1] / s.name() / "eval_fresh_60_1.csv").exists() for s in done)
 
 
 def test_save_gives_the_same_bytes_for_the_same_run(grid, tmp_path):
@@ -176,3 +192,20 @@ def test_the_grid_command_restores_and_archives(tmp_path, capsys, monkeypatch):
     assert f"1 restored from {s.archive}" in capsys.readouterr().out and is_done(expert, s.runs)
     assert sum(is_done(sp, s.runs) for sp in s.specs) == 1, "nothing else was computed"
     assert X.study("table1", "smoke", **dirs).cached().specs == [expert]
+
+
+def _drive_or_fail(s, run_dir):
+    """A drive for the worker processes (module level, so it pickles): one row, or an error for the expert."""
+    if not s.learns:
+        raise RuntimeError(f"no episode for {s.method}")
+    return [{"eval_route": s.route, "seed": 0}]
+
+
+def test_cached_per_run_keeps_the_runs_that_finished_when_one_fails(grid, tmp_path):
+    cache, done, _ = grid
+    for s in done:
+        shutil.copytree(cache / s.name(), tmp_path / s.name())
+    with pytest.raises(RuntimeError, match="no episode for sparse-expert"):
+        probes._cached_per_run(done, tmp_path, "probe.csv", _drive_or_fail, workers=2)
+    assert (tmp_path / done[0].name() / "probe.csv").exists(), "the run that finished is kept"
+    assert not (tmp_path / done[1].name() / "probe.csv").exists()

@@ -4,6 +4,7 @@ models and drives the env)."""
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import partial
 
 import numpy as np
 
@@ -75,26 +76,28 @@ def deployments(evals, rl_only):
     return pd.concat([evals, rl_only.assign(variant=rl_only["variant"] + RL_ONLY)], ignore_index=True)
 
 
-def rl_only_evals(specs, runs, episodes: int):
+def rl_only_evals(specs, runs, episodes: int, workers: int | None = 1):
     """The learned part alone (``mode="rl-only"``: SIRL's ensemble, no prior) of each trained SIRL run in ``specs``,
     on the first ``episodes`` of the run's own evaluation episodes (same seeds). Cached per run in
     ``eval_rl_only_{episodes}.csv`` beside its ``eval.csv`` (and archived with it: a restored run without its
-    model still has them). Rows as :func:`sirl.runner.eval_episodes`'s."""
-    from sirl.evaluation import evaluate
-
-    def drive(s, run_dir):
-        rows = evaluate(run_dir, s.route, episodes, s.eval_seed(), mode="rl-only")
-        return [{"eval_route": s.route, **r} for r in rows]
-
+    model still has them). Rows as :func:`sirl.runner.eval_episodes`'s. ``workers``: processes that drive the runs
+    not cached yet (:func:`_cached_per_run`)."""
     _check_episodes(episodes)
     ours = [s for s in specs if s.method == registry.role("ours")]
-    return _cached_per_run(ours, runs, f"eval_rl_only_{episodes}.csv", drive)
+    return _cached_per_run(ours, runs, f"eval_rl_only_{episodes}.csv", partial(_drive_rl_only, episodes), workers)
+
+
+def _drive_rl_only(episodes: int, s, run_dir):
+    from sirl.evaluation import evaluate
+
+    rows = evaluate(run_dir, s.route, episodes, s.eval_seed(), mode="rl-only")
+    return [{"eval_route": s.route, **r} for r in rows]
 
 
 FRESH_OFFSET = 50  # fresh episodes start at a run's eval_seed() + 50: no study drives more than 20 from eval_seed()
 
 
-def fresh_evals(specs, runs, episodes: int, offset: int = FRESH_OFFSET):
+def fresh_evals(specs, runs, episodes: int, offset: int = FRESH_OFFSET, workers: int | None = 1):
     """Each run of ``specs`` that was evaluated on its training route, driven there again on episodes no study's
     evaluation drives: ``episodes`` env seeds from ``eval_seed() + offset`` on. A trained run is deployed as its
     ``eval.csv`` was (fused, deterministic), an expert run drives as itself; runs of the same spec seed drive the
@@ -103,23 +106,25 @@ def fresh_evals(specs, runs, episodes: int, offset: int = FRESH_OFFSET):
     :func:`sirl.runner.eval_episodes`'s.
 
     ``offset``: an integer at least 20 (the evaluation episodes of every study are the first 20 from
-    ``eval_seed()``) and, with ``episodes``, at most 100 (the next spec seed's evaluation starts there)."""
-    from sirl.evaluation import evaluate
-    from sirl.runner import drive_expert
-
+    ``eval_seed()``) and, with ``episodes``, at most 100 (the next spec seed's evaluation starts there).
+    ``workers``: processes that drive the runs not cached yet (:func:`_cached_per_run`)."""
     _check_episodes(episodes)
     if isinstance(offset, bool) or not isinstance(offset, int) or offset < 20 or offset + episodes > 100:
         raise ValueError(f"offset: bad value {offset!r} (with episodes {episodes}); allowed: an integer >= 20 "
                          f"with offset + episodes <= 100")  # fmt: skip
-
-    def drive(s, run_dir):
-        first = s.eval_seed() + offset
-        if not s.learns:
-            return drive_expert(replace(s, eval_routes=()), first, episodes)
-        return [{"eval_route": s.route, **r} for r in evaluate(run_dir, s.route, episodes, first)]
-
     own_route = [s for s in specs if s.route in s.routes]
-    return _cached_per_run(own_route, runs, f"eval_fresh_{offset}_{episodes}.csv", drive)
+    file = f"eval_fresh_{offset}_{episodes}.csv"
+    return _cached_per_run(own_route, runs, file, partial(_drive_fresh, offset, episodes), workers)
+
+
+def _drive_fresh(offset: int, episodes: int, s, run_dir):
+    from sirl.evaluation import evaluate
+    from sirl.runner import drive_expert
+
+    first = s.eval_seed() + offset
+    if not s.learns:
+        return drive_expert(replace(s, eval_routes=()), first, episodes)
+    return [{"eval_route": s.route, **r} for r in evaluate(run_dir, s.route, episodes, first)]
 
 
 def _check_episodes(episodes) -> None:
@@ -127,47 +132,85 @@ def _check_episodes(episodes) -> None:
         raise ValueError(f"episodes: bad value {episodes!r}; allowed: an integer >= 1")
 
 
-def _cached_per_run(specs, runs, file: str, drive):
+def _cached_per_run(specs, runs, file: str, drive, workers: int | None = 1):
     """The CSV ``file`` of each run of ``specs`` (:func:`sirl.runner.run_table`), computed by ``drive(spec,
     run_dir)`` (its rows) where a finished run lacks it: a learning run only where its model is there (a run
-    restored from the archive keeps the files computed before, :data:`sirl.experiments.archive.FILES`)."""
+    restored from the archive keeps the files computed before, :data:`sirl.experiments.archive.FILES`).
+
+    ``workers``: an integer >= 1 or None (one per core, as :func:`sirl.runner.run_grid`); above 1, the runs to
+    compute are driven in that many spawned processes (:func:`sirl.runner.worker_pool`, one torch thread each), so
+    ``drive`` must pickle (a module-level function or a ``functools.partial`` of one). Each run's file is written
+    as soon as it is driven, so an interrupted call keeps what it finished; a failed run's error is raised once
+    the others are done."""
+    import os
+    from concurrent.futures import as_completed
     from pathlib import Path
 
     from sirl.atomic import write_csv_atomic
-    from sirl.runner import run_table
+    from sirl.runner import run_table, worker_pool
 
-    done = []
+    if workers is not None and (isinstance(workers, bool) or not (isinstance(workers, int) and workers >= 1)):
+        raise ValueError(f"workers: bad value {workers!r}; allowed: None (one per core) or an integer >= 1")
+    workers = workers or os.cpu_count() or 1
+    done, todo = [], []
     for s in specs:
         run_dir = Path(runs) / s.name()
-        if not (run_dir / file).exists():
-            if not (run_dir / "result.json").exists() or (s.learns and not (run_dir / "model.zip").exists()):
-                continue  # neither cached nor computable
+        if (run_dir / file).exists():
+            done.append(s)
+        elif (run_dir / "result.json").exists() and not (s.learns and not (run_dir / "model.zip").exists()):
+            todo.append((s, run_dir))  # else neither cached nor computable
+    if workers == 1 or len(todo) < 2:
+        for s, run_dir in todo:
             write_csv_atomic(run_dir / file, drive(s, run_dir))
-        done.append(s)
-    return run_table(done, runs, file)
+    else:
+        failed = []
+        with worker_pool(min(workers, len(todo))) as pool:
+            jobs = {pool.submit(_drive_one_thread, drive, s, run_dir): run_dir for s, run_dir in todo}
+            for job in as_completed(jobs):
+                if job.exception() is not None:
+                    failed.append(job.exception())
+                else:
+                    write_csv_atomic(jobs[job] / file, job.result())
+        if failed:
+            raise failed[0]
+    computed = {s for s, _ in todo}
+    return run_table([s for s in specs if s in computed or s in done], runs, file)
 
 
-def penalised_where_runs(specs, runs, episodes: int, keys: tuple[str, ...] = ("hazard", "swerve")):
+def _drive_one_thread(drive, s, run_dir):
+    """``drive(s, run_dir)`` in a pool's process, on one torch thread (the pool's processes share the cores)."""
+    import torch
+
+    torch.set_num_threads(1)
+    return drive(s, run_dir)
+
+
+def penalised_where_runs(
+    specs, runs, episodes: int, keys: tuple[str, ...] = ("hazard", "swerve"), workers: int | None = 1
+):
     """:func:`penalised_where` on the first ``episodes`` (at most the run's own number) of each run's evaluation
     episodes on its training route (the same seeds, so its TR and penalised steps are those of the run's
     ``eval.csv``), for the trained SIRL runs of ``specs`` and the sparse expert's (its prior's held command, which
     drives as the expert does) that were evaluated on their training route. Cached per run in
     ``penalised_where_{episodes}.csv`` beside ``eval.csv`` and archived with it. Rows as :func:`penalised_where`'s,
-    with ``eval_route``, the spec's columns in front."""
-    from sirl.spec import thaw
-
-    def drive(s, run_dir):
-        seeds = range(s.eval_seed(), s.eval_seed() + min(episodes, s.eval_episodes))
-        if s.learns:
-            rows = penalised_where(seeds, run_dir=run_dir, keys=keys)
-        else:
-            env_args = {"route": s.route, "traffic": s.traffic, **thaw(s.env_config)}
-            rows = penalised_where(seeds, env_args=env_args, keys=keys)
-        return [{"eval_route": s.route, **r} for r in rows.to_dict("records")]
-
+    with ``eval_route``, the spec's columns in front. ``workers``: processes that drive the runs not cached yet
+    (:func:`_cached_per_run`)."""
     _check_episodes(episodes)
     probed = [s for s in specs if s.method in (registry.role("ours"), registry.role("prior")) and s.route in s.routes]
-    return _cached_per_run(probed, runs, f"penalised_where_{episodes}.csv", drive)
+    drive = partial(_drive_penalised_where, episodes, tuple(keys))
+    return _cached_per_run(probed, runs, f"penalised_where_{episodes}.csv", drive, workers)
+
+
+def _drive_penalised_where(episodes: int, keys: tuple[str, ...], s, run_dir):
+    from sirl.spec import thaw
+
+    seeds = range(s.eval_seed(), s.eval_seed() + min(episodes, s.eval_episodes))
+    if s.learns:
+        rows = penalised_where(seeds, run_dir=run_dir, keys=keys)
+    else:
+        env_args = {"route": s.route, "traffic": s.traffic, **thaw(s.env_config)}
+        rows = penalised_where(seeds, env_args=env_args, keys=keys)
+    return [{"eval_route": s.route, **r} for r in rows.to_dict("records")]
 
 
 def composite_driver(run_dir):
