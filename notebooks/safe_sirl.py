@@ -38,22 +38,23 @@
 # 0.03), each against its lane design without it. One more, fixed after first + lane reward + pose features had run
 # on every route and before any run of its own: **first + lane reward + pose features + steering at speed
 # hazards** (`hazard_keys: {hazard: [1], swerve: [0, 1]}`), whose hazard prior holds the throttle alone at a speed
-# hazard and leaves the steering there to the fusion (a swerve still holds both): **the final design**, labelled
-# `safe sirl (final)`. And one fixed after that design had run on every route, before any run of its own, on route00
-# (and `test`) and route03, then route01-02: **safe sirl (final) + pedestrian hold**
+# hazard and leaves the steering there to the fusion (a swerve still holds both): **the steering design**, labelled
+# `final - prior options`. And one fixed after that design had run on every route, before any run of its own, on
+# route00 (and `test`) and route03, then route01-02: **final - prior options + pedestrian hold**
 # (`hazard_keys: {hazard: [1], swerve: [0, 1], pedestrian: [0, 1]}`), the same with the steering held too where
-# the speed hazard is a pedestrian (the prior's `pedestrian` flag). Two more aimed at the prior, each fixed before any
-# run of its own: **safe sirl (final) + flagged queries** (`flagged_interval_m: 1.0`, the prior queried every 1 m
-# while it flags a swerve or a pedestrian) and on it **flagged queries + light re-query**
-# (`requery_on_light_change: true`, the prior queried too where the next light changes its state), and on that
-# **flagged queries + light re-query + stop-line hold** (`stop_line_hold: true`, the prior braking where the car
-# stands at a stop line on amber or red, whatever its noisy samples say), each with its prior alone on the same
-# episodes (`sparse expert + ...`). **The claims checked**: a TR gain over the
-# sparse expert of at least the paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving
-# score at least the expert's, collisions of each kind and red lights at most its); and safe while learning (the
-# training episodes' collisions and red lights at most what the expert makes in as many). The final design was
-# picked by a rule fixed before the last six runs reported (`configs/studies/safe_sirl.yaml`): the whole goal read
-# over the four training routes together, by means; the pedestrian hold first, the steering design otherwise.
+# the speed hazard is a pedestrian (the prior's `pedestrian` flag). Three more aimed at the prior, each one option of
+# the sparse expert on the design before it, fixed before any run of its own: **final - light re-query - stop-line
+# hold** (`flagged_interval_m: 1.0`, the prior queried every 1 m while it flags a swerve or a pedestrian), on it
+# **final - stop-line hold** (`requery_on_light_change: true`, the prior queried too where the next light changes
+# its state), and on that **the final design**, `safe sirl (final)` (`stop_line_hold: true`, the prior braking where
+# the car stands at a stop line on amber or red, whatever its noisy samples say), each with its prior alone on the
+# same episodes (`sparse expert + ...`). **The claims checked**: a TR gain over the sparse expert of at least the
+# paper's +15.79% with its 95% CI above 0; no less safe on the same episodes (driving score at least the expert's,
+# collisions of each kind and red lights at most its); and safe while learning (the training episodes' collisions and
+# red lights at most what the expert makes in as many). Each design aimed at the prior was fixed with a rule: it
+# becomes the final design if it meets the whole goal over the four training routes together (by means, learning
+# included) and route by route on route01 and route02 (`configs/studies/safe_sirl.yaml`); the stop-line hold is the
+# first that does.
 
 # %% tags=["parameters"]
 profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
@@ -70,33 +71,34 @@ gif_seconds = 60  # length of the GIFs on route00 [simulated s]
 # here, the others are files alone (each GIF is about 1 MB, and the executed notebook is committed)
 gif_policies = {
     "safe sirl (final)": "safe_sirl_route00.gif",
+    "final - prior options": "safe_sirl_steering_route00.gif",
     "safe sirl (first)": "safe_sirl_first_route00.gif",
     "first + lane reward + pose features": "safe_sirl_pose_features_route00.gif",
-    "safe sirl (final) + pedestrian hold": "safe_sirl_pedestrian_hold_route00.gif",
-    "safe sirl (final) + flagged queries": "safe_sirl_flagged_queries_route00.gif",
+    "final - prior options + pedestrian hold": "safe_sirl_pedestrian_hold_route00.gif",
+    "final - light re-query - stop-line hold": "safe_sirl_flagged_queries_route00.gif",
 }
 # the designs on route01-03 and test (each where it has run)
 route_policies = [
     "safe sirl (first)",
     "first + lane reward + pose features",
-    "safe sirl (final)",
-    "safe sirl (final) + pedestrian hold",
-    "safe sirl (final) + flagged queries",
+    "final - prior options",
+    "final - prior options + pedestrian hold",
+    "final - light re-query - stop-line hold",
     "sparse expert + flagged queries",  # its prior alone, on the same episodes
-    "flagged queries + light re-query",
+    "final - stop-line hold",
     "sparse expert + flagged queries + light re-query",  # its prior alone
-    "flagged queries + light re-query + stop-line hold",
+    "safe sirl (final)",
     "sparse expert + flagged queries + light re-query + stop-line hold",  # its prior alone
 ]
 heldout_seeds = [2, 3, 4]  # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
 # the designs driven again on route00 on fresh episodes, beside the sparse expert (needs the models, or their cache)
 fresh_policies = [
     "first + lane reward + pose features",
-    "safe sirl (final)",
-    "safe sirl (final) + pedestrian hold",
-    "safe sirl (final) + flagged queries",  # added after its runs, before any of its fresh episodes was driven
-    "flagged queries + light re-query",  # so too
-    "flagged queries + light re-query + stop-line hold",  # added before any of its runs
+    "final - prior options",
+    "final - prior options + pedestrian hold",
+    "final - light re-query - stop-line hold",  # added after its runs, before any of its fresh episodes was driven
+    "final - stop-line hold",  # so too
+    "safe sirl (final)",  # added before any of its runs
 ]
 fresh_episodes = 20  # per run: env seeds from its evaluation seed + 50, which no study's evaluation drives
 probe_episodes = 3  # evaluation episodes per run driven again to split its penalised steps (needs the models)
@@ -105,10 +107,11 @@ probe_policies = [
     "safe sirl (first)",
     "first + lane reward",
     "first + lane reward + pose features",
+    "final - prior options",
+    "final - prior options + pedestrian hold",
+    "final - light re-query - stop-line hold",
+    "final - stop-line hold",
     "safe sirl (final)",
-    "safe sirl (final) + pedestrian hold",
-    "safe sirl (final) + flagged queries",
-    "flagged queries + light re-query",
     "base (four changes)",
 ]
 contrasts = [  # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)
@@ -131,55 +134,55 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
     ["pose features, beside the other three", "first + pose features", "safe sirl (first)"],
     [
         "steering at speed hazards, beside the other five",
-        "safe sirl (final)",
+        "final - prior options",
         "first + lane reward + pose features",
     ],
     [
         "pedestrian hold, beside the other six",
-        "safe sirl (final) + pedestrian hold",
-        "safe sirl (final)",
+        "final - prior options + pedestrian hold",
+        "final - prior options",
     ],
     # the designs against their prior, paired by seed: the safety verdicts' differences with their CIs
     ["the first design, on its prior", "safe sirl (first)", "sparse-expert"],
     ["first + lane reward + pose features, on its prior", "first + lane reward + pose features", "sparse-expert"],
     [
-        "the final design (steering at speed hazards), on its prior",
-        "safe sirl (final)",
+        "steering at speed hazards (final - prior options), on its prior",
+        "final - prior options",
         "sparse-expert",
     ],
     [
         "pedestrian hold, on its prior",
-        "safe sirl (final) + pedestrian hold",
+        "final - prior options + pedestrian hold",
         "sparse-expert",
     ],
-    ["flagged queries, beside the other six", "safe sirl (final) + flagged queries", "safe sirl (final)"],
+    ["flagged queries, beside the other six", "final - light re-query - stop-line hold", "final - prior options"],
     ["flagged queries, on the sparse expert alone", "sparse expert + flagged queries", "sparse-expert"],
-    ["flagged queries, on the paper's prior", "safe sirl (final) + flagged queries", "sparse-expert"],
+    ["flagged queries, on the paper's prior", "final - light re-query - stop-line hold", "sparse-expert"],
     [
         "flagged queries, on its own prior alone",
-        "safe sirl (final) + flagged queries",
+        "final - light re-query - stop-line hold",
         "sparse expert + flagged queries",
     ],
     [
         "light re-query, beside the other seven",
-        "flagged queries + light re-query",
-        "safe sirl (final) + flagged queries",
+        "final - stop-line hold",
+        "final - light re-query - stop-line hold",
     ],
     [
         "light re-query, on the sparse expert with flagged queries alone",
         "sparse expert + flagged queries + light re-query",
         "sparse expert + flagged queries",
     ],
-    ["light re-query, on the paper's prior", "flagged queries + light re-query", "sparse-expert"],
+    ["light re-query, on the paper's prior", "final - stop-line hold", "sparse-expert"],
     [
         "light re-query, on its own prior alone",
-        "flagged queries + light re-query",
+        "final - stop-line hold",
         "sparse expert + flagged queries + light re-query",
     ],
     [
         "stop-line hold, beside the other eight",
-        "flagged queries + light re-query + stop-line hold",
-        "flagged queries + light re-query",
+        "safe sirl (final)",
+        "final - stop-line hold",
     ],
     [
         "stop-line hold, on the sparse expert with flagged queries and light re-query",
@@ -188,9 +191,12 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
     ],
     [
         "stop-line hold, on its own prior alone",
-        "flagged queries + light re-query + stop-line hold",
+        "safe sirl (final)",
         "sparse expert + flagged queries + light re-query + stop-line hold",
     ],
+    # the final design: its prior's three options together, and the whole design, on the paper's prior
+    ["the prior's three options, beside the other six", "safe sirl (final)", "final - prior options"],
+    ["the final design, on its prior", "safe sirl (final)", "sparse-expert"],
 ]
 
 # %%

@@ -178,11 +178,12 @@ def test_ablation_route00(shared):
 
 
 def test_safe_sirl(shared):
-    """The final design alone (a screen), on both smoke routes and the test route, the experts beside, and the sparse
-    expert with flagged queries: an expert run with options of its own, a policy beside the baseline."""
+    """The final design alone (a screen), on both smoke routes and the test route, the experts beside, and its prior
+    alone (the sparse expert with the design's three options): an expert run with options of its own, a policy
+    beside the baseline."""
     from sirl.experiments.tables import SAFE_SIRL_COLUMNS
 
-    final, alone = "safe sirl (final)", "sparse expert + flagged queries"
+    final, alone = "safe sirl (final)", "sparse expert + flagged queries + light re-query + stop-line hold"
     contrasts = [["all three, on the base", final, "base (four changes)"], ["on its prior", final, "sparse-expert"],
                  ["the option alone", alone, "sparse-expert"]]  # fmt: skip
     data = execute("safe_sirl", shared, variants=[final, alone], gif_seconds=2, heldout_seeds=[1], contrasts=contrasts,
@@ -237,7 +238,9 @@ def test_safe_sirl(shared):
     assert pooled.loc[final, "worse_while_learning_on"] in ("nothing", "collisions", "red_lights",
                                                             "collisions, red_lights")  # fmt: skip
     split = pd.read_csv(data / "safe_sirl_penalised.csv").set_index(["policy", "train_route"])
-    assert set(split.index) == {(p, r) for p in (final, "sparse-expert") for r in ("route00", "route01")}
+    # the final design runs on route02-03 too (the study names them), beside the profile's two; the experts on its two
+    own_routes = {(final, r) for r in ("route00", "route01", "route02", "route03")}
+    assert set(split.index) == own_routes | {("sparse-expert", r) for r in ("route00", "route01")}
     from sirl.runner import EVAL_SEED
 
     first = e[(e["seed"] == EVAL_SEED + 100 * e["train_seed"]) & (e["eval_route"] == e["train_route"])]

@@ -107,10 +107,17 @@
 #     route01 and route02; its prior alone (the sparse expert with the three options) on the same episodes. Rule,
 #     fixed with it: the same as light re-query's: if it meets the whole goal over the four training routes together
 #     (learning included) and route by route on route01 and route02, it becomes the final design.
-#     Outcome so far (2026-12-24, route03 and route00 with test, 5 seeds each, AMD EPYC): the whole goal, learning
-#     included, on route03 (TR +21.4% [10.9, 31.9]), route00 (+29.5% [20.9, 38.2]) and test (+27.0% [20.0, 34.0]), no
-#     red light while learning or deployed; route03 seed 3 never met the hold and is light re-query's run bit for bit.
-#     Route01 and route02 are not run yet, so the rule is not read yet.
+#     Outcome (2026-12-24, all 20 runs, AMD EPYC): over the four routes it meets the whole goal, learning included
+#     (TR +24.4% [21.1, 27.7]; pedestrians 0.040, static 0.000, vehicles 0.52, red lights 0 per episode against the
+#     expert's 0.253, 0.198, 1.32, 0.0025; 32.8 training collisions against 81.1 and no training red light), and
+#     route by route on route01 (+20.7% [15.8, 25.7]) and route02 (+26.5% [15.4, 37.6]), as on route00, route03 and
+#     test. So by the rule it is the final design.
+# Labels (2026-12-24, once the stop-line hold had met its rule; labels are tags, not in a run's key, so no run
+#   changed): the stop-line hold is "safe sirl (final)", and each design before it on the same line is named by what
+#   it lacks: light re-query "final - stop-line hold", flagged queries "final - light re-query - stop-line hold", the
+#   steering design (called "safe sirl (final)" from 2026-12-23 to 2026-12-24) "final - prior options" (the prior's
+#   three options: flagged queries, light re-query, stop-line hold), the pedestrian hold "final - prior options +
+#   pedestrian hold". The comments above keep the labels of their day.
 # Which design is the final one (2026-12-23, fixed while seeds 2-4 of pedestrian hold on route01-02 were running,
 #   before any of their results): the goal read over the four training routes together, as the paper's statistic
 #   reads TR (safe_sirl_pooled: each count per episode against the sparse expert's on the same episodes, by means;
@@ -203,7 +210,7 @@ runs:
     eval_routes: train+generalise   # route00 and test
     eval_episodes: {param: eval_episodes}
     variants: &steer
-      "safe sirl (final)": {
+      "final - prior options": {
         fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
         hazard_keys: {hazard: [1], swerve: [0, 1]},
         env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true}}
@@ -219,7 +226,7 @@ runs:
     eval_routes: train+generalise   # route00 and test
     eval_episodes: {param: eval_episodes}
     variants: &pedestrian
-      "safe sirl (final) + pedestrian hold": {
+      "final - prior options + pedestrian hold": {
         fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
         hazard_keys: {hazard: [1], swerve: [0, 1], pedestrian: [0, 1]},
         env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true}}
@@ -241,12 +248,12 @@ runs:
     eval_routes: train+generalise   # route00 and test
     eval_episodes: {param: eval_episodes}
     variants: &flagged
-      "safe sirl (final) + flagged queries": {
+      "final - light re-query - stop-line hold": {
         fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
         hazard_keys: {hazard: [1], swerve: [0, 1]},
         env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true, flagged_interval_m: 1.0}}
   - methods: [sirl]
-    routes: [route03, route01, route02]   # route03 first (where the final design missed), then the others
+    routes: [route03, route01, route02]   # route03 first (where the steering design missed), then the others
     budget: long_steps
     eval_routes: train
     eval_episodes: {param: eval_episodes}
@@ -257,7 +264,7 @@ runs:
     eval_routes: train+generalise   # route00 and test
     eval_episodes: {param: eval_episodes}
     variants: &light
-      "flagged queries + light re-query": {
+      "final - stop-line hold": {
         fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
         hazard_keys: {hazard: [1], swerve: [0, 1]},
         env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true, flagged_interval_m: 1.0,
@@ -274,7 +281,7 @@ runs:
     eval_routes: train
     eval_episodes: {param: eval_episodes}
     variants: &hold
-      "flagged queries + light re-query + stop-line hold": {
+      "safe sirl (final)": {
         fusion_space: action, bc_weight: 0.4, target_entropy: -6.0, sigma_psi: 0.1, sigma_psi_hazard: 0.001,
         hazard_keys: {hazard: [1], swerve: [0, 1]},
         env_config: {training_reward: infraction, lane_reward: 0.1, pose_features: true, flagged_interval_m: 1.0,
