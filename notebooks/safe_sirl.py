@@ -196,7 +196,7 @@ contrasts = [  # [mechanism, with, without]: two policies that differ in that me
     ],
     # the final design: its prior's three options together, and the whole design, on the paper's prior
     ["the prior's three options, beside the other six", "safe sirl (final)", "final - prior options"],
-    ["the final design, on its prior", "safe sirl (final)", "sparse-expert"],
+    ["the final design, on the paper's prior", "safe sirl (final)", "sparse-expert"],
 ]
 
 # %%
