@@ -152,12 +152,12 @@ def _cached_per_run(specs, runs, file: str, drive, workers: int | None = 1):
     if workers is not None and (isinstance(workers, bool) or not (isinstance(workers, int) and workers >= 1)):
         raise ValueError(f"workers: bad value {workers!r}; allowed: None (one per core) or an integer >= 1")
     workers = workers or os.cpu_count() or 1
-    done, todo = [], []
+    todo = []
     for s in specs:
         run_dir = Path(runs) / s.name()
         if (run_dir / file).exists():
-            done.append(s)
-        elif (run_dir / "result.json").exists() and not (s.learns and not (run_dir / "model.zip").exists()):
+            continue
+        if (run_dir / "result.json").exists() and not (s.learns and not (run_dir / "model.zip").exists()):
             todo.append((s, run_dir))  # else neither cached nor computable
     if workers == 1 or len(todo) < 2:
         for s, run_dir in todo:
@@ -173,8 +173,7 @@ def _cached_per_run(specs, runs, file: str, drive, workers: int | None = 1):
                     write_csv_atomic(jobs[job] / file, job.result())
         if failed:
             raise failed[0]
-    computed = {s for s, _ in todo}
-    return run_table([s for s in specs if s in computed or s in done], runs, file)
+    return run_table([s for s in specs if (Path(runs) / s.name() / file).exists()], runs, file)
 
 
 def _drive_one_thread(drive, s, run_dir):
