@@ -12,7 +12,7 @@ export PYGAME_HIDE_SUPPORT_PROMPT := 1
 # Otherwise every process would recompile torch (about 20 CPU-s).
 unexport PYTHONDONTWRITEBYTECODE
 
-.PHONY: setup test test-all lint format bench experts-table models quickstart reproduce readme lock clean lab \
+.PHONY: setup test test-all lint format bench experts-table models quickstart reproduce readme lock clean lab tables \
 	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6 \
 	beyond-target-entropy beyond-fusion-space ablation safe-sirl beyond-grid
 
@@ -117,6 +117,23 @@ safe-sirl: setup
 # tabulates them.
 beyond-grid: setup
 	$(BIN)/python -m sirl.experiments ablation_route00 safe_sirl beyond_fusion_space --profile $(PROFILE) $(if $(WORKERS),--workers $(WORKERS))
+
+# Every table (data/PROFILE/*.csv) and figure (figures/PROFILE/*.png) of every notebook, from the archived runs alone
+# (data/PROFILE/runs/, restored into runs/PROFILE/): nothing is trained, and a run the archive lacks is an error that
+# names it. The executed copies go to a scratch folder, so a clean tree stays clean when the archive is complete.
+# TABLES_PROFILES: the profiles with an archive; TABLES: the notebooks.
+TABLES_PROFILES ?= $(notdir $(patsubst %/runs/,%,$(wildcard data/*/runs/)))
+TABLES ?= table1_driving_performance table2_sigma_study table3_first_episode table4_generalisation quickstart \
+	beyond_target_entropy ablation_route00 beyond_fusion_space safe_sirl
+tables: setup
+	@start=$$(date +%s); scratch=$$(mktemp -d); trap 'rm -rf "$$scratch"' EXIT; \
+	for p in $(TABLES_PROFILES); do for nb in $(TABLES); do \
+		echo "tables: $$p $$nb"; \
+		$(BIN)/jupytext --quiet --to ipynb --output $$scratch/$$nb.in.ipynb notebooks/$$nb.py && \
+		$(BIN)/papermill --no-progress-bar --log-level WARNING -k python3 --cwd $(CURDIR) -p profile $$p \
+			-p compute archive $$scratch/$$nb.in.ipynb $$scratch/$$nb.ipynb 2>&1 | grep -v "without encryption" \
+			; test $${PIPESTATUS[0]} -eq 0 || { echo "tables: $$p $$nb failed" >&2; exit 1; }; \
+	done; done; echo "make tables took $$(( $$(date +%s) - start )) s"
 
 # The generated blocks of the README (results, claims, experts table) and of the study pages (the ablation, the
 # safe-SIRL tables) from data/quick and data/experts.

@@ -33,6 +33,7 @@ figures_dir = "figures"  # figures go here, under the profile's name
 backend = "local"  # local (one process per core) | ray
 workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
+compute = True  # True: compute what is missing; False: tabulate what is cached; "archive": the archive alone
 
 # %%
 from sirl import experiments as X
@@ -41,7 +42,7 @@ study = X.study("beyond_target_entropy", profile, runs_dir, data_dir, figures_di
 print(study)
 
 # %%
-study.run(backend, workers, ray_address)
+study.compute(compute, backend, workers, ray_address)
 table = study.save(X.target_entropy_table(study.evals(), study.training()), "beyond_target_entropy")
 X.show(table)
 

@@ -33,6 +33,7 @@ figures_dir = "figures"  # figures go here, under the profile's name
 backend = "local"  # local (one process per core) | ray
 workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
+compute = True  # True: compute what is missing; False: tabulate what is cached; "archive": the archive alone
 
 # %%
 from sirl import experiments as X
@@ -43,7 +44,7 @@ p = study.profile
 print(study)
 
 # %%
-study.run(backend, workers, ray_address)
+study.compute(compute, backend, workers, ray_address)
 evals, train = study.evals(), study.training()
 study.save(evals, "table1_eval_episodes")  # every evaluation episode, every metric
 t1 = study.save(X.table1(evals, p.routes), "table1_driving_performance")

@@ -31,6 +31,7 @@ figures_dir = "figures"  # figures go here, under the profile's name
 backend = "local"  # local (one process per core) | ray
 workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
+compute = True  # True: compute what is missing; False: tabulate what is cached; "archive": the archive alone
 
 # %%
 from sirl import experiments as X
@@ -40,7 +41,7 @@ sigmas = tuple(study.study.param("sigmas"))
 print(study, f"sigmas {sigmas}")
 
 # %%
-study.run(backend, workers, ray_address)
+study.compute(compute, backend, workers, ray_address)
 t2 = study.save(X.table2(study.evals(), sigmas, study.training()), "table2_sigma_study")
 X.show(t2)
 

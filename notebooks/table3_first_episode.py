@@ -31,6 +31,7 @@ figures_dir = "figures"  # figures go here, under the profile's name
 backend = "local"  # local (one process per core) | ray
 workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
+compute = True  # True: compute what is missing; False: tabulate what is cached; "archive": the archive alone
 
 # %%
 from sirl import experiments as X
@@ -42,7 +43,7 @@ p = study.profile
 print(study)
 
 # %%
-study.run(backend, workers, ray_address)
+study.compute(compute, backend, workers, ray_address)
 t3 = study.save(X.table3(study.training(), p.routes[0], seeds=p.seeds), "table3_first_episode")
 X.show(t3)
 

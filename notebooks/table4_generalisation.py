@@ -29,6 +29,7 @@ figures_dir = "figures"  # figures go here, under the profile's name
 backend = "local"  # local (one process per core) | ray
 workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
+compute = True  # True: compute what is missing; False: tabulate what is cached; "archive": the archive alone
 
 # %%
 from sirl import experiments as X
@@ -37,7 +38,7 @@ study = X.study("table4", profile, runs_dir, data_dir, figures_dir)
 print(study, f"(models trained on {list(study.profile.generalise_from)}, driven on 'test')")
 
 # %%
-study.run(backend, workers, ray_address)
+study.compute(compute, backend, workers, ray_address)
 evals = study.evals()
 t4 = study.save(X.table4(evals), "table4_generalisation")
 X.wide(t4)

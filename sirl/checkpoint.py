@@ -167,7 +167,19 @@ def clear(out: str | Path) -> None:
 
 
 def _normalised(spec: dict) -> dict:
-    return json.loads(json.dumps(spec))  # tuples -> lists, as run.json holds them
+    """A ``run.json`` (this schema's, or the flat spec of older runs) as flat ``section.field`` keys, less the
+    evaluation section (a run trains the same whatever it is evaluated on)."""
+    from sirl.config import SECTIONS
+    from sirl.spec import TrainSpec
+
+    d = json.loads(json.dumps(spec))  # tuples -> lists, as run.json holds them
+    if "schema" not in d:
+        d = TrainSpec.from_json(d).to_json()
+    flat = {k: d[k] for k in ("schema", "run_code_version", "seed") if k in d}
+    for section in SECTIONS:
+        if section != "evaluation" and isinstance(d.get(section), dict):
+            flat.update({f"{section}.{k}": v for k, v in d[section].items()})
+    return flat
 
 
 def resume_point(out: str | Path, spec: dict) -> Path | str | None:
@@ -187,7 +199,10 @@ def resume_point(out: str | Path, spec: dict) -> Path | str | None:
                 raise ValueError("not a JSON object")
         except ValueError as e:
             raise InputError(f"resume: {str(run_json)!r} is unreadable ({e})") from e
-        new = _normalised(spec)  # a TrainSpec's JSON: the method's defaults are filled in (sirl.spec)
+        try:
+            new, saved = _normalised(spec), _normalised(saved)  # the method's defaults are filled in (sirl.spec)
+        except ValueError as e:
+            raise InputError(f"resume: {str(run_json)!r} is not a run configuration ({e})") from e
         for key in [*new, *(k for k in saved if k not in new)]:
             if new.get(key) != saved.get(key):
                 raise InputError(

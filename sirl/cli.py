@@ -16,12 +16,12 @@ import sys
 from collections.abc import Callable
 
 from sirl import __version__, interrupts, limits, registry
+from sirl.config import TRAFFIC_DEFAULT, PriorConfig
 from sirl.envs.config import TRAFFIC, WEATHERS
 from sirl.envs.town import NAMED_ROUTES
 from sirl.episode import MODES
 from sirl.errors import InputError
 from sirl.precision import PRECISIONS
-from sirl.spec import TRAFFIC_DEFAULT
 
 DRIVERS = (*registry.experts(), "random")
 ROUTES = [*NAMED_ROUTES, "random"]
@@ -161,9 +161,13 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--seed", type=_seed, default=0, help="seed of the first episode (episode i uses seed + i)")
         q.add_argument("--traffic", choices=list(TRAFFIC), default=TRAFFIC_DEFAULT, help="traffic density")
         q.add_argument("--weather", choices=[*WEATHERS, "random"], default="clear", help="weather preset")
-        q.add_argument("--interval-m", type=_positive_float("--interval-m"), default=5.0, help="sparse expert")
-        q.add_argument("--mode", choices=["hold", "gap"], default="hold", help="sparse expert between queries")
-        q.add_argument("--n-samples", type=_positive_int("--n-samples"), default=8, help="sparse expert MC samples")
+        q.add_argument("--interval-m", type=_positive_float("--interval-m"), default=PriorConfig.interval_m,
+                       help="sparse expert")  # fmt: skip
+        q.add_argument(
+            "--mode", choices=["hold", "gap"], default=PriorConfig.mode, help="sparse expert between queries"
+        )
+        q.add_argument("--n-samples", type=_positive_int("--n-samples"), default=PriorConfig.n_samples,
+                       help="sparse expert MC samples")  # fmt: skip
 
     d = sub.add_parser("drive", help="drive episodes and print their metrics", formatter_class=_Help)
     scenario(d)

@@ -23,6 +23,7 @@ import numpy as np
 
 from sirl import registry, runcode
 from sirl.atomic import write_json_atomic
+from sirl.config import PriorConfig
 from sirl.episode import ExpertDriver, ModelDriver
 from sirl.episode import run_episode as drive_episode
 
@@ -195,12 +196,13 @@ def run_episodes(specs: list[EpisodeSpec], cache: Path, workers: int | None = No
     return results
 
 
-def expert_specs(seeds: int, random_routes: int, traffic: str = "dense", n_samples: int = 8) -> list[EpisodeSpec]:
+def expert_specs(seeds: int, random_routes: int, traffic: str = "dense",
+                 n_samples: int = PriorConfig.n_samples) -> list[EpisodeSpec]:  # fmt: skip
     from sirl.envs.town import NAMED_ROUTES
 
     config = {"traffic": traffic, "pedestrians": True, "obstacles": True, "red_light_runners": True}
     dense, sparse = registry.role("reference"), registry.role("prior")
-    options = {"interval_m": 5.0, "mode": "hold", "n_samples": n_samples}
+    options = {"interval_m": PriorConfig.interval_m, "mode": PriorConfig.mode, "n_samples": n_samples}
     specs = [
         EpisodeSpec(driver, route, seed, config, options if driver == sparse else {})
         for route in NAMED_ROUTES
@@ -266,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--seeds", type=int, default=20)
     e.add_argument("--random-routes", type=int, default=50)
     e.add_argument("--traffic", default="dense")
-    e.add_argument("--n-samples", type=int, default=8)
+    e.add_argument("--n-samples", type=int, default=PriorConfig.n_samples)
     e.add_argument("--workers", type=int, default=None)
     e.add_argument("--out", default="data/experts")
     e.add_argument("--figure", default="figures/expert_deviation.png")

@@ -2,8 +2,9 @@
 
 The run code (:data:`RUN_CODE`) is the source that makes a run's numbers: the env, the experts, the agents and the
 fusion, the wrappers, training and its callbacks, checkpoints, the episode loop, evaluation, the registry (and
-``configs/methods.yaml``), the spec and the runner. A run's key hashes its spec and :data:`RUN_CODE_VERSION`, a
-version set by hand, not the files themselves:
+``configs/methods.yaml``), the run configuration's defaults, the spec and the runner. A run's key hashes its
+canonical configuration (:meth:`sirl.config.RunConfig.key`) and :data:`RUN_CODE_VERSION`, a version set by hand,
+not the files themselves:
 
 - **bump** :data:`RUN_CODE_VERSION` when a change to the run code can change what an existing run computes (an
   episode, a number): every run is then computed afresh, and the archive of finished runs
@@ -18,8 +19,10 @@ decision: bump the version, or confirm it by updating :data:`RUN_CODE_HASH` alon
 itself (its own hash would otherwise depend on the hash it records).
 
 Until this module, the key hashed the files directly; the version was frozen at that hash (``8660cd65a9e2``),
-so no run's name changed. The episode cache of the experts (:class:`sirl.evaluation.EpisodeSpec`) still keys on
-its files' hash (:data:`EPISODE_CODE`): expert episodes are cheap to drive again and are not archived.
+so no run's name changed. Until schema 1 of the run configuration, the key hashed the Python layout of the
+runner's spec; the archive was renamed once (``data/PROFILE/runs/RENAMED.csv``:
+:func:`sirl.experiments.archive.rekey`). The episode cache of the experts (:class:`sirl.evaluation.EpisodeSpec`)
+still keys on its files' hash (:data:`EPISODE_CODE`): expert episodes are cheap to drive again and are not archived.
 """
 
 from __future__ import annotations
@@ -31,12 +34,12 @@ from pathlib import Path
 ROOT = Path(__file__).parent
 
 RUN_CODE = ("envs/*.py", "experts/*.py", "agents/*.py", "fusion.py", "wrappers.py", "callbacks.py", "training.py",
-            "checkpoint.py", "episode.py", "evaluation.py", "registry.py", "spec.py", "runner.py",
+            "checkpoint.py", "episode.py", "evaluation.py", "registry.py", "config.py", "spec.py", "runner.py",
             "../configs/methods.yaml")  # fmt: skip
 EPISODE_CODE = ("envs/*.py", "experts/*.py", "wrappers.py", "episode.py")  # what an expert's episode depends on
 
 RUN_CODE_VERSION = "8660cd65a9e2"  # bump by hand: see the module's docstring
-RUN_CODE_HASH = "2c5c5aed2c6e"  # files_hash(RUN_CODE) at which RUN_CODE_VERSION was last confirmed
+RUN_CODE_HASH = "d0f06aab8d4b"  # files_hash(RUN_CODE) at which RUN_CODE_VERSION was last confirmed
 
 _FILES: dict[tuple[str, ...], str] = {}
 _VERSIONS: dict[tuple[str, ...], str] = {}

@@ -6,9 +6,11 @@ and then drives evaluation episodes; the experts only drive. Its results live in
 written last and atomically, ``result.json``. A run whose ``result.json`` exists is finished and is
 skipped, so a rerun of a grid computes only what is missing, and an interrupted grid resumes.
 
-The key hashes the spec and the version of the code that makes the numbers (:data:`sirl.runcode.RUN_CODE_VERSION`,
+The key is the run configuration's (:meth:`sirl.config.RunConfig.key`): a hash of its canonical form (every
+default filled in) and of the version of the code that makes the numbers (:data:`sirl.runcode.RUN_CODE_VERSION`,
 bumped by hand when a change to the env, the experts, the agents, the fusion, training, evaluation or
-``configs/methods.yaml`` can change a run's numbers): bump it and every run is computed afresh.
+``configs/methods.yaml`` can change a run's numbers): bump it and every run is computed afresh. How the spec is
+laid out in Python is not part of it.
 
 Backends, behind one switch (``backend=``): ``"local"`` (one process per core, the default) and
 ``"ray"`` (``ray.init(address=...)`` for a cluster, a local Ray instance otherwise). Every run seeds
@@ -24,7 +26,7 @@ import shutil
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -32,12 +34,12 @@ from typing import Any
 from sirl import registry, runcode, threads
 from sirl import spec as run_spec
 from sirl.atomic import write_json_atomic
+from sirl.config import EVAL_SEED, SCHEMA, RunConfig
 from sirl.errors import InputError
 from sirl.precision import cpu_model
 from sirl.spec import TRAFFIC_DEFAULT, TrainSpec, freeze, thaw
 
 BACKENDS = ("local", "ray")
-EVAL_SEED = 10_000  # evaluation episodes of a run with seed s use seeds EVAL_SEED + 100 s + episode
 
 
 @dataclass(frozen=True)
@@ -62,6 +64,7 @@ class RunSpec:
     env_config: tuple[tuple[str, Any], ...] = ()
     hyper: tuple[tuple[str, Any], ...] = ()
     tags: tuple[tuple[str, Any], ...] = field(default=(), compare=False)  # labels for tables, not in the key
+    eval_seed_base: int = EVAL_SEED  # evaluation episode i: seed eval_seed_base + 100 seed + i
 
     @property
     def routes(self) -> tuple[str, ...]:
@@ -75,10 +78,12 @@ class RunSpec:
         return TrainSpec(self.method, self.route, self.seed, self.steps, self.sigma_psi, self.traffic,
                          self.env_config, self.hyper)  # fmt: skip
 
+    def config(self) -> RunConfig:
+        """The run's configuration (:class:`sirl.config.RunConfig`): what its key hashes and ``run.json`` holds."""
+        return RunConfig.from_spec(self)
+
     def key(self) -> str:
-        d = asdict(self)
-        d.pop("tags")
-        return runcode.key_of(d)
+        return self.config().key()
 
     def name(self) -> str:
         """The run's directory name: readable, and unique by its key."""
@@ -86,12 +91,48 @@ class RunSpec:
         return f"{self.method}_{self.route}_s{self.seed}{sigma}_{self.key()}"
 
     def eval_seed(self) -> int:
-        return EVAL_SEED + 100 * self.seed
+        return self.eval_seed_base + 100 * self.seed
+
+    @classmethod
+    def from_config(cls, c: RunConfig, tags: dict | None = None) -> RunSpec:
+        """The spec of a run configuration (``result.json``'s ``config``), with ``tags``."""
+        t = TrainSpec.from_config(c)
+        e = c.evaluation
+        return cls(t.method, t.route, t.seed, t.steps, t.sigma_psi, t.traffic, tuple(e.routes), e.episodes,
+                   t.env_config, t.hyper, freeze(tags or {}), e.seed_base)  # fmt: skip
+
+
+def from_result(done: dict) -> RunSpec:
+    """The spec a ``result.json`` records: its ``config`` (this schema's), or the flat ``spec`` written before the
+    run configuration had sections (how :func:`sirl.experiments.archive.rekey` reads older runs)."""
+    if "config" in done:
+        return RunSpec.from_config(RunConfig.from_dict(done["config"], "result.json: config"), done.get("tags"))
+    d = dict(done["spec"])
+    tags = {k: v for k, v in d.pop("tags", [])}
+    learns = registry.get(d["method"]).learns
+    hyper = {k: v for k, v in d.pop("hyper", [])}
+    env_config = {k: v for k, v in d.pop("env_config", [])}
+    return spec(d["method"], d["route"], d["seed"], d.get("steps", 0), sigma_psi=d.get("sigma_psi"),
+                traffic=d.get("traffic", TRAFFIC_DEFAULT), eval_routes=tuple(d.get("eval_routes") or ()),
+                eval_episodes=d.get("eval_episodes", 1), env_config=_plain_pairs(env_config),
+                hyper=_plain_pairs(hyper) if learns else None, tags=tags)  # fmt: skip
+
+
+def _plain_pairs(d: dict) -> dict:
+    """Values of an older ``result.json``'s spec, where dicts were lists of ``[key, value]`` pairs."""
+
+    def value(v):
+        if isinstance(v, list) and v and all(isinstance(x, list) and len(x) == 2 and isinstance(x[0], str) for x in v):
+            return {k: value(x) for k, x in v}
+        return v
+
+    return {k: value(v) for k, v in d.items()}
 
 
 def spec(method: str, route: str, seed: int, steps: int = 0, *, sigma_psi: float | None = None,
          traffic: str = TRAFFIC_DEFAULT, eval_routes: tuple[str, ...] = (), eval_episodes: int = 1,
-         env_config: dict | None = None, hyper: dict | None = None, tags: dict | None = None) -> RunSpec:  # fmt: skip
+         env_config: dict | None = None, hyper: dict | None = None, tags: dict | None = None,
+         eval_seed_base: int = EVAL_SEED) -> RunSpec:  # fmt: skip
     """A checked :class:`RunSpec` from plain values, the method's defaults filled in (:func:`sirl.spec.train_spec`);
     ``ValueError`` naming a bad field."""
     m = registry.get(method)
@@ -112,11 +153,13 @@ def spec(method: str, route: str, seed: int, steps: int = 0, *, sigma_psi: float
         if options and method != registry.role("prior"):
             raise InputError(f"env_config: bad value {options!r}; allowed: the prior's options "
                              f"{list(PRIOR_OPTIONS)} only for {registry.role('prior')}, not {method}")  # fmt: skip
-        env_items, hyper_items = freeze(env_config or {}), ()
+        env_items, hyper_items = freeze(run_spec.normalised_options(env_config or {})), ()
     if isinstance(eval_episodes, bool) or not (isinstance(eval_episodes, int) and eval_episodes >= 0):
         raise InputError(f"eval_episodes: bad value {eval_episodes!r}; allowed: an integer >= 0")
+    if isinstance(eval_seed_base, bool) or not (isinstance(eval_seed_base, int) and 0 <= eval_seed_base < 2**31):
+        raise InputError(f"eval_seed_base: bad value {eval_seed_base!r}; allowed: an integer in [0, 2**31)")
     return RunSpec(method, route, seed, steps, sigma_psi, traffic, tuple(eval_routes), eval_episodes, env_items,
-                   hyper_items, freeze(tags or {}))  # fmt: skip
+                   hyper_items, freeze(tags or {}), eval_seed_base)  # fmt: skip
 
 
 def is_done(s: RunSpec, root: str | Path) -> bool:
@@ -165,7 +208,7 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
             adopt_training(donor, run_dir)
             trained_in, resume = donor.name, True
         _, rows = train(s.train_spec(), run_dir, record_first_episode=True, callbacks=bars,
-                        checkpoint_every=checkpoint_every, resume=resume)  # fmt: skip
+                        checkpoint_every=checkpoint_every, resume=resume, config=s.config())  # fmt: skip
         n_train = len(rows)
         eval_rows = []
         for route in s.routes:
@@ -176,7 +219,8 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
 
     if eval_rows:
         write_csv_atomic(run_dir / "eval.csv", eval_rows)
-    result = {"spec": asdict(s), "key": s.key(), "name": s.name(), "training_episodes": n_train,
+    result = {"schema": SCHEMA, "run_code_version": runcode.code_version(), "config": s.config().to_dict(),
+              "tags": dict(s.tags), "key": s.key(), "name": s.name(), "training_episodes": n_train,
               "eval_episodes": len(eval_rows), "wall_s": round(time.perf_counter() - t0, 2),
               "torch_threads": threads.training_threads(), "cpu": cpu_model()}  # fmt: skip
     if trained_in is not None:
@@ -185,25 +229,22 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
     return result
 
 
-TRAINING_FIELDS = tuple(f.name for f in fields(TrainSpec))  # the RunSpec fields that make its training
-
-
 def trained_elsewhere(s: RunSpec, root: str | Path) -> Path | None:
-    """A finished run in ``root`` whose training is ``s``'s (the same :data:`TRAINING_FIELDS`, made with the same
+    """A finished run in ``root`` whose training is ``s``'s (the same :meth:`RunSpec.train_spec`, made with the same
     code version) and whose model is still there; None if there is none.
 
-    A run differs from such a run only in what it evaluates (``eval_routes``, ``eval_episodes``), so its
-    training need not be computed again: :func:`adopt_training` copies it.
+    A run differs from such a run only in what it evaluates (its evaluation section), so its training need not be
+    computed again: :func:`adopt_training` copies it.
     """
-    mine = json.loads(json.dumps(asdict(s), default=list))
+    mine = s.train_spec()
     for result in sorted(Path(root).glob("*/result.json")):
         run = result.parent
         if run.name == s.name() or not (run / "model.zip").exists() or not (run / "run.json").exists():
             continue
         try:
             done = json.loads(result.read_text())
-            theirs = {k: v for k, v in done["spec"].items() if k != "tags"}
-            same = all(theirs[f] == mine[f] for f in TRAINING_FIELDS) and runcode.key_of(theirs) == done["key"]
+            theirs = from_result(done)
+            same = theirs.train_spec() == mine and theirs.key() == done["key"]
         except (OSError, ValueError, KeyError, TypeError):
             continue  # not a run this code can read: never a donor
         if same:

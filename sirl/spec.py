@@ -1,6 +1,6 @@
 """What one training run is: :class:`TrainSpec`, the object that travels from the command line or a study to
-:func:`sirl.training.train` and is written as ``run.json`` unchanged (the version of the code behind a run, part
-of its key, is :mod:`sirl.runcode`'s).
+:func:`sirl.training.train`. ``run.json`` is its run configuration (:class:`sirl.config.RunConfig`) dumped with
+the schema version and the version of the run code (:mod:`sirl.runcode`), and loads back to an equal spec.
 
 A spec holds resolved values: the method's default sigma_psi and hyper-parameters (``configs/methods.yaml``,
 through :mod:`sirl.registry`) are filled in when it is made, so ``run.json`` says everything the run used, and
@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import inspect
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 from sirl import registry
+from sirl.config import SCHEMA, SECTIONS, TRAFFIC_DEFAULT, RunConfig, default
 from sirl.errors import InputError
 
-TRAFFIC_DEFAULT = "dense"  # the paper's tables: dense traffic
+__all__ = ["TRAFFIC_DEFAULT", "Pairs", "TrainSpec", "freeze", "thaw", "train_spec"]
 
 
 class Pairs(tuple):
@@ -83,22 +84,60 @@ class TrainSpec:
         route = self.route if isinstance(self.route, str) else list(self.route)
         return {"route": route, "traffic": self.traffic, **thaw(self.env_config)}
 
-    def to_json(self) -> dict[str, Any]:
-        """The spec as ``run.json`` holds it."""
-        d = asdict(self)
-        d["route"] = self.route if isinstance(self.route, str) else list(self.route)
-        d["env_config"], d["hyper"] = thaw(self.env_config), thaw(self.hyper)
-        return d
+    def to_json(self, config: RunConfig | None = None) -> dict[str, Any]:
+        """``run.json``: the run configuration (``config``, default this spec's: :meth:`RunConfig.from_spec`) with
+        every default filled in, its ``schema`` version and the ``run_code_version`` it is computed with."""
+        from sirl import runcode
+
+        config = RunConfig.from_spec(self) if config is None else config
+        return {"schema": SCHEMA, "run_code_version": runcode.code_version(), **config.to_dict()}
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> TrainSpec:
-        """The spec a ``run.json`` holds (as written by :meth:`to_json`)."""
+        """The spec a ``run.json`` holds (as written by :meth:`to_json`; or the flat spec written before the run
+        configuration had sections)."""
+        if isinstance(d, dict) and "schema" in d:
+            d = {k: v for k, v in d.items() if k != "run_code_version"}
+            return cls.from_config(RunConfig.from_dict(d, "run.json"))
         fields = {"method", "route", "seed", "steps", "sigma_psi", "traffic", "env_config", "hyper"}
         if not isinstance(d, dict) or set(d) != fields:
             got = sorted(d) if isinstance(d, dict) else type(d).__name__
-            raise InputError(f"run.json: bad value {got!r}; allowed: an object with the keys {sorted(fields)}")
-        return cls(**{**d, "route": freeze(d["route"]), "env_config": freeze(d["env_config"]),
+            raise InputError(f"run.json: bad value {got!r}; allowed: an object with the keys "
+                             f"{['schema', 'run_code_version', 'seed', *SECTIONS]}")  # fmt: skip
+        return cls(**{**d, "route": freeze(d["route"]), "env_config": freeze(normalised_options(d["env_config"])),
                       "hyper": freeze(d["hyper"])})  # fmt: skip
+
+    @classmethod
+    def from_config(cls, c: RunConfig) -> TrainSpec:
+        """The training part of a run configuration (its evaluation section is the runner's)."""
+        options = {**c.env.options, **_changed(c.prior), **_changed(c.shaping)}
+        return cls(c.agent.method, freeze(c.env.route), c.seed, c.agent.steps, c.agent.sigma_psi, c.env.traffic,
+                   freeze(options), freeze(c.agent.hyper))  # fmt: skip
+
+
+def _changed(section) -> dict[str, Any]:
+    """The fields of a section instance that differ from their defaults."""
+    from dataclasses import fields as section_fields
+
+    out = {}
+    for f in section_fields(section):
+        value = getattr(section, f.name)
+        if freeze(value) != freeze(default(type(section), f.name)):
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+    return out
+
+
+def normalised_options(env_config: dict[str, Any]) -> dict[str, Any]:
+    """``env_config`` less the prior's and the shaping's options at their defaults: a run asked for with
+    ``interval_m: 5.0`` is the run asked for without it."""
+    from sirl.config import PriorConfig, ShapingConfig
+
+    out = dict(env_config)
+    for section in (PriorConfig, ShapingConfig):
+        for k in [k for k in out if k in section.__dataclass_fields__]:
+            if freeze(out[k]) == freeze(default(section, k)):
+                del out[k]
+    return out
 
 
 def train_spec(method: str, route, seed: int, steps: int, sigma_psi: float | None = None,
@@ -120,7 +159,8 @@ def train_spec(method: str, route, seed: int, steps: int, sigma_psi: float | Non
     clash = sorted({"route", "traffic"} & set(env_config or {}))
     if clash:
         raise InputError(f"env_config: bad value {clash!r}; allowed: env config keys other than 'route' and 'traffic'")
-    return TrainSpec(method, freeze(route), seed, steps, sigma_psi, traffic, freeze(env_config or {}), freeze(hyper))
+    options = freeze(normalised_options(env_config or {}))
+    return TrainSpec(method, freeze(route), seed, steps, sigma_psi, traffic, options, freeze(hyper))
 
 
 def check_seed(seed) -> None:

@@ -14,6 +14,7 @@ thread unless ``$SIRL_TORCH_THREADS`` says otherwise), as every agent's ``learn`
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 import gymnasium as gym
@@ -21,6 +22,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sirl import registry
 from sirl.atomic import write_csv_atomic, write_json_atomic
+from sirl.config import PRIOR_FIELDS, PriorConfig, ShapingConfig, split_options
 from sirl.errors import InputError
 from sirl.interrupts import deferred
 from sirl.runcheck import check_model
@@ -28,18 +30,17 @@ from sirl.runlock import locked
 from sirl.spec import TRAFFIC_DEFAULT, TrainSpec
 from sirl.threads import set_training_threads
 
-# make_env's arguments that are the prior's
-PRIOR_OPTIONS = ("interval_m", "mode", "n_samples", "flagged_interval_m", "flagged_keys", "requery_on_light_change",
-                 "stop_line_hold")  # fmt: skip
+PRIOR_OPTIONS = PRIOR_FIELDS  # make_env's arguments that are the prior's (sirl.config.PriorConfig)
 
 
-def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT, seed: int = 0, mode: str = "hold",
-             interval_m: float = 5.0, n_samples: int = 8, record_to: str | Path | None = None,
-             render_mode: str | None = None, training_reward: str = "tr", lane_reward: float | None = None,
-             pose_features: bool = False, flagged_interval_m: float | None = None,
-             flagged_keys: tuple[str, ...] | list[str] = ("swerve", "pedestrian"),
-             requery_on_light_change: bool = False, stop_line_hold: bool = False, **config) -> gym.Env:  # fmt: skip
+def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT, seed: int = 0,
+             record_to: str | Path | None = None, render_mode: str | None = None, **config) -> gym.Env:  # fmt: skip
     """``sirl/Town-v0`` with the sparse expert's prior in ``info["prior"]``.
+
+    ``config``: town config keys, the prior's options (:class:`sirl.config.PriorConfig`: ``interval_m``, ``mode``,
+    ``n_samples``, ...) and the shaping's (:class:`sirl.config.ShapingConfig`: ``training_reward``,
+    ``lane_reward``, ``pose_features``), split by :func:`sirl.config.split_options`; an option not given takes
+    its section's default.
 
     ``record_to``: a CSV path for the executed actions and the prior of the first episode
     (:class:`sirl.wrappers.FirstEpisodeRecorder`). ``training_reward``: ``"tr"`` (the paper's reward) or
@@ -66,6 +67,9 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
         PriorInfoWrapper,
     )
 
+    config, prior_options, shaping = split_options(config)
+    s = ShapingConfig(**shaping)
+    training_reward, lane_reward, pose_features = s.training_reward, s.lane_reward, s.pose_features
     if training_reward not in TRAINING_REWARDS:
         raise InputError(f"training_reward: bad value {training_reward!r}; allowed: {list(TRAINING_REWARDS)}")
     if not isinstance(pose_features, bool):
@@ -77,17 +81,7 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
         env = LaneKeepingRewardWrapper(env, lane_reward)
     if pose_features:
         env = PoseFeaturesWrapper(env)
-    prior = SparseExpert(
-        env,
-        interval_m=interval_m,
-        mode=mode,
-        n_samples=n_samples,
-        seed=seed,
-        flagged_interval_m=flagged_interval_m,
-        flagged_keys=flagged_keys,
-        requery_on_light_change=requery_on_light_change,
-        stop_line_hold=stop_line_hold,
-    )
+    prior = SparseExpert(env, seed=seed, **asdict(PriorConfig(**prior_options)))
     env = PriorInfoWrapper(env, prior)
     if record_to is not None:
         env = FirstEpisodeRecorder(env, record_to)
@@ -104,7 +98,7 @@ def make_model(spec: TrainSpec, env: gym.Env, tensorboard_log: str | None = None
 @locked("out")  # one writer per run directory (sirl.runlock)
 def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_first_episode: bool = False,
           callbacks: list[BaseCallback] | tuple = (), checkpoint_every: int | None = None,
-          resume: bool = False):  # fmt: skip
+          resume: bool = False, config=None):  # fmt: skip
     """Train ``spec`` for ``spec.steps`` env steps; writes ``out/run.json``, ``out/episodes.csv``, ``out/model.zip``.
 
     ``record_first_episode``: also ``out/first_episode_actions.csv`` (executed actions and the prior, per step).
@@ -114,7 +108,9 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     the same numbers as an uninterrupted run; a finished run is loaded, not trained again; ``ValueError`` when
     ``out/run.json`` (written at the start) records another spec (see :func:`sirl.checkpoint.resume_point`).
     Without ``resume`` a run starts over: what an earlier run left in ``out`` (``model.zip``, ``episodes.csv``,
-    checkpoints) is removed first. Returns ``(model, rows of episodes.csv)``.
+    checkpoints) is removed first. ``config``: the run configuration ``run.json`` records (a runner's run, with its
+    evaluation section; default ``spec``'s own, :meth:`sirl.config.RunConfig.from_spec`). Returns ``(model, rows of
+    episodes.csv)``.
     """
     from sirl import checkpoint
     from sirl.callbacks import Checkpointer, EpisodeLog
@@ -127,7 +123,7 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     set_training_threads()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    start = checkpoint.resume_point(out, spec.to_json()) if resume else None
+    start = checkpoint.resume_point(out, spec.to_json(config)) if resume else None
     if start == "complete":
         import pandas as pd
 
@@ -140,7 +136,7 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
         checkpoint.clear(out)
         for name in ("model.zip", "episodes.csv"):
             (out / name).unlink(missing_ok=True)
-        write_json_atomic(out / "run.json", spec.to_json())
+        write_json_atomic(out / "run.json", spec.to_json(config))
     log = EpisodeLog(out / "episodes.csv")
     if start is not None:  # the env and model above only checked the spec; the checkpoint's own go on
         env.close()

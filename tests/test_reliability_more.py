@@ -191,14 +191,14 @@ def test_4_an_internal_value_error_exits_1_and_shows_its_traceback_with_sirl_deb
 def test_4_5_a_model_of_another_class_than_run_json_says_is_refused(method, runs, tmp_path, capsys):
     sirl_zip = _copy(runs, "sirl", tmp_path / "a")  # a SIRL model.zip under run.json saying `method`
     spec = json.loads((sirl_zip / "run.json").read_text())
-    (sirl_zip / "run.json").write_text(json.dumps({**spec, "method": method}))
+    (sirl_zip / "run.json").write_text(json.dumps({**spec, "agent": {**spec["agent"], "method": method}}))
     assert main(["evaluate", str(sirl_zip), "--route", "route03"]) == 2
     err = one_line(capsys)
     assert "'sirl'" in err and repr(method) in err and "run.json" in err, err
     if method == "sac":  # and the reverse: run.json says sirl beside a SAC model.zip
         sac_zip = _copy(runs, "sac", tmp_path / "b")
         spec = json.loads((sac_zip / "run.json").read_text())
-        (sac_zip / "run.json").write_text(json.dumps({**spec, "method": "sirl"}))
+        (sac_zip / "run.json").write_text(json.dumps({**spec, "agent": {**spec["agent"], "method": "sirl"}}))
         assert main(["evaluate", str(sac_zip), "--route", "route03"]) == 2
         err = one_line(capsys)
         assert "'sac'" in err and "'sirl'" in err and "run.json" in err, err

@@ -71,7 +71,7 @@ def test_bad_backend_and_workers(tmp_path):
 def test_a_finished_run_is_skipped_and_results_come_in_spec_order(tmp_path):
     specs = [tiny("sparse-expert"), tiny("dense-expert")]
     first = run_grid(specs, tmp_path, workers=1, progress=False)
-    assert [r["spec"]["method"] for r in first] == ["sparse-expert", "dense-expert"]
+    assert [r["config"]["agent"]["method"] for r in first] == ["sparse-expert", "dense-expert"]
     stamp = {r["name"]: (tmp_path / r["name"] / "result.json").stat().st_mtime_ns for r in first}
     again = run_grid([*specs, specs[0]], tmp_path, workers=1, progress=False)
     assert len(again) == 2  # the duplicate ran once

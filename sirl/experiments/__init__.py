@@ -113,6 +113,33 @@ class StudyRun:
         self.specs = [s for s in self.specs if is_done(s, self.runs)]
         return self
 
+    def archived(self) -> StudyRun:
+        """Every run from the archive alone (what ``make tables`` tabulates): restored into :attr:`runs`, nothing
+        computed; an :class:`~sirl.errors.InputError` naming the runs neither the cache nor the archive holds."""
+        from sirl.errors import InputError
+        from sirl.runner import is_done
+
+        self.restore()
+        missing = [s.name() for s in self.specs if not is_done(s, self.runs)]
+        if missing:
+            raise InputError(f"{self.study.name} ({self.profile.name}): {len(missing)} of {len(self.specs)} runs are "
+                             f"in neither {self.runs} nor {self.archive}: {', '.join(missing)}")  # fmt: skip
+        return self
+
+    def compute(
+        self, compute: bool | str = True, backend: str = "local", workers: int | None = None, address: str | None = None
+    ) -> StudyRun:
+        """A notebook's ``compute`` parameter: ``True`` computes what is missing (:meth:`run`), ``False`` tabulates
+        what is cached or archived (:meth:`cached`), ``"archive"`` tabulates every run from the archive alone or
+        fails naming the runs it lacks (:meth:`archived`)."""
+        if compute is True:
+            return self.run(backend, workers, address)
+        if compute is False:
+            return self.cached()
+        if compute == "archive":
+            return self.archived()
+        raise ValueError(f"compute: bad value {compute!r}; allowed: True, False or 'archive'")
+
     def restore(self) -> list[str]:
         """Copy the archived runs this cache lacks into it (:func:`sirl.experiments.archive.restore`); returns
         their names."""

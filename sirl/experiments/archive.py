@@ -6,7 +6,8 @@ the small files the tables are made of. :func:`save` copies those small files (:
 ``data/PROFILE/runs/NAME/``; :func:`restore` copies them back into a cache that lacks the run, which makes the run
 finished there (its ``result.json``) without its model. A run's name carries the hash of its spec and of the code
 behind it (:func:`sirl.spec.key_of`), so an archived run is only ever restored for the same configuration at the
-same run code. What needs the model (renders, :func:`~sirl.experiments.probes.ensemble_spread`, a new
+same run code (:func:`rekey` renames the runs of an older key scheme). What needs the model (renders,
+:func:`~sirl.experiments.probes.ensemble_spread`, a new
 ``rl_only_evals``, ``penalised_where_runs`` or ``fresh_evals`` length) skips a restored run.
 """
 
@@ -92,3 +93,86 @@ def restore(specs, runs: str | Path, archive: str | Path) -> list[str]:
                 write_bytes_atomic(dst / name, gzip.decompress((src / f"{name}.gz").read_bytes()))
         restored.append(s.name())
     return restored
+
+
+RENAMED = "RENAMED.csv"  # the archive's renames (old name, new name), kept beside its runs
+
+
+def _read_result(run: Path) -> tuple[dict, bool]:
+    """A run's ``result.json`` (archived: gzipped) and whether it was gzipped."""
+    import json
+
+    if (run / f"{DONE}.gz").is_file():
+        return json.loads(gzip.decompress((run / f"{DONE}.gz").read_bytes())), True
+    return json.loads((run / DONE).read_text()), False
+
+
+def rekey(root: str | Path) -> list[tuple[str, str]]:
+    """Rename every finished run in ``root`` (an archive, ``data/PROFILE/runs``, or a runs cache) whose name is not
+    the one its configuration gives now (:meth:`sirl.runner.RunSpec.name`), rewriting its ``result.json`` in this
+    schema (``config``, ``schema``, ``run_code_version``, ``key``, ``name``). Only a run whose recorded key is the
+    one its own key scheme gives at this :data:`~sirl.runcode.RUN_CODE_VERSION` is renamed (anything else was
+    computed by other run code, and keeps its name); a name already taken is an error. The renames are appended
+    to ``root/RENAMED.csv``; returns them."""
+    import csv
+    import json
+
+    from sirl import runcode
+    from sirl.errors import InputError
+    from sirl.runner import from_result
+
+    root, renames = Path(root), []
+    for run in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.endswith(".partial")):
+        if not ((run / DONE).is_file() or (run / f"{DONE}.gz").is_file()):
+            continue
+        done, zipped = _read_result(run)
+        s = from_result(done)
+        if s.name() == run.name:
+            continue
+        if (
+            "config" not in done
+            and runcode.key_of({k: v for k, v in done["spec"].items() if k != "tags"}) != done["key"]
+        ):
+            continue  # computed at another run code version: not this code's run
+        target = run.with_name(s.name())
+        if target.exists():
+            raise InputError(f"rekey: {run.name} would be renamed {target.name}, which {str(root)!r} already holds")
+        new = {"schema": 1, "run_code_version": runcode.code_version(), "config": s.config().to_dict(),
+               "tags": dict(s.tags), **{k: v for k, v in done.items() if k not in ("spec", "tags")},
+               "key": s.key(), "name": s.name()}  # fmt: skip
+        blob = json.dumps(new, indent=2).encode()
+        if zipped:
+            buf = io.BytesIO()
+            with gzip.GzipFile(f"{DONE}.gz", "wb", fileobj=buf, mtime=0) as out:
+                out.write(blob)
+            write_bytes_atomic(run / f"{DONE}.gz", buf.getvalue())
+        else:
+            write_bytes_atomic(run / DONE, blob)
+        run.rename(target)
+        renames.append((run.name, target.name))
+    if renames:
+        log = root / RENAMED
+        fresh = not log.exists()
+        with log.open("a", newline="") as f:
+            w = csv.writer(f)
+            if fresh:
+                w.writerow(["old", "new"])
+            w.writerows(renames)
+    return renames
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sirl.experiments.archive rekey DIR...``: rename the runs of an older key scheme in each DIR."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m sirl.experiments.archive", description=main.__doc__)
+    ap.add_argument("command", choices=["rekey"])
+    ap.add_argument("dirs", nargs="+", help="archives (data/PROFILE/runs) or runs caches (runs/PROFILE)")
+    args = ap.parse_args(argv)
+    for d in args.dirs:
+        print(f"{d}: {len(rekey(d))} runs renamed")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

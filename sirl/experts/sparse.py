@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
+from sirl.config import PriorConfig as _P  # the prior's defaults
 from sirl.envs.dynamics import BRAKE_THRESHOLD, GREEN
 from sirl.experts.dense import STANDING_SPEED, STOP_GAP, DenseExpert, gap_to_stop_line
 from sirl.experts.perception import ExpertParams, Perception
@@ -77,19 +78,21 @@ class SparseExpert:
     MODES = ("hold", "gap")
     swerve = False  # also for an expert restored from a checkpoint written before the flag existed
     pedestrian = False  # the same
-    flagged_interval_m = None  # the same, for the option
-    flagged_keys = ("swerve", "pedestrian")
+    flagged_interval_m = _P.flagged_interval_m  # the same, for the option
+    flagged_keys = _P.flagged_keys
     requery_on_light_change = False  # the same
     light_queries = 0
     stop_line_hold = False  # the same
     stop_line_holds = 0
     _light_at_query = None
 
-    def __init__(self, env: gym.Env, interval_m: float = 5.0, mode: str = "hold", n_samples: int = 8,
-                 sigma: float = 0.01, noise_scale: float = 1.0, standstill_requery_s: float = 1.0,
-                 params: ExpertParams | None = None, seed: int | None = None, flagged_interval_m: float | None = None,
-                 flagged_keys: tuple[str, ...] | list[str] = ("swerve", "pedestrian"),
-                 requery_on_light_change: bool = False, stop_line_hold: bool = False) -> None:  # fmt: skip
+    def __init__(self, env: gym.Env, interval_m: float = _P.interval_m, mode: str = _P.mode,
+                 n_samples: int = _P.n_samples, sigma: float = 0.01, noise_scale: float = 1.0,
+                 standstill_requery_s: float = 1.0, params: ExpertParams | None = None, seed: int | None = None,
+                 flagged_interval_m: float | None = _P.flagged_interval_m,
+                 flagged_keys: tuple[str, ...] | list[str] = _P.flagged_keys,
+                 requery_on_light_change: bool = _P.requery_on_light_change,
+                 stop_line_hold: bool = _P.stop_line_hold) -> None:  # fmt: skip
         if not _metres(interval_m):
             raise ValueError(f"interval_m: bad value {interval_m!r}; allowed: a number of metres > 0")
         if flagged_interval_m is not None and not (_metres(flagged_interval_m) and flagged_interval_m <= interval_m):
