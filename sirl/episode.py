@@ -104,7 +104,7 @@ class ModelDriver:
             return self.model.predict(obs, deterministic=det, prior=info.get("prior"), mode=self.mode)[0]
         action, _ = self.model.predict(obs, deterministic=det)
         if acts == "prior+residual":
-            from sirl.agents.residual import residual_action
+            from sirl.wrappers import residual_action
 
             prior = info["prior"]["mean"] if self.mode == "fused" else (self.low + self.high) / 2
             return residual_action(prior, action, self.low, self.high)

@@ -2,7 +2,7 @@
 
 - :class:`PriorInfoWrapper` puts any prior's output (e.g. :class:`sirl.experts.SparseExpert`) in
   ``info["prior"]`` on reset and every step.
-- :class:`ResidualActionWrapper` executes ``clip(prior + residual)`` for Residual RL
+- :class:`ResidualActionWrapper` executes ``clip(prior + residual)`` (:func:`residual_action`) for Residual RL
   (:class:`sirl.agents.residual.ResidualSAC`).
 - :class:`InfractionPenaltyWrapper` (beyond the paper) makes collisions and red lights cost reward in training;
   the env's own metrics, TR included, are left as they are.
@@ -189,6 +189,14 @@ class PoseFeaturesWrapper(gym.ObservationWrapper):
         return np.concatenate([np.asarray(observation), extra]).astype(self.observation_space.dtype)
 
 
+def residual_action(prior_mean, residual, low, high) -> np.ndarray:
+    """``clip(prior + residual)`` in normalised units, returned in the env's units ``[low, high]``."""
+    low, high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+    prior = 2.0 * (np.asarray(prior_mean, dtype=float) - low) / (high - low) - 1.0
+    a = np.clip(prior + np.asarray(residual, dtype=float), -1.0, 1.0)
+    return low + (a + 1.0) * 0.5 * (high - low)
+
+
 class ResidualActionWrapper(gym.Wrapper):
     """Executes ``clip(prior_mean + residual)``; the action space is the residual's, in [-1, 1]^n.
 
@@ -210,8 +218,6 @@ class ResidualActionWrapper(gym.Wrapper):
 
     def executed(self, residual: np.ndarray) -> np.ndarray:
         """The env action for a residual, in the env's units."""
-        from sirl.agents.residual import residual_action  # not at module level: sirl.agents imports this module
-
         return residual_action(self._prior, residual, self._low, self._high)
 
     def reset(self, **kwargs):

@@ -4,25 +4,19 @@ The policy outputs a residual ``r`` in normalised action units; the env executes
 ``clip(prior + r)`` where ``prior`` is the control prior's mean (``info["prior"]``), and the
 replay buffer stores the residual (the agent's own action). Same networks and hyper-parameters
 as the other methods; stable-baselines3's usual random warm-up applies to the residual.
-The env wrapper that executes it, :class:`~sirl.wrappers.ResidualActionWrapper`, is re-exported here.
+The env wrapper that executes it, :class:`~sirl.wrappers.ResidualActionWrapper`, and the action it executes,
+:func:`~sirl.wrappers.residual_action`, live in :mod:`sirl.wrappers` (the env side) and are re-exported here.
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
-import numpy as np
 from stable_baselines3 import SAC
 
 from sirl.threads import set_training_threads
-from sirl.wrappers import ResidualActionWrapper
+from sirl.wrappers import ResidualActionWrapper, residual_action
 
-
-def residual_action(prior_mean, residual, low, high) -> np.ndarray:
-    """``clip(prior + residual)`` in normalised units, returned in the env's units ``[low, high]``."""
-    low, high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
-    prior = 2.0 * (np.asarray(prior_mean, dtype=float) - low) / (high - low) - 1.0
-    a = np.clip(prior + np.asarray(residual, dtype=float), -1.0, 1.0)
-    return low + (a + 1.0) * 0.5 * (high - low)
+__all__ = ["ResidualActionWrapper", "ResidualSAC", "residual_action"]
 
 
 class ResidualSAC(SAC):
