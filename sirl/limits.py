@@ -1,45 +1,21 @@
-"""Bounds of every numeric env config key and command-line flag, checked before anything runs.
+"""Bounds of every numeric command-line flag, and the command line's checks, made before anything runs.
 
-The env's own checks (:func:`sirl.envs.config.validate_config`) say what type and sign a value must have;
-this module adds the upper bounds, so that a huge value is refused with a message naming it instead of
-hanging a reset (``{"obstacles": 10**20}``), overflowing (``{"pedestrians": 10**20}``), turning the return
-into ``-inf`` (``{"deviation_penalty": 1e308}``) or ending in a C++ error (``--net-arch 99999999999999999999``).
-The bounds are far above anything useful; each is documented next to it.
+The upper bounds make a huge value refused with a message naming it instead of ending in a C++ error
+(``--net-arch 99999999999999999999``) or running for ever; each is documented next to it, far above anything
+useful. The env config's bounds (``{"obstacles": 10**20}`` would hang a reset) are the env's own:
+:data:`sirl.envs.config.ENV_MAX`, checked by :func:`sirl.envs.config.validate_config`, which :func:`check_args`
+calls for ``train``.
 """
 
 from __future__ import annotations
 
-import math
 import os
 import tempfile
-from numbers import Real
 from pathlib import Path
-from typing import Any
 
-from sirl.errors import InputError
+from sirl.errors import InputError, number_text
 
 SEED_MAX = 2**32 - 1  # numpy's and gymnasium's seeds
-
-#: env config key -> (largest allowed value, what it is)
-ENV_MAX: dict[str, tuple[float, str]] = {
-    "pedestrians": (200, "pedestrians per route, or True/False"),
-    "obstacles": (100, "parked cars per route, or True/False"),
-    "red_light_runners": (100, "NPCs that run reds, or True/False"),
-    "simulation_frequency": (1000, "Hz"),
-    "policy_frequency": (1000, "Hz"),
-    "time_limit_s": (86_400, "seconds (a day)"),
-    "deviation_threshold_m": (1e6, "metres"),
-    "heading_threshold_rad": (math.pi, "radians (the heading error is wrapped to [-pi, pi])"),
-    "termination_deviation_m": (1e6, "metres; 1e4 is how tests switch it off"),
-    "deviation_penalty": (1e6, "reward per step"),
-    "completion_bonus": (1e6, "reward"),
-    "light_green_s": (3600, "seconds"),
-    "light_amber_s": (3600, "seconds"),
-    "light_all_red_s": (3600, "seconds"),
-    "screen_width": (8192, "pixels"),
-    "screen_height": (8192, "pixels"),
-    "scaling": (100, "pixels per metre"),
-}
 
 #: command-line flag -> largest allowed value
 FLAG_MAX: dict[str, float] = {
@@ -62,16 +38,12 @@ FLAG_MAX: dict[str, float] = {
 NET_ARCH_MAX = (16, 4096)  # --net-arch: at most this many layers of at most this width
 
 
-def _fmt(x: float) -> str:
-    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
-
-
 def flag_error(name: str, value: float) -> str | None:
     """The message for a flag's value above its bound, or ``None``."""
     hi = FLAG_MAX.get(name)
     if hi is None or value <= hi:
         return None
-    return f"{name} must be at most {_fmt(hi)}, got {value!r}"
+    return f"{name} must be at most {number_text(hi)}, got {value!r}"
 
 
 def net_arch_error(widths: list[int], text: str) -> str | None:
@@ -79,24 +51,6 @@ def net_arch_error(widths: list[int], text: str) -> str | None:
     if len(widths) > layers or max(widths) > width:
         return f"invalid value {text!r}; allowed: at most {layers} comma-separated widths, each 1..{width}"
     return None
-
-
-def check_env_config(c: dict[str, Any]) -> None:
-    """Raise :class:`InputError` naming the key when a value of the full config ``c`` is out of bounds.
-
-    Only what the env's own checks leave open: a name that is not a string (``{"traffic": ["light"]}``,
-    unhashable), a number above its bound.
-    """
-    from sirl.envs.config import TRAFFIC, WEATHERS
-
-    names = {"traffic": list(TRAFFIC), "weather": [*WEATHERS, "random"], "render_view": ["ego", "town"]}
-    for key, allowed in names.items():
-        if key in c and not isinstance(c[key], str):
-            raise InputError(f"config {key!r}: bad value {c[key]!r}; allowed: {allowed}")
-    for key, (hi, unit) in ENV_MAX.items():
-        v = c.get(key)
-        if isinstance(v, Real) and not isinstance(v, bool) and v > hi:  # NaN: left to the env's own checks
-            raise InputError(f"config {key!r}: bad value {v!r}; allowed: at most {_fmt(hi)} ({unit})")
 
 
 def check_out(text: str, kind: str) -> None:

@@ -1,8 +1,8 @@
 """Configuration of :class:`sirl.envs.TownEnv`: defaults, presets and validation.
 
 The env takes a highway-env style ``config`` dict. Every key is checked: an
-unknown key, or a value outside what is allowed, raises a ``ValueError`` that
-names the key, the bad value and what is allowed.
+unknown key, or a value outside what is allowed (its upper bounds: :data:`ENV_MAX`), raises a ``ValueError``
+that names the key, the bad value and what is allowed.
 """
 
 from __future__ import annotations
@@ -13,8 +13,7 @@ from numbers import Integral, Real
 from typing import Any
 
 from sirl.envs.town import NAMED_ROUTES
-from sirl.errors import InputError
-from sirl.limits import check_env_config
+from sirl.errors import InputError, number_text
 
 
 @dataclass(frozen=True)
@@ -47,6 +46,30 @@ RED_LIGHT_RUNNER_SHARE = 0.2  # share of NPCs that run reds when red_light_runne
 PEDESTRIANS_PER_M = 1 / 150.0  # scenario pedestrians per metre of route when pedestrians=True
 OBSTACLES_PER_M = 1 / 300.0  # lane-blocking parked cars per metre of route when obstacles=True
 RENDER_ZOOM_RANGE = (0.25, 8.0)  # allowed render_zoom
+
+# Upper bounds, checked with the rest (check_env_config), so that a huge value is refused with a message naming it
+# instead of hanging a reset ({"obstacles": 10**20}), overflowing ({"pedestrians": 10**20}) or turning the return
+# into -inf ({"deviation_penalty": 1e308}). Far above anything useful; each is documented next to it.
+#: env config key -> (largest allowed value, what it is)
+ENV_MAX: dict[str, tuple[float, str]] = {
+    "pedestrians": (200, "pedestrians per route, or True/False"),
+    "obstacles": (100, "parked cars per route, or True/False"),
+    "red_light_runners": (100, "NPCs that run reds, or True/False"),
+    "simulation_frequency": (1000, "Hz"),
+    "policy_frequency": (1000, "Hz"),
+    "time_limit_s": (86_400, "seconds (a day)"),
+    "deviation_threshold_m": (1e6, "metres"),
+    "heading_threshold_rad": (math.pi, "radians (the heading error is wrapped to [-pi, pi])"),
+    "termination_deviation_m": (1e6, "metres; 1e4 is how tests switch it off"),
+    "deviation_penalty": (1e6, "reward per step"),
+    "completion_bonus": (1e6, "reward"),
+    "light_green_s": (3600, "seconds"),
+    "light_amber_s": (3600, "seconds"),
+    "light_all_red_s": (3600, "seconds"),
+    "screen_width": (8192, "pixels"),
+    "screen_height": (8192, "pixels"),
+    "scaling": (100, "pixels per metre"),
+}
 
 
 def default_config() -> dict[str, Any]:
@@ -100,6 +123,22 @@ def _real(v: Any) -> bool:
 
 def _fail(key: str, value: Any, allowed: str) -> None:
     raise InputError(f"config {key!r}: bad value {value!r}; allowed: {allowed}")
+
+
+def check_env_config(c: dict[str, Any]) -> None:
+    """Raise :class:`InputError` naming the key when a value of the full config ``c`` is out of bounds.
+
+    Only what the env's own checks leave open: a name that is not a string (``{"traffic": ["light"]}``,
+    unhashable), a number above its bound.
+    """
+    names = {"traffic": list(TRAFFIC), "weather": [*WEATHERS, "random"], "render_view": ["ego", "town"]}
+    for key, allowed in names.items():
+        if key in c and not isinstance(c[key], str):
+            raise InputError(f"config {key!r}: bad value {c[key]!r}; allowed: {allowed}")
+    for key, (hi, unit) in ENV_MAX.items():
+        v = c.get(key)
+        if isinstance(v, Real) and not isinstance(v, bool) and v > hi:  # NaN: left to the env's own checks
+            raise InputError(f"config {key!r}: bad value {v!r}; allowed: at most {number_text(hi)} ({unit})")
 
 
 def validate_config(config: dict[str, Any]) -> dict[str, Any]:
