@@ -7,6 +7,7 @@ from stable_baselines3 import SAC
 
 from sirl.agents.kl import KLSAC
 from sirl.agents.residual import ResidualSAC
-from sirl.agents.sirl import SIRL, SIRLPolicy
+from sirl.agents.sirl import SIRL
+from sirl.agents.sirl_policy import SIRLPolicy
 
 __all__ = ["KLSAC", "SAC", "SIRL", "ResidualSAC", "SIRLPolicy"]

@@ -1,7 +1,8 @@
 """SIRL on stable-baselines3: an ensemble of SAC learners fused with a control prior (Section III-C).
 
-- ``n_agents`` SAC learners (one batched network, :mod:`sirl.agents.networks`) share one replay buffer;
-  each trains with SAC's own losses on its own minibatch (no fusion in the critic target, as BCF).
+- ``n_agents`` SAC learners (one batched network, :mod:`sirl.agents.networks`, in the policy
+  :class:`~sirl.agents.sirl_policy.SIRLPolicy`) share one replay buffer; each trains with SAC's own losses on its
+  own minibatch (no fusion in the critic target, as BCF).
 - The behaviour policy is the composite phi: the ensemble's pre-tanh Gaussians are moment matched
   into one (:func:`sirl.fusion.mixture`), fused with the prior's Gaussian (:func:`sirl.fusion.fuse`),
   sampled and squashed with tanh. The very first actions come from phi too, never from uniform noise.
@@ -65,7 +66,7 @@ Options beyond the default (each documented in the README):
 from __future__ import annotations
 
 from numbers import Real
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -75,7 +76,8 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 
 from sirl import precision as amp
-from sirl.agents.networks import EnsembleActor, EnsembleCritic, squashed_sample
+from sirl.agents.networks import squashed_sample
+from sirl.agents.sirl_policy import SIRLPolicy, polyak
 from sirl.fusion import (
     SIGMA_PSI_SPACES,
     action_std_to_pretanh,
@@ -97,47 +99,6 @@ RAW_PRIOR_DROPPED = (
     "(atanh of the prior's action, exact on the whole range) or 'action'"
 )
 UNCERTAINTIES = ("total", "epistemic")
-
-
-class SIRLPolicy(BasePolicy):
-    """The ensemble's actor and critics (and target critics) for :class:`SIRL`."""
-
-    def __init__(self, observation_space: spaces.Box, action_space: spaces.Box, lr_schedule, n_agents: int = 3,
-                 net_arch: tuple[int, ...] = (256, 256), n_critics: int = 2, **kwargs) -> None:  # fmt: skip
-        kwargs.pop("use_sde", None)  # passed by OffPolicyAlgorithm; SIRL has no gSDE
-        super().__init__(observation_space, action_space, squash_output=True, **kwargs)
-        obs_dim, act_dim = int(np.prod(observation_space.shape)), int(np.prod(action_space.shape))
-        self.n_agents, self.net_arch, self.n_critics = n_agents, tuple(net_arch), n_critics
-        self.actor = EnsembleActor(n_agents, obs_dim, act_dim, self.net_arch)
-        self.critic = EnsembleCritic(n_agents, obs_dim, act_dim, n_critics, self.net_arch)
-        self.critic_target = EnsembleCritic(n_agents, obs_dim, act_dim, n_critics, self.net_arch)
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic_target.requires_grad_(False)
-        self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
-        self.critic.optimizer = self.optimizer_class(
-            self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
-        )
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(n_agents=self.n_agents, net_arch=self.net_arch, n_critics=self.n_critics)
-        return data
-
-    def rl_distribution(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The ensemble moment matched into one pre-tanh Gaussian: ``(mu_pi, sigma_pi)``, shape ``(B, A)``.
-
-        The policy's own view (SB3's ``policy.predict``); :meth:`SIRL.predict` follows the model's options."""
-        mu, sigma = self.actor(obs.float())
-        return mixture(mu, sigma)
-
-    def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
-        mu, sigma = self.rl_distribution(observation)
-        return torch.tanh(mu) if deterministic else torch.tanh(mu + sigma * torch.randn_like(mu))
-
-    def set_training_mode(self, mode: bool) -> None:
-        self.actor.train(mode)
-        self.critic.train(mode)
-        self.training = mode
 
 
 class SIRL(OffPolicyAlgorithm):
@@ -455,14 +416,6 @@ class SIRL(OffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer", "ent_coef_optimizer"], ["log_ent_coef"]
-
-
-@torch.no_grad()
-def polyak(params: list[torch.Tensor], target_params: list[torch.Tensor], tau: float) -> None:
-    """stable-baselines3's ``polyak_update`` (``target = (1 - tau) target + tau param``, in place) with the same two
-    operations per tensor, the same bits, as two foreach kernels instead of a Python loop over the tensors."""
-    torch._foreach_mul_(target_params, 1 - tau)
-    torch._foreach_add_(target_params, params, alpha=tau)
 
 
 def hazard_dims(hazard_keys: tuple[str, ...] | list[str] | dict, act_dim: int) -> dict[str, np.ndarray]:
