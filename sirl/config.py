@@ -105,6 +105,32 @@ PRIOR_FIELDS = tuple(f.name for f in fields(PriorConfig))
 SHAPING_FIELDS = tuple(f.name for f in fields(ShapingConfig))
 
 
+class Pairs(tuple):
+    """A frozen dict: sorted ``(key, value)`` pairs (:func:`freeze`), turned back into a dict by :func:`thaw`."""
+
+    __slots__ = ()
+
+
+def freeze(value: Any) -> Any:
+    """Lists as tuples and dicts as :class:`Pairs`, recursively: hashable."""
+    if isinstance(value, dict):
+        return Pairs(sorted((k, freeze(v)) for k, v in value.items()))
+    if isinstance(value, list | tuple):
+        return tuple(freeze(v) for v in value)
+    return value
+
+
+def thaw(pairs: tuple) -> dict[str, Any]:
+    """:class:`Pairs` (or any ``(key, value)`` pairs) as a dict; tuples as lists, as JSON holds them."""
+
+    def plain(v):
+        if isinstance(v, Pairs):
+            return {k: plain(x) for k, x in v}
+        return [plain(x) for x in v] if isinstance(v, tuple) else v
+
+    return {k: plain(v) for k, v in pairs}
+
+
 def split_options(env_config: dict[str, Any]) -> tuple[dict, dict, dict]:
     """``env_config`` (the flat mapping of studies, profiles and the command line) as ``(town options, prior
     options, shaping options)``: the keys of :class:`PriorConfig` and :class:`ShapingConfig` are theirs."""
@@ -114,9 +140,7 @@ def split_options(env_config: dict[str, Any]) -> tuple[dict, dict, dict]:
 
 
 def plain(value: Any) -> Any:
-    """``value`` as JSON holds it: tuples as lists, frozen pairs (:class:`sirl.spec.Pairs`) as dicts."""
-    from sirl.spec import Pairs
-
+    """``value`` as JSON holds it: tuples as lists, frozen pairs (:class:`Pairs`) as dicts."""
     if isinstance(value, Pairs):
         return {k: plain(v) for k, v in value}
     if isinstance(value, dict):
@@ -142,8 +166,6 @@ class RunConfig:
     def from_spec(cls, spec) -> RunConfig:
         """The configuration of a :class:`sirl.runner.RunSpec` (or a :class:`sirl.spec.TrainSpec`, whose
         evaluation section is then the default)."""
-        from sirl.spec import thaw
-
         town, prior, shaping = split_options(thaw(spec.env_config))
         route = spec.route if isinstance(spec.route, str) else tuple(spec.route)
         evaluation = EvalConfig()

@@ -25,9 +25,8 @@ import os
 import shutil
 import time
 from collections.abc import Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +35,7 @@ from sirl import spec as run_spec
 from sirl.atomic import write_json_atomic
 from sirl.config import EVAL_SEED, SCHEMA, RunConfig
 from sirl.errors import InputError
+from sirl.pool import exit_with_parent, worker_pool  # noqa: F401 (the probes' pool is the runner's)
 from sirl.precision import cpu_model
 from sirl.spec import TRAFFIC_DEFAULT, TrainSpec, freeze, thaw
 
@@ -379,28 +379,6 @@ def _run_local(args: Sequence[tuple], workers: int, progress: bool, bar, failed:
                 if f.exception() is not None:
                     _fail(failed, s, f.exception())
                 bar.update()
-
-
-def worker_pool(workers: int, watch_every_s: float = 1.0) -> ProcessPoolExecutor:
-    """The local backend's pool: ``workers`` spawned processes, each of which ends itself once this process is gone
-    (:func:`exit_with_parent`), so that a grid killed by a signal (``kill``, ``pkill -f script.py``) leaves no run
-    training on: the runs resume from their checkpoints and their locks are free."""
-    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=exit_with_parent,
-                               initargs=(os.getpid(), watch_every_s))  # fmt: skip
-
-
-def exit_with_parent(parent: int, every_s: float = 1.0) -> None:
-    """Worker initializer: a daemon thread that ends this process (exit status 1, no clean-up) once its parent
-    ``parent`` is gone, checked every ``every_s`` seconds (a dead parent's children are handed to another process,
-    so ``os.getppid()`` changes)."""
-    import threading
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(every_s)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="sirl-exit-with-parent", daemon=True).start()
 
 
 def _run_ray(args: Sequence[tuple], workers: int, address: str | None, bar, failed: list[str]) -> None:

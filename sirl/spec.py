@@ -15,36 +15,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from sirl import registry
-from sirl.config import SCHEMA, SECTIONS, TRAFFIC_DEFAULT, RunConfig, default
+from sirl.config import SCHEMA, SECTIONS, TRAFFIC_DEFAULT, Pairs, RunConfig, default, freeze, thaw
 from sirl.errors import InputError
 
 __all__ = ["TRAFFIC_DEFAULT", "Pairs", "TrainSpec", "freeze", "thaw", "train_spec"]
-
-
-class Pairs(tuple):
-    """A frozen dict: sorted ``(key, value)`` pairs (:func:`freeze`), turned back into a dict by :func:`thaw`."""
-
-    __slots__ = ()
-
-
-def freeze(value: Any) -> Any:
-    """Lists as tuples and dicts as :class:`Pairs`, recursively: hashable."""
-    if isinstance(value, dict):
-        return Pairs(sorted((k, freeze(v)) for k, v in value.items()))
-    if isinstance(value, list | tuple):
-        return tuple(freeze(v) for v in value)
-    return value
-
-
-def thaw(pairs: tuple) -> dict[str, Any]:
-    """:class:`Pairs` (or any ``(key, value)`` pairs) as a dict; tuples as lists, as JSON holds them."""
-
-    def plain(v):
-        if isinstance(v, Pairs):
-            return {k: plain(x) for k, x in v}
-        return [plain(x) for x in v] if isinstance(v, tuple) else v
-
-    return {k: plain(v) for k, v in pairs}
 
 
 def _hyper_keys(cls: type) -> set[str] | None:

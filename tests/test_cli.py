@@ -91,7 +91,8 @@ def test_a_trained_run_evaluates_on_its_own_route_and_renders(tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["train", "--method", "sirl", "--n-agents", "2", "--out", str(run), *SMALL]) == 0
     spec = json.loads((run / "run.json").read_text())
-    assert spec["route"] == "route03" and spec["sigma_psi"] == 0.01 and spec["hyper"]["n_agents"] == 2
+    assert spec["env"]["route"] == "route03" and spec["agent"]["sigma_psi"] == 0.01
+    assert spec["agent"]["hyper"]["n_agents"] == 2 and spec["schema"] == 1 and spec["run_code_version"]
     capsys.readouterr()
     import torch
 
@@ -145,7 +146,7 @@ def test_sigma_psi_space_reaches_the_agent(tmp_path, capsys):
     run = tmp_path / "run"
     args = ["train", "--method", "kl", "--sigma-psi-space", "action", "--out", str(run), *SMALL]
     assert main(args) == 0
-    assert json.loads((run / "run.json").read_text())["hyper"]["sigma_psi_space"] == "action"
+    assert json.loads((run / "run.json").read_text())["agent"]["hyper"]["sigma_psi_space"] == "action"
     from sirl.training import load
 
     assert load(run)[0].sigma_psi_space == "action"
