@@ -52,7 +52,7 @@ backend = "local"  # local (one process per core) | ray
 workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
 variants = None  # labels of the study's variants to run (a subset, with the same runs); None: all
-compute = True  # False: tabulate only the runs already cached (a partial grid; rl-only episodes are still driven)
+compute = True  # True: compute what is missing; False: tabulate what is cached; "archive": the archive alone
 
 # %%
 from sirl import experiments as X
@@ -64,7 +64,7 @@ rl_only_episodes = study.study.param("rl_only_episodes")
 print(study)
 
 # %%
-study.run(backend, workers, ray_address) if compute else study.cached()
+study.compute(compute, backend, workers, ray_address)
 evals, train = study.evals(), study.training()
 table = study.save(X.variant_table(evals, train), "beyond_fusion_space")
 X.show(table)

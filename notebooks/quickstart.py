@@ -28,6 +28,7 @@ figures_dir = "figures"  # figures go here, under the profile's name
 backend = "local"  # local (one process per core) | ray
 workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
+compute = True  # True: compute what is missing; False: tabulate what is cached; "archive": the archive alone
 
 # %%
 import gymnasium as gym
@@ -81,7 +82,7 @@ shown(gif)
 # ## A short SIRL run (the profile's budget; the same run as Table 1's route00, seed 0, so it is cached)
 
 # %%
-study.run(backend, workers, ray_address)
+study.compute(compute, backend, workers, ray_address)
 train = study.save(study.training(), "quickstart_sirl_training")
 print(train[["episode", "timesteps", "total_reward", "route_completion", "collisions", "w", "sigma_pi"]])
 print(study.evals()[["eval_route", "total_reward", "route_completion", "collisions"]])

@@ -65,7 +65,7 @@ backend = "local"  # local (one process per core) | ray
 workers = None  # processes or Ray CPUs; None: one per core
 ray_address = None  # a Ray cluster's address; None: a local Ray instance
 variants = None  # labels of the study's variants to run (a subset: a screen); None: all
-compute = True  # False: tabulate only the runs already cached (a partial grid; rl-only episodes are still driven)
+compute = True  # True: compute what is missing; False: tabulate what is cached; "archive": the archive alone
 gif_seconds = 60  # length of the GIFs on route00 [simulated s]
 # the policies driven on route00 as GIFs (seed 0), and their files under figures_dir/profile; the first is shown
 # here, the others are files alone (each GIF is about 1 MB, and the executed notebook is committed)
@@ -213,7 +213,7 @@ study.only(variants)
 print(study)
 
 # %%
-study.run(backend, workers, ray_address) if compute else study.cached()
+study.compute(compute, backend, workers, ray_address)
 evals, train = study.evals(), study.training()
 
 # %% [markdown]
