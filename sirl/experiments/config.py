@@ -4,7 +4,8 @@
 - ``configs/paper.yaml``: the paper's published numbers (:func:`paper`);
 - ``configs/methods.yaml``: the methods (read by :mod:`sirl.registry`);
 - ``configs/studies/NAME.yaml``: one file per study, naming its runs (:func:`load_study`; the runs themselves are
-  made by :mod:`sirl.experiments.grids`).
+  made by :mod:`sirl.experiments.grids`); a top-level key that starts with ``_`` holds a YAML anchor (group keys
+  that several run groups share, merged with ``<<: *NAME``) and is otherwise ignored.
 
 Every error names the file, the key, the bad value and what is allowed.
 """
@@ -148,7 +149,8 @@ class Study:
         return self.parameters[key]
 
 
-GROUP_KEYS = ("methods", "routes", "budget", "eval_routes", "eval_episodes", "sigma_psi", "variants", "tag_hyper")
+GROUP_KEYS = ("methods", "routes", "budget", "eval_routes", "eval_episodes", "sigma_psi", "variants", "tag_hyper",
+              "seeds")  # fmt: skip
 FROM_KEYS = ("from", "methods", "routes", "seeds")
 
 
@@ -162,7 +164,7 @@ def load_study(name: str, profile_name: str, configs: Path = CONFIGS) -> Study:
     raw = _read(path)
     if not isinstance(raw, dict):
         _fail(str(path), raw, f"a mapping with the keys {list(STUDY_KEYS)}")
-    unknown = sorted(set(raw) - set(STUDY_KEYS))
+    unknown = sorted(k for k in set(raw) - set(STUDY_KEYS) if not str(k).startswith("_"))  # _KEY: a YAML anchor
     if unknown:
         raise InputError(f"{path.name}: unknown keys {unknown}; allowed: {list(STUDY_KEYS)}")
     for key in ("description", "notebook"):

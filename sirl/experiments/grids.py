@@ -2,7 +2,8 @@
 
 A run group names ``methods`` and ``routes`` (``train``: the profile's routes; ``first``: its first; ``rest``:
 the others; or a list),
-and optionally ``budget`` (``steps``, ``long_steps``, ``N*steps``, ``N*long_steps`` or a number of env steps;
+and optionally ``seeds`` (a list: those of the profile's seeds, e.g. a screen at fewer seeds than the study;
+default all of them), ``budget`` (``steps``, ``long_steps``, ``N*steps``, ``N*long_steps`` or a number of env steps;
 experts take none), ``eval_routes`` (``train``: the training route; ``train+generalise``: and ``test`` where the
 route is one of the profile's ``generalise_from``; or a list), ``eval_episodes`` (default the profile's),
 ``sigma_psi`` (a list: one run per value), ``variants`` (``{label: hyper-parameter overrides}``, where a
@@ -72,6 +73,10 @@ def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
     sigmas = _value(study, g.get("sigma_psi", [None]))
     variants = _value(study, g.get("variants")) or {None: {}}
     tag_keys = _value(study, g.get("tag_hyper", []))
+    seeds = _value(study, g.get("seeds", list(p.seeds)))
+    if not isinstance(seeds, list) or not all(isinstance(x, int) and not isinstance(x, bool) for x in seeds):
+        raise InputError(f"{study.path.name}: {where}.seeds: bad value {seeds!r}; allowed: a list of seeds")
+    seeds = [x for x in p.seeds if x in seeds]
     if not isinstance(sigmas, list) or not isinstance(variants, dict) or not isinstance(tag_keys, list):
         raise InputError(f"{study.path.name}: {where}: sigma_psi must be a list, variants a mapping, tag_hyper a list")
     out = []
@@ -96,7 +101,7 @@ def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
                 tags.update({k: hyper[k] for k in tag_keys if k in hyper})
                 for sigma in sigmas:
                     sigma = variant_sigma if sigma is None else sigma
-                    for seed in p.seeds:
+                    for seed in seeds:
                         common = {
                             "eval_routes": evals,
                             "eval_episodes": n_eval,
