@@ -89,30 +89,31 @@ def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
 
 
 def evaluate(run_dir: str | Path, route=None, episodes: int = 1, seed: int = 0, mode: str = "fused",
-             traffic: str | None = None, env_config: dict | None = None,
-             deterministic: bool = True) -> list[dict]:  # fmt: skip
+             traffic: str | None = None, env_config: dict | None = None, deterministic: bool = True,
+             model=None) -> list[dict]:  # fmt: skip
     """Drive ``episodes`` episodes (seeds ``seed``, ``seed + 1``, ...) with the model trained in ``run_dir``.
 
     ``route``, ``traffic`` and ``env_config``: default the run's own (``run.json``); ``env_config`` replaces the
     run's. ``mode``: ``fused`` (as trained: SIRL's composite policy, Residual RL's prior + residual) or
     ``rl-only`` (the learned part alone); see :class:`sirl.episode.ModelDriver`. A row per episode: ``episode``,
     ``seed``, ``mode`` and every metric (:func:`evaluation_rows` adds what the episodes were driven on).
+    ``model``: the run's model, where the caller holds it (the runner, right after training): not loaded again.
     """
     return [{k: v for k, v in r.items() if k not in CONDITIONS} for r in evaluation_rows(
-        run_dir, route, episodes, seed, mode, traffic, env_config, deterministic)]  # fmt: skip
+        run_dir, route, episodes, seed, mode, traffic, env_config, deterministic, model)]  # fmt: skip
 
 
 CONDITIONS = ("route", "traffic", "weather", "time_limit_s")  # what an evaluation episode was driven on
 
 
 def evaluation_rows(run_dir: str | Path, route=None, episodes: int = 1, seed: int = 0, mode: str = "fused",
-                    traffic: str | None = None, env_config: dict | None = None,
-                    deterministic: bool = True) -> list[dict]:  # fmt: skip
+                    traffic: str | None = None, env_config: dict | None = None, deterministic: bool = True,
+                    model=None) -> list[dict]:  # fmt: skip
     """:func:`evaluate`'s rows with :data:`CONDITIONS` after ``mode``: the route, traffic, weather and time
     limit [s] each episode was driven on (``sirl evaluate`` prints them)."""
-    from sirl.training import load, make_env
+    from sirl.training import load, make_env, read_spec
 
-    model, spec = load(run_dir)
+    model, spec = load(run_dir) if model is None else (model, read_spec(run_dir))
     driver = ModelDriver(model, spec.method, mode, deterministic)  # checks mode before any env is made
     args = spec.env_args()
     if env_config is not None:

@@ -207,13 +207,13 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
         if not resume and (donor := trained_elsewhere(s, run_dir.parent)) is not None:
             adopt_training(donor, run_dir)
             trained_in, resume = donor.name, True
-        _, rows = train(s.train_spec(), run_dir, record_first_episode=True, callbacks=bars,
+        model, rows = train(s.train_spec(), run_dir, record_first_episode=True, callbacks=bars,
                         checkpoint_every=checkpoint_every, resume=resume, config=s.config())  # fmt: skip
         n_train = len(rows)
         eval_rows = []
         for route in s.routes:
             if s.eval_episodes:
-                for row in evaluate(run_dir, route, s.eval_episodes, s.eval_seed()):
+                for row in evaluate(run_dir, route, s.eval_episodes, s.eval_seed(), model=model):
                     eval_rows.append({"eval_route": route, **row})
     from sirl.atomic import write_csv_atomic
 
