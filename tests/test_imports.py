@@ -22,7 +22,6 @@ ALLOWED_CYCLES: list[set[str]] = [
 ]
 ALLOWED_LONG: set[str] = {
     "sirl.experiments.tables",  # being split elsewhere
-    "sirl.cli",  # being split elsewhere
 }
 
 
