@@ -15,7 +15,7 @@ from sirl import experiments as X
 from sirl import registry
 from sirl.errors import InputError
 from sirl.experiments.claims import claims
-from sirl.experiments.report import markdown_table
+from sirl.experiments.stats import markdown_table
 from sirl.registry import CONFIGS, learners
 
 

@@ -6,7 +6,7 @@
 from __future__ import annotations
 
 from sirl import registry
-from sirl.experiments.stats import SAFETY_KINDS, fmt, paired_safety, verdict
+from sirl.experiments.stats import SAFETY_KINDS, fmt, markdown_table, paired_safety, verdict
 
 PLACEBO_W = 0.01  # the RL policy's weight in phi below which phi is the prior: a TR difference is not learning
 
@@ -142,8 +142,6 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("data_dir", help="e.g. data/quick")
     args = p.parse_args(argv)
-    from sirl.experiments.report import markdown_table
-
     print(markdown_table(claims(args.data_dir)))
     return 0
 

@@ -27,17 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from sirl import registry
-from sirl.experiments.stats import SAFETY_LABELS
+from sirl.experiments.stats import SAFETY_LABELS, markdown_table
 
 BLOCK = re.compile(r"(<!-- BEGIN generated: (\w+) -->\n)(.*?)(<!-- END generated: \2 -->)", re.S)
-
-
-def markdown_table(rows: list[dict]) -> str:
-    """``rows`` (dicts with the same keys) as a GitHub markdown table."""
-    keys = list(rows[0]) if rows else []
-    cell = [[str(r[k]).replace("|", "/") for k in keys] for r in rows]
-    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    return "\n".join(lines + ["| " + " | ".join(c) + " |" for c in cell])
 
 
 def _cell(mean: float, half: float, paper, digits: int) -> str:

@@ -1,4 +1,5 @@
-"""Statistics over seeds: per-seed means of evaluation episodes, Student-t confidence intervals, verdicts.
+"""Statistics over seeds: per-seed means of evaluation episodes, Student-t confidence intervals, verdicts, and
+their text (:func:`fmt`, :func:`markdown_table`: the claims' and the report's tables).
 
 A run's number is the mean over its evaluation episodes; a method's is the mean over seeds of those, with the
 half-width of a 95% Student-t confidence interval over seeds.
@@ -54,6 +55,14 @@ def fmt(mean: float, half: float, digits: int = 2) -> str:
     if not np.isfinite(mean):
         return "-"
     return f"{mean:.{digits}f}" if not np.isfinite(half) else f"{mean:.{digits}f} ± {half:.{digits}f}"
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """``rows`` (dicts with the same keys) as a GitHub markdown table."""
+    keys = list(rows[0]) if rows else []
+    cell = [[str(r[k]).replace("|", "/") for k in keys] for r in rows]
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    return "\n".join(lines + ["| " + " | ".join(c) + " |" for c in cell])
 
 
 def verdict(ours_mean: float, ours_ci: float, threshold: float, higher: bool = True) -> str:
