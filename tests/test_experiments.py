@@ -385,7 +385,7 @@ def test_the_study_tables_format_by_hand(tmp_path, capsys):
         "train_collisions_diff": -2.5,
         "train_collisions_ci95": 1.0,
     }
-    from sirl.experiments.tables import MECHANISM_COLUMNS
+    from sirl.experiments.studies.safe_sirl import MECHANISM_COLUMNS
 
     effect = pd.DataFrame([effect]).reindex(columns=list(MECHANISM_COLUMNS))  # the rest missing, as a NaN
     effect.to_csv(tmp_path / "safe_sirl_mechanisms.csv", index=False)

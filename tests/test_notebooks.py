@@ -159,7 +159,7 @@ def test_beyond_fusion_space(shared):
 def test_ablation_route00(shared):
     """One of the study's variants (the notebook's ``variants`` subset, as a screen would), the experts beside: the
     four-change reference, whose runs the fusion-space study has made (the studies share them)."""
-    from sirl.experiments.tables import ABLATION_COLUMNS
+    from sirl.experiments.studies.ablation import ABLATION_COLUMNS
 
     picked = ["four changes (reference)"]
     data = execute("ablation_route00", shared, variants=picked)
@@ -181,7 +181,7 @@ def test_safe_sirl(shared):
     """The final design alone (a screen), on both smoke routes and the test route, the experts beside, and its prior
     alone (the sparse expert with the design's three options): an expert run with options of its own, a policy
     beside the baseline."""
-    from sirl.experiments.tables import SAFE_SIRL_COLUMNS
+    from sirl.experiments.studies.safe_sirl import SAFE_SIRL_COLUMNS
 
     final, alone = "safe sirl (final)", "sparse expert + flagged queries + light re-query + stop-line hold"
     contrasts = [["all three, on the base", final, "base (four changes)"], ["on its prior", final, "sparse-expert"],

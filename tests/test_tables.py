@@ -10,7 +10,7 @@ import pytest
 
 from sirl.experiments import ablation_table, paired_episodes, penalised_split_table, safe_sirl_table, safe_sirl_verdicts
 from sirl.experiments.stats import penalised_steps, total_reward_of
-from sirl.experiments.tables import mechanism_effects, safety_ci_verdicts
+from sirl.experiments.studies.safe_sirl import mechanism_effects, safety_ci_verdicts
 
 SAFETY = ("collisions_vehicle", "collisions_pedestrian", "collisions_static")
 
@@ -91,7 +91,8 @@ def test_the_safe_sirl_table_sums_training_infractions_per_run(evals, train):
 def test_an_expert_run_with_a_variant_is_a_policy_of_its_own_and_not_the_baseline(evals, train):
     """The sparse expert driven with options of its own (a variant tag): a row of its own, paired with the plain
     sparse expert on the same episodes; the baseline's rows, the learners' gains and the pooled reading unchanged."""
-    from sirl.experiments.tables import policy_names, safe_sirl_pooled
+    from sirl.experiments import safe_sirl_pooled
+    from sirl.experiments.studies import policy_names
 
     alone = evals[evals["method"] == "sparse-expert"].assign(variant="prior + option", total_reward=11.0)
     both = pd.concat([evals, alone], ignore_index=True)

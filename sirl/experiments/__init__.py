@@ -6,7 +6,9 @@ One module a job:
 - :mod:`~sirl.experiments.grids`: the runs of a study;
 - :mod:`~sirl.experiments.archive`: the finished runs' results kept in the repository (``data/PROFILE/runs/``);
 - :mod:`~sirl.experiments.stats`: means and Student-t intervals over seeds;
-- :mod:`~sirl.experiments.tables`, :mod:`~sirl.experiments.figures`: the paper's tables and figures, the studies';
+- :mod:`~sirl.experiments.tables`: the paper's tables; :mod:`~sirl.experiments.studies`: the studies', one module a
+  study;
+- :mod:`~sirl.experiments.figures`: the paper's figures and the studies';
 - :mod:`~sirl.experiments.probes`: the only part that loads models and drives the env beyond evaluation;
 - :mod:`~sirl.experiments.claims`: the paper's claims against one profile's tables;
 - :mod:`~sirl.experiments.report`: the README's generated blocks.
@@ -39,25 +41,25 @@ from sirl.experiments.probes import (
     rl_only_evals,
 )
 from sirl.experiments.stats import fmt, mean_ci, per_seed, summarise, verdict
-from sirl.experiments.tables import (
-    TABLE3_METRICS,
-    ablation_table,
+from sirl.experiments.studies.ablation import ablation_table, paired_episodes
+from sirl.experiments.studies.safe_sirl import (
     mechanism_effects,
-    paired_episodes,
     penalised_split_table,
     safe_sirl_pooled,
     safe_sirl_table,
     safe_sirl_verdicts,
     safety_ci_verdicts,
+)
+from sirl.experiments.studies.variants import target_entropy_table, variant_table
+from sirl.experiments.tables import (
+    TABLE3_METRICS,
     show,
     table1,
     table2,
     table2_variance,
     table3,
     table4,
-    target_entropy_table,
     tr_gain_over_sparse,
-    variant_table,
     wide,
     write_table,
 )

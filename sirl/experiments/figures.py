@@ -13,7 +13,7 @@ import textwrap
 import numpy as np
 
 from sirl import registry
-from sirl.experiments.tables import policy_names
+from sirl.experiments.studies import policy_names
 
 SEED_MARKERS = "os^Dv<>p"
 MEAN_LW = 1.9
