@@ -397,3 +397,42 @@ def test_the_pooled_goal_counts_training_over_the_routes_by_hand():
     q = t.loc["Q"]
     assert q["n_seeds"] == 2 and np.isnan(q["train_collisions"]), "training on one route alone"
     assert np.isnan(q["worse_while_learning_on"]) and q["worse_than_the_expert_on"] == "nothing"
+
+
+def test_the_safe_sirl_notebooks_design_is_the_studys_unless_given(tmp_path):
+    """configs/studies/safe_sirl.yaml's design (every name a policy of the study); a notebook parameter that is not
+    None replaces its key; an unknown policy or key is named."""
+    from sirl.errors import InputError
+    from sirl.experiments import study
+    from sirl.experiments.studies.safe_sirl_notebook import DESIGN_KEYS, design
+
+    s = study("safe_sirl", "smoke", tmp_path / "runs", tmp_path / "data", tmp_path / "figures")
+    d = design(s)
+    assert {k: getattr(d, k) for k in DESIGN_KEYS} == {k: s.study.param(k) for k in DESIGN_KEYS}
+    assert "safe sirl (final)" in d.policies and "sparse-expert" in d.policies and len(d.contrasts) >= 30
+    mine = [["m", "safe sirl (final)", "sparse-expert"]]
+    given = design(s, contrasts=mine, heldout_seeds=[1], route_policies=None)
+    assert given.contrasts == mine and given.heldout_seeds == [1] and given.route_policies == d.route_policies
+    with pytest.raises(InputError, match=r"parameters\.contrasts: unknown policy 'nobody'; allowed: "):
+        design(s, contrasts=[["m", "nobody", "sparse-expert"]])
+    with pytest.raises(InputError, match=r"parameters\.heldout_seeds: bad value"):
+        design(s, heldout_seeds=["2"])
+    with pytest.raises(InputError, match=r"design: unknown keys \['seeds'\]"):
+        design(s, seeds=[1])
+
+
+def test_the_route_tables_group_the_policies_by_the_seeds_they_have_run(evals, train):
+    """Per route, one table per set of seeds run there, each with the experts on the same episodes."""
+    from sirl.experiments.studies.safe_sirl_notebook import route_tables, route_verdicts, stacked
+
+    on = pd.concat([evals, evals.assign(train_route="route01", eval_route="route01")], ignore_index=True)
+    w = on[(on["variant"] == "v") & (on["train_seed"] == 0) & (on["train_route"] == "route01")].assign(variant="w")
+    on = pd.concat([on, w], ignore_index=True)
+    tables = route_tables(on, train, ["v", "w"], [("route01", "route01")])
+    assert [sorted(t["policy"]) for t in tables] == [["sparse-expert", "v"], ["sparse-expert", "w"]]
+    assert list(tables[1]["n_seeds"]) == [1, 1], "w and the expert over w's seed alone"
+    both = stacked(tables, tables[0].columns)
+    assert len(both) == 4 and list(both.columns) == list(tables[0].columns)
+    assert stacked([], ["policy"]).empty and list(stacked([], ["policy"]).columns) == ["policy"]
+    verdicts = route_verdicts(tables)
+    assert list(verdicts["policy"]) == ["v", "w"] and set(verdicts["train_route"]) == {"route01"}
