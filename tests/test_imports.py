@@ -17,12 +17,8 @@ MAX_LINES = 450
 
 # Known cycles and long modules that other changes are splitting up. Each entry is there only until that work
 # lands: remove it then (a cycle may shrink to fewer of its modules meanwhile, never grow). Do not add to it.
-ALLOWED_CYCLES: list[set[str]] = [
-    {"sirl.experiments.claims", "sirl.experiments.report"},  # being fixed elsewhere
-]
-ALLOWED_LONG: set[str] = {
-    "sirl.experiments.tables",  # being split elsewhere
-}
+ALLOWED_CYCLES: list[set[str]] = []
+ALLOWED_LONG: set[str] = set()
 
 
 def modules() -> dict[str, Path]:
