@@ -125,8 +125,9 @@ def fmt_range(xs: Sequence[float], fmt: str = "{:.1f}") -> str:
 
 
 def cpu_model() -> str:
-    """The CPU's model name (:func:`sirl.precision.cpu_model`): machines here differ, so every result names it."""
-    from sirl.precision import cpu_model as model
+    """The CPU's model name (:func:`sirl.common.precision.cpu_model`): machines here differ, so every result names
+    it."""
+    from sirl.common.precision import cpu_model as model
 
     return model()
 

@@ -19,7 +19,7 @@ Methods, built by :func:`sirl.training.make_model` (lr 1e-3, gamma 0.99, batch 1
   trains on its own minibatch of 100 (one buffer sample of 300 per gradient step).
 * ``sirl-1``: the same with ``hyper={"n_agents": 1}``.
 * ``sirl-3-bf16``: ``sirl-3`` with ``hyper={"precision": "bf16"}`` (bf16 autocast, fp32 master weights); only
-  where :func:`sirl.precision.native_bf16` says the CPU has it (the line says so where it is skipped).
+  where :func:`sirl.common.precision.native_bf16` says the CPU has it (the line says so where it is skipped).
 
 Envs:
 
@@ -77,7 +77,7 @@ def _make_env(env_name: str):
 
 
 def _make_model(method: str, env):
-    from sirl.spec import train_spec
+    from sirl.common.spec import train_spec
     from sirl.training import make_model
 
     if method == "sac":
@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     import stable_baselines3
     import torch
 
-    from sirl.precision import NATIVE_BF16_FLAGS, cpu_flags, native_bf16
+    from sirl.common.precision import NATIVE_BF16_FLAGS, cpu_flags, native_bf16
 
     methods = METHODS if native_bf16("cpu") else tuple(m for m in METHODS if not m.endswith("-bf16"))
     code0 = common.code_hash(12, names=False)

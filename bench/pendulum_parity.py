@@ -6,7 +6,7 @@ same number of steps and seeds; the mean return of 10 deterministic evaluation e
     python bench/pendulum_parity.py [--steps 8000] [--seeds 0,1,2] [--bf16] [--json OUT]
 
 ``--bf16`` adds SIRL with ``precision="bf16"`` (``sirl-1-bf16``), where the CPU multiplies bf16 natively
-(:func:`sirl.precision.native_bf16`; refused elsewhere, where it would be emulated and many times slower).
+(:func:`sirl.common.precision.native_bf16`; refused elsewhere, where it would be emulated and many times slower).
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     seeds = [int(s) for s in args.seeds.split(",")]
     methods = ("sac", "sirl-1")
     if args.bf16:
-        from sirl.precision import check_precision, cpu_model
+        from sirl.common.precision import check_precision, cpu_model
 
         try:
             check_precision("bf16", "cpu")

@@ -7,7 +7,7 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sirl.atomic import write_csv_atomic
+from sirl.common.atomic import write_csv_atomic
 from sirl.envs import METRIC_KEYS
 
 
@@ -40,7 +40,7 @@ class EpisodeLog(BaseCallback):
 
 class Checkpointer(BaseCallback):
     """Saves a checkpoint of the run in ``out`` every ``every`` env steps, with the rows of ``log``
-    (:mod:`sirl.checkpoint`)."""
+    (:mod:`sirl.common.checkpoint`)."""
 
     def __init__(self, out: str | Path, every: int, log: EpisodeLog) -> None:
         super().__init__()
@@ -51,7 +51,7 @@ class Checkpointer(BaseCallback):
         self._saved_at = self.num_timesteps
 
     def _on_rollout_start(self) -> None:  # between two steps: the last transition is stored and trained on
-        from sirl import checkpoint
+        from sirl.common import checkpoint
 
         n = self.num_timesteps
         if n > 0 and n % self.every == 0 and n != self._saved_at:

@@ -13,7 +13,7 @@ The field defaults here are the defaults of the prior's and the shaping's option
 :func:`sirl.training.make_env`, the experts' table): nothing else restates them.
 
 **The run key** (:meth:`RunConfig.key`) is the hash of :meth:`RunConfig.canonical` (every default filled in, keys
-sorted, the :data:`SCHEMA` version) and of :data:`sirl.runcode.RUN_CODE_VERSION`. It depends on what the run
+sorted, the :data:`SCHEMA` version) and of :data:`sirl.common.runcode.RUN_CODE_VERSION`. It depends on what the run
 computes, never on how the code lays it out: a refactor renames no run. A field added after schema 1 states the
 value at which a run is what it was before the field existed (``absent``, in its metadata); at that value it is
 left out of the canonical form, so adding an option that is off by default renames no run either. A changed
@@ -71,7 +71,7 @@ class ShapingConfig:
 @dataclass(frozen=True)
 class EnvConfig:
     """The town: ``route`` (a name, or a list of nodes), ``traffic`` and ``options``, any other town config key
-    (:data:`sirl.envs.config`; the town's own defaults are run code, :mod:`sirl.runcode`)."""
+    (:data:`sirl.envs.config`; the town's own defaults are run code, :mod:`sirl.common.runcode`)."""
 
     route: str | tuple[str, ...] = "route00"
     traffic: str = TRAFFIC_DEFAULT
@@ -164,7 +164,7 @@ class RunConfig:
 
     @classmethod
     def from_spec(cls, spec) -> RunConfig:
-        """The configuration of a :class:`sirl.runner.RunSpec` (or a :class:`sirl.spec.TrainSpec`, whose
+        """The configuration of a :class:`sirl.runner.RunSpec` (or a :class:`sirl.common.spec.TrainSpec`, whose
         evaluation section is then the default)."""
         town, prior, shaping = split_options(thaw(spec.env_config))
         route = spec.route if isinstance(spec.route, str) else tuple(spec.route)
@@ -214,8 +214,8 @@ class RunConfig:
 
     def key(self, version: str | None = None) -> str:
         """The run key: a short hash of :meth:`canonical` (keys sorted) and of the run code's version
-        (:func:`sirl.runcode.code_version`: :data:`~sirl.runcode.RUN_CODE_VERSION`, or a grid's)."""
-        from sirl import runcode
+        (:func:`sirl.common.runcode.code_version`: :data:`~sirl.common.runcode.RUN_CODE_VERSION`, or a grid's)."""
+        from sirl.common import runcode
 
         blob = json.dumps(self.canonical(), sort_keys=True) + (version or runcode.code_version())
         return hashlib.sha1(blob.encode()).hexdigest()[:12]

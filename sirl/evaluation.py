@@ -21,8 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from sirl import registry, runcode
-from sirl.atomic import write_json_atomic
+from sirl import registry
+from sirl.common import runcode
+from sirl.common.atomic import write_json_atomic
 from sirl.config import PriorConfig
 from sirl.episode import ExpertDriver, ModelDriver
 from sirl.episode import run_episode as drive_episode

@@ -7,7 +7,7 @@ written last and atomically, ``result.json``. A run whose ``result.json`` exists
 skipped, so a rerun of a grid computes only what is missing, and an interrupted grid resumes.
 
 The key is the run configuration's (:meth:`sirl.config.RunConfig.key`): a hash of its canonical form (every
-default filled in) and of the version of the code that makes the numbers (:data:`sirl.runcode.RUN_CODE_VERSION`,
+default filled in) and of the version of the code that makes the numbers (:data:`sirl.common.runcode.RUN_CODE_VERSION`,
 bumped by hand when a change to the env, the experts, the agents, the fusion, training, evaluation or
 ``configs/methods.yaml`` can change a run's numbers): bump it and every run is computed afresh. How the spec is
 laid out in Python is not part of it.
@@ -30,14 +30,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sirl import registry, runcode, threads
-from sirl import spec as run_spec
-from sirl.atomic import write_json_atomic
+from sirl import registry
+from sirl.common import runcode, threads
+from sirl.common import spec as run_spec
+from sirl.common.atomic import write_json_atomic
+from sirl.common.pool import exit_with_parent, worker_pool  # noqa: F401 (the probes' pool is the runner's)
+from sirl.common.precision import cpu_model
+from sirl.common.spec import TRAFFIC_DEFAULT, TrainSpec, freeze, thaw
 from sirl.config import EVAL_SEED, SCHEMA, RunConfig
 from sirl.errors import InputError
-from sirl.pool import exit_with_parent, worker_pool  # noqa: F401 (the probes' pool is the runner's)
-from sirl.precision import cpu_model
-from sirl.spec import TRAFFIC_DEFAULT, TrainSpec, freeze, thaw
 
 BACKENDS = ("local", "ray")
 
@@ -49,7 +50,7 @@ class RunSpec:
     ``eval_routes`` (default: the training route) are each driven for ``eval_episodes`` episodes with the
     deterministic policy (for SIRL: the composite policy). The training part is :meth:`train_spec`, with
     ``sigma_psi`` and ``hyper`` resolved (the method's defaults filled in) and ``env_config`` as in
-    :class:`sirl.spec.TrainSpec`; an expert has steps 0, no sigma_psi and no hyper-parameters. Build one with
+    :class:`sirl.common.spec.TrainSpec`; an expert has steps 0, no sigma_psi and no hyper-parameters. Build one with
     :func:`spec`.
     """
 
@@ -133,7 +134,8 @@ def spec(method: str, route: str, seed: int, steps: int = 0, *, sigma_psi: float
          traffic: str = TRAFFIC_DEFAULT, eval_routes: tuple[str, ...] = (), eval_episodes: int = 1,
          env_config: dict | None = None, hyper: dict | None = None, tags: dict | None = None,
          eval_seed_base: int = EVAL_SEED) -> RunSpec:  # fmt: skip
-    """A checked :class:`RunSpec` from plain values, the method's defaults filled in (:func:`sirl.spec.train_spec`);
+    """A checked :class:`RunSpec` from plain values, the method's defaults filled in
+    (:func:`sirl.common.spec.train_spec`);
     ``ValueError`` naming a bad field."""
     m = registry.get(method)
     if m.learns:
@@ -197,8 +199,8 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
         eval_rows = drive_expert(s)
         n_train = 0
     else:
-        from sirl import checkpoint
         from sirl.callbacks import RunBar
+        from sirl.common import checkpoint
         from sirl.evaluation import evaluate
         from sirl.training import train
 
@@ -215,7 +217,7 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
             if s.eval_episodes:
                 for row in evaluate(run_dir, route, s.eval_episodes, s.eval_seed(), model=model):
                     eval_rows.append({"eval_route": route, **row})
-    from sirl.atomic import write_csv_atomic
+    from sirl.common.atomic import write_csv_atomic
 
     if eval_rows:
         write_csv_atomic(run_dir / "eval.csv", eval_rows)
@@ -293,7 +295,7 @@ def _worker(args: tuple[RunSpec, str, int | None, int | None, str], n_threads: i
 
 def _threads_for(concurrent: int) -> int | None:
     """Torch threads of a run started with ``concurrent`` runs going (itself included): the spare cores shared
-    out (:func:`sirl.threads.spare_threads`), or None (leave it to ``$SIRL_TORCH_THREADS``) where that is set."""
+    out (:func:`sirl.common.threads.spare_threads`), or None (leave it to ``$SIRL_TORCH_THREADS``) where that is set."""
     return None if os.environ.get(threads.ENV) is not None else threads.spare_threads(concurrent)
 
 
@@ -310,7 +312,7 @@ def run_grid(specs: Iterable[RunSpec], root: str | Path, backend: str = "local",
     cluster, or a local Ray instance with ``workers`` CPUs; on a cluster ``root`` must be a folder every node
     sees). ``progress``: a bar for the grid and one per running run. ``checkpoint_every``: see :func:`execute`.
     Torch threads (local backend): a run that starts while fewer runs than ``workers`` are left gets the spare
-    cores (:func:`sirl.threads.spare_threads`; ``$SIRL_TORCH_THREADS``, where set, wins); on Ray every run is a
+    cores (:func:`sirl.common.threads.spare_threads`; ``$SIRL_TORCH_THREADS``, where set, wins); on Ray every run is a
     task of one CPU with one thread. ``result.json`` records the threads and the CPU model of each run.
 
     The local backend spawns its worker processes, which import the calling script: in a script, call

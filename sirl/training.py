@@ -1,13 +1,13 @@
 """Training the methods on the town: the glue behind ``sirl train``.
 
 Every method drives the same env with the sparse expert's prior in ``info["prior"]``; the SAC baseline just
-ignores it. A run is one :class:`sirl.spec.TrainSpec`: :func:`train` writes it as ``DIR/run.json`` first, then
+ignores it. A run is one :class:`sirl.common.spec.TrainSpec`: :func:`train` writes it as ``DIR/run.json`` first, then
 ``DIR/episodes.csv`` (a row per training episode: ``episode``, ``timesteps``, every metric of
 ``info["metrics"]``, and for SIRL the mean fusion weight ``w`` and ``sigma_pi``; rewritten atomically after
 each episode) and last ``DIR/model.zip``. With ``checkpoint_every`` a run killed at any moment resumes to the
-same numbers (:mod:`sirl.checkpoint`).
+same numbers (:mod:`sirl.common.checkpoint`).
 
-Threads: :func:`train` sets torch's threads for the run by :func:`sirl.threads.set_training_threads` (one
+Threads: :func:`train` sets torch's threads for the run by :func:`sirl.common.threads.set_training_threads` (one
 thread unless ``$SIRL_TORCH_THREADS`` says otherwise), as every agent's ``learn`` does.
 """
 
@@ -21,14 +21,14 @@ import gymnasium as gym
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sirl import registry
-from sirl.atomic import write_csv_atomic, write_json_atomic
+from sirl.common.atomic import write_csv_atomic, write_json_atomic
+from sirl.common.interrupts import deferred
+from sirl.common.runcheck import check_model
+from sirl.common.runlock import locked
+from sirl.common.spec import TRAFFIC_DEFAULT, TrainSpec
+from sirl.common.threads import set_training_threads
 from sirl.config import PRIOR_FIELDS, PriorConfig, ShapingConfig, split_options
 from sirl.errors import InputError
-from sirl.interrupts import deferred
-from sirl.runcheck import check_model
-from sirl.runlock import locked
-from sirl.spec import TRAFFIC_DEFAULT, TrainSpec
-from sirl.threads import set_training_threads
 
 PRIOR_OPTIONS = PRIOR_FIELDS  # make_env's arguments that are the prior's (sirl.config.PriorConfig)
 
@@ -90,12 +90,12 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
 
 def make_model(spec: TrainSpec, env: gym.Env, tensorboard_log: str | None = None):
     """A fresh model of ``spec.method`` on ``env``, with the spec's sigma_psi and hyper-parameters."""
-    from sirl.spec import thaw
+    from sirl.common.spec import thaw
 
     return registry.get(spec.method).build(env, spec.seed, spec.sigma_psi, thaw(spec.hyper), tensorboard_log)
 
 
-@locked("out")  # one writer per run directory (sirl.runlock)
+@locked("out")  # one writer per run directory (sirl.common.runlock)
 def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_first_episode: bool = False,
           callbacks: list[BaseCallback] | tuple = (), checkpoint_every: int | None = None,
           resume: bool = False, config=None):  # fmt: skip
@@ -103,20 +103,22 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
 
     ``record_first_episode``: also ``out/first_episode_actions.csv`` (executed actions and the prior, per step).
     ``callbacks``: more stable-baselines3 callbacks, run after the episode log.
-    ``checkpoint_every``: a checkpoint every this many env steps in ``out/checkpoints/`` (:mod:`sirl.checkpoint`;
+    ``checkpoint_every``: a checkpoint every this many env steps in ``out/checkpoints/`` (:mod:`sirl.common.checkpoint`;
     removed once ``model.zip`` is written). ``resume``: go on from the last complete checkpoint in ``out``, to
     the same numbers as an uninterrupted run; a finished run is loaded, not trained again; ``ValueError`` when
-    ``out/run.json`` (written at the start) records another spec (see :func:`sirl.checkpoint.resume_point`).
+    ``out/run.json`` (written at the start) records another spec (see :func:`sirl.common.checkpoint.resume_point`).
     Without ``resume`` a run starts over: what an earlier run left in ``out`` (``model.zip``, ``episodes.csv``,
     checkpoints) is removed first. ``config``: the run configuration ``run.json`` records (a runner's run, with its
     evaluation section; default ``spec``'s own, :meth:`sirl.config.RunConfig.from_spec`). Returns ``(model, rows of
     episodes.csv)``.
     """
-    from sirl import checkpoint
     from sirl.callbacks import Checkpointer, EpisodeLog
+    from sirl.common import checkpoint
 
     if not isinstance(spec, TrainSpec):
-        raise InputError(f"spec: bad value {spec!r}; allowed: a sirl.spec.TrainSpec (see sirl.spec.train_spec)")
+        raise InputError(
+            f"spec: bad value {spec!r}; allowed: a sirl.common.spec.TrainSpec (see sirl.common.spec.train_spec)"
+        )
     every = checkpoint_every
     if every is not None and not (isinstance(every, int) and not isinstance(every, bool) and every >= 1):
         raise InputError(f"checkpoint_every: bad value {every!r}; allowed: None or an integer >= 1 (env steps)")
@@ -175,7 +177,7 @@ POLICY_FILE = "policy.pt"  # a shipped run's actor weights alone (export_policy)
 def load(run_dir: str | Path, env: gym.Env | None = None):
     """``(model, spec)``: the model in ``run_dir/model.zip``, of the method its ``run.json`` names; a run of
     :func:`export_policy` (``policy.pt``, no ``model.zip``) loads as a model that drives but cannot train.
-    Sets torch's threads as training does (:func:`sirl.threads.set_training_threads`): a saved run's small
+    Sets torch's threads as training does (:func:`sirl.common.threads.set_training_threads`): a saved run's small
     networks drive fastest on one thread too, and beside a busy core far faster (``bench/deploy_threads.py``)."""
     set_training_threads()
     spec = read_spec(run_dir)
@@ -217,7 +219,7 @@ def _load_policy(run_dir: Path, spec: TrainSpec, env: gym.Env | None):
 
     import torch
 
-    from sirl.spec import freeze, thaw
+    from sirl.common.spec import freeze, thaw
 
     small = dataclasses.replace(spec, hyper=freeze({**thaw(spec.hyper), "buffer_size": 1, "device": "cpu"}))
     env = env if env is not None else make_env(seed=spec.seed, **spec.env_args())

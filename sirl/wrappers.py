@@ -270,7 +270,7 @@ class FirstEpisodeRecorder(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
     def _write(self) -> None:
-        from sirl.atomic import write_csv_atomic
+        from sirl.common.atomic import write_csv_atomic
 
         write_csv_atomic(self.path, self.rows)
         self.rows, self.done = [], True

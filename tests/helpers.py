@@ -85,7 +85,7 @@ RUN_ARGS = ("progress_bar", "record_first_episode", "callbacks", "checkpoint_eve
 
 def train(method, route, steps, seed, out, sigma_psi=None, traffic="dense", env_config=None, **kw):
     """:func:`sirl.training.train` of the spec these arguments name (the rest of ``kw``: hyper-parameters)."""
-    from sirl.spec import train_spec
+    from sirl.common.spec import train_spec
     from sirl.training import train as train_run
 
     run = {k: kw.pop(k) for k in RUN_ARGS if k in kw}

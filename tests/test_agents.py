@@ -235,8 +235,8 @@ def test_residual_executes_clipped_prior_plus_residual():
 
 @pytest.mark.parametrize("method", ["sirl", "sac", "residual", "kl"])
 def test_train_writes_episodes_csv_and_model_and_evaluate_reads_them(method, tmp_path):
+    from sirl.common.spec import TrainSpec, train_spec
     from sirl.evaluation import evaluate
-    from sirl.spec import TrainSpec, train_spec
     from sirl.training import train
 
     env_config = {"time_limit_s": 6.0, "pedestrians": False, "obstacles": False}

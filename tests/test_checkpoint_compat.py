@@ -1,6 +1,6 @@
 """A checkpoint pickled by earlier code of the same run code version resumes under this code.
 
-``sirl.checkpoint.save`` pickles the whole training env (the town, the prior wrapper, the sparse expert). If a
+``sirl.common.checkpoint.save`` pickles the whole training env (the town, the prior wrapper, the sparse expert). If a
 class of the package gains an attribute in ``__init__`` without a class default, an env pickled before lacks it
 and the resumed run fails (or silently differs) when the attribute is read. The fixture
 ``tests/fixtures/checkpoint_env.pkl.gz`` is such an env, pickled mid-episode; it is remade only when
@@ -15,7 +15,7 @@ import cloudpickle
 import numpy as np
 import pytest
 
-from sirl import runcode
+from sirl.common import runcode
 from sirl.envs.town_env import TownEnv
 from sirl.training import make_env
 from tests.fixtures import make_checkpoint_env as fixture

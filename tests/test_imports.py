@@ -117,8 +117,8 @@ def cycles(graph: dict[str, set[str]]) -> list[set[str]]:
 def test_the_graph_reader_sees_every_kind_of_import():
     graph = import_graph()
     assert "sirl.envs.town" in graph["sirl.envs.config"]  # from sirl.envs.town import NAMED_ROUTES
-    assert "sirl.limits" in graph["sirl.cli"]  # from sirl import limits (a module, not a name of sirl)
-    assert "sirl.envs.config" in graph["sirl.limits"]  # an import inside a function
+    assert "sirl.common.limits" in graph["sirl.cli"]  # from sirl import limits (a module, not a name of sirl)
+    assert "sirl.envs.config" in graph["sirl.common.limits"]  # an import inside a function
     assert "sirl.experts" not in graph["sirl.wrappers"]  # under if TYPE_CHECKING: never runs
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [{"a", "b", "c"}]
 

@@ -30,8 +30,8 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sirl import checkpoint
 from sirl.cli import main
+from sirl.common import checkpoint
 from sirl.envs import METRIC_KEYS, NAMED_ROUTES
 from sirl.envs.config import TRAFFIC, WEATHERS
 from sirl.training import load
@@ -111,7 +111,7 @@ def test_killed_and_resumed_run_ends_where_an_uninterrupted_one_does(method, tmp
 
 
 class _NoRename:
-    """``os`` for :mod:`sirl.checkpoint` whose rename fails: a run that dies while saving a checkpoint."""
+    """``os`` for :mod:`sirl.common.checkpoint` whose rename fails: a run that dies while saving a checkpoint."""
 
     def __getattr__(self, name):
         return getattr(os, name)

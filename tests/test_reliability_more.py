@@ -20,8 +20,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from sirl import checkpoint
 from sirl.cli import main
+from sirl.common import checkpoint
 from tests.helpers import Crash, train
 
 QUICK = ["--route", "route03", "--steps", "30", "--seed", "1", "--traffic", "none", "--env-config",
@@ -82,7 +82,7 @@ def test_1_a_second_writer_is_refused_naming_the_directory_and_the_holders_pid(t
 def test_1_a_stale_lock_of_a_killed_process_is_taken_over(tmp_path, capsys):
     out = tmp_path / "D"
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time\nfrom sirl.runlock import hold\n"
+        [sys.executable, "-c", "import sys, time\nfrom sirl.common.runlock import hold\n"
          "with hold(sys.argv[1]):\n    print('held', flush=True)\n    time.sleep(600)", str(out)],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -349,7 +349,7 @@ def test_7_checkpoints_carry_their_sums_and_a_clean_one_resumes(runs, tmp_path):
 
 
 def test_pid_in_lock_file_while_held(tmp_path):
-    from sirl.runlock import LOCK_NAME, RunDirBusy, hold
+    from sirl.common.runlock import LOCK_NAME, RunDirBusy, hold
 
     with hold(tmp_path / "r") as lock:
         assert lock.name == LOCK_NAME and lock.read_text().strip() == str(os.getpid())

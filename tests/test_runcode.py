@@ -1,10 +1,10 @@
-"""The run code's version (:mod:`sirl.runcode`): a decision at every change, and the names it keeps."""
+"""The run code's version (:mod:`sirl.common.runcode`): a decision at every change, and the names it keeps."""
 
 from pathlib import Path
 
 import pytest
 
-from sirl import runcode
+from sirl.common import runcode
 from sirl.evaluation import EpisodeSpec, run_episode
 from sirl.runner import spec
 
@@ -15,7 +15,7 @@ def test_a_change_to_the_run_code_is_a_decision():
     now = runcode.files_hash(runcode.RUN_CODE)
     assert now == runcode.RUN_CODE_HASH, (
         f"the run code changed (its files' hash is {now}; RUN_CODE_VERSION {runcode.RUN_CODE_VERSION!r} was confirmed "
-        f"at {runcode.RUN_CODE_HASH}). In sirl/runcode.py: if the change can alter what any run computes, bump "
+        f"at {runcode.RUN_CODE_HASH}). In sirl/common/runcode.py: if the change can alter what any run computes, bump "
         f"RUN_CODE_VERSION (every run is computed afresh) and the fingerprints below; if it cannot, set "
         f"RUN_CODE_HASH = {now!r} alone (the cache and the archive stay valid)"
     )
@@ -87,7 +87,7 @@ def _cpu() -> str:
     """The CPU model and the vector instructions that decide a learner's last bits (torch picks its kernels by them)."""
     from pathlib import Path
 
-    from sirl.precision import cpu_model
+    from sirl.common.precision import cpu_model
 
     try:
         flags = next(ln for ln in Path("/proc/cpuinfo").read_text().splitlines() if ln.startswith("flags")).split()
@@ -99,7 +99,7 @@ def _cpu() -> str:
 
 def _bump_hint(what: str, got) -> str:
     return (f"{what} changed at RUN_CODE_VERSION {runcode.RUN_CODE_VERSION!r}: {got}. If the change that did it is "
-            "meant, bump RUN_CODE_VERSION in sirl/runcode.py and record the new golden values here")  # fmt: skip
+            "meant, bump RUN_CODE_VERSION in sirl/common/runcode.py and record the new golden values here")  # fmt: skip
 
 
 @pytest.mark.parametrize("name", list(EPISODES))
@@ -116,7 +116,7 @@ def test_the_golden_learner_runs_are_the_versions(method, tmp_path):
     import hashlib
     import json
 
-    from sirl.spec import train_spec
+    from sirl.common.spec import train_spec
     from sirl.training import train
 
     recorded = LEARNERS.get(runcode.RUN_CODE_VERSION, {}).get(_cpu())

@@ -693,10 +693,10 @@ def _drive_expert(env_config: dict, seed: int):
 def test_probes_drive_the_runs_own_evaluation_episodes(tmp_path):
     """The probes' episodes are the evaluation's: as many collisions of each kind as the run's evaluation there,
     and as many penalised steps as its TR charges."""
+    from sirl.common.spec import train_spec
     from sirl.evaluation import evaluate
     from sirl.experiments import collision_context, penalised_where, red_light_context
     from sirl.experiments.stats import penalised_steps
-    from sirl.spec import train_spec
     from sirl.training import train
 
     env = {"time_limit_s": 30.0, "obstacles": 3, "pedestrians": False}  # seed 10003: a car hit, on an Intel Xeon

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from sirl.cli import main
+from sirl.common.spec import train_spec
 from sirl.errors import InputError
 from sirl.evaluation import evaluation_rows
-from sirl.spec import train_spec
 from sirl.training import POLICY_FILE, export_policy, load, read_spec, train
 
 MODELS = Path(__file__).resolve().parent.parent / "models"

@@ -10,12 +10,13 @@ import pytest
 import torch
 from stable_baselines3.common.utils import polyak_update
 
-from sirl import precision, runner, threads
+from sirl import runner
 from sirl.agents.networks import EnsembleCritic, gaussian_log_prob, squashed_sample
 from sirl.agents.sirl import polyak
 from sirl.cli import main
+from sirl.common import precision, threads
+from sirl.common.spec import train_spec
 from sirl.errors import InputError
-from sirl.spec import train_spec
 from sirl.training import make_env, make_model
 
 SHORT = {"time_limit_s": 6.0}

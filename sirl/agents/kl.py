@@ -56,8 +56,8 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.utils import polyak_update
 
+from sirl.common.threads import set_training_threads
 from sirl.fusion import SIGMA_PSI_SPACES, action_std_to_pretanh, prior_to_pretanh
-from sirl.threads import set_training_threads
 
 
 def gaussian_kl(mu1, sigma1, mu2, sigma2):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import gymnasium as gym
 from stable_baselines3 import SAC
 
-from sirl.threads import set_training_threads
+from sirl.common.threads import set_training_threads
 from sirl.wrappers import ResidualActionWrapper, residual_action
 
 __all__ = ["ResidualActionWrapper", "ResidualSAC", "residual_action"]

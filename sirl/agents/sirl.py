@@ -59,7 +59,7 @@ Options beyond the default (each documented in the README):
   actions the buffer holds, which under a narrow prior are the prior's: without it their critics are never
   shown other actions and the actors follow the critics' extrapolation (see the README).
 - ``precision``: ``"fp32"`` (default) or ``"bf16"``: the gradient steps' forward passes under bf16 autocast
-  (:mod:`sirl.precision`: fp32 master weights, optimiser and losses), only where the device multiplies bf16
+  (:mod:`sirl.common.precision`: fp32 master weights, optimiser and losses), only where the device multiplies bf16
   natively (refused elsewhere); the behaviour policy stays in fp32.
 """
 
@@ -75,9 +75,11 @@ from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 
-from sirl import precision as amp
 from sirl.agents.networks import squashed_sample
 from sirl.agents.sirl_policy import SIRLPolicy, polyak
+from sirl.common import precision as amp
+from sirl.common.precision import PRECISIONS, autocast, check_precision
+from sirl.common.threads import set_training_threads
 from sirl.fusion import (
     SIGMA_PSI_SPACES,
     action_std_to_pretanh,
@@ -87,8 +89,6 @@ from sirl.fusion import (
     prior_to_pretanh,
     squash_moments,
 )
-from sirl.precision import PRECISIONS, autocast, check_precision
-from sirl.threads import set_training_threads
 
 SIGMA_PSI_DEFAULT = 0.01  # the prior's std sigma_psi in normalised action units: the paper's best (Table 2)
 MODES = ("fused", "rl-only")
@@ -118,7 +118,7 @@ class SIRL(OffPolicyAlgorithm):
     :param fusion_space: where the Gaussians are fused, one of :data:`FUSION_SPACES` (see the module).
     :param rl_uncertainty: the RL policy's std in the fusion, one of :data:`UNCERTAINTIES`.
     :param bc_weight: weight of TD3+BC's behaviour-cloning term in the actor loss (0: SAC's own loss).
-    :param precision: the gradient steps' arithmetic, one of :data:`sirl.precision.PRECISIONS` (see the module).
+    :param precision: the gradient steps' arithmetic, one of :data:`sirl.common.precision.PRECISIONS` (see the module).
     Other parameters as stable-baselines3's ``SAC`` (defaults: the paper's lr 1e-3 and gamma 0.99,
     BCF's batch of 100 and 256x256 networks). The actors' and critics' Adam is torch's fused
     implementation (``policy_kwargs={"optimizer_kwargs": {}}`` gives the default one).

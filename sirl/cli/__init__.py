@@ -12,8 +12,9 @@ import json
 import os
 import sys
 
-from sirl import interrupts, limits, registry
+from sirl import registry
 from sirl.cli.parser import DRIVERS, ROUTES, UsageError, _device, _keys, build_parser  # noqa: F401 (the API)
+from sirl.common import interrupts, limits
 from sirl.errors import InputError
 
 
@@ -41,7 +42,7 @@ SIRL_FLAGS = (
 def train_cmd(args) -> int:
     from pathlib import Path
 
-    from sirl.spec import train_spec
+    from sirl.common.spec import train_spec
     from sirl.training import train
 
     if Path(args.out).exists() and not Path(args.out).is_dir():

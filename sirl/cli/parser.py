@@ -8,12 +8,13 @@ import json
 import math
 from collections.abc import Callable
 
-from sirl import __version__, limits, registry
+from sirl import __version__, registry
+from sirl.common import limits
+from sirl.common.precision import PRECISIONS
 from sirl.config import TRAFFIC_DEFAULT, PriorConfig
 from sirl.envs.config import TRAFFIC, WEATHERS
 from sirl.envs.town import NAMED_ROUTES
 from sirl.episode import MODES
-from sirl.precision import PRECISIONS
 
 DRIVERS = (*registry.experts(), "random")
 ROUTES = [*NAMED_ROUTES, "random"]
@@ -39,7 +40,7 @@ def _number(name: str, cast: type, minimum: float, strict: bool) -> Callable[[st
             raise argparse.ArgumentTypeError(f"{name} must be {allowed}, got {text!r}") from None
         if not (math.isfinite(value) and (value > minimum if strict else value >= minimum)):  # ints of any size
             raise argparse.ArgumentTypeError(f"{name} must be {allowed}, got {text!r}")
-        if too_big := limits.flag_error(name, value):  # upper bounds: sirl.limits.FLAG_MAX
+        if too_big := limits.flag_error(name, value):  # upper bounds: sirl.common.limits.FLAG_MAX
             raise argparse.ArgumentTypeError(too_big)
         return value
 

@@ -5,7 +5,7 @@ The runs cache (``runs/PROFILE/NAME/``) holds each finished run's model, checkpo
 the small files the tables are made of. :func:`save` copies those small files (:data:`FILES`, gzipped) to
 ``data/PROFILE/runs/NAME/``; :func:`restore` copies them back into a cache that lacks the run, which makes the run
 finished there (its ``result.json``) without its model. A run's name carries the hash of its spec and of the code
-behind it (:func:`sirl.spec.key_of`), so an archived run is only ever restored for the same configuration at the
+behind it (:func:`sirl.common.spec.key_of`), so an archived run is only ever restored for the same configuration at the
 same run code (:func:`rekey` renames the runs of an older key scheme). What needs the model (renders,
 :func:`~sirl.experiments.probes.ensemble_spread`, a new
 ``rl_only_evals``, ``penalised_where_runs`` or ``fresh_evals`` length) skips a restored run.
@@ -18,7 +18,7 @@ import io
 import shutil
 from pathlib import Path
 
-from sirl.atomic import write_bytes_atomic
+from sirl.common.atomic import write_bytes_atomic
 
 # what the tables read of a run (``result.json`` last: it marks the run finished)
 FILES = (
@@ -111,13 +111,13 @@ def rekey(root: str | Path) -> list[tuple[str, str]]:
     """Rename every finished run in ``root`` (an archive, ``data/PROFILE/runs``, or a runs cache) whose name is not
     the one its configuration gives now (:meth:`sirl.runner.RunSpec.name`), rewriting its ``result.json`` in this
     schema (``config``, ``schema``, ``run_code_version``, ``key``, ``name``). Only a run whose recorded key is the
-    one its own key scheme gives at this :data:`~sirl.runcode.RUN_CODE_VERSION` is renamed (anything else was
+    one its own key scheme gives at this :data:`~sirl.common.runcode.RUN_CODE_VERSION` is renamed (anything else was
     computed by other run code, and keeps its name); a name already taken is an error. The renames are appended
     to ``root/RENAMED.csv``; returns them."""
     import csv
     import json
 
-    from sirl import runcode
+    from sirl.common import runcode
     from sirl.errors import InputError
     from sirl.runner import from_result
 

@@ -146,7 +146,7 @@ def _cached_per_run(specs, runs, file: str, drive, workers: int | None = 1):
     from concurrent.futures import as_completed
     from pathlib import Path
 
-    from sirl.atomic import write_csv_atomic
+    from sirl.common.atomic import write_csv_atomic
     from sirl.runner import run_table, worker_pool
 
     if workers is not None and (isinstance(workers, bool) or not (isinstance(workers, int) and workers >= 1)):
@@ -201,7 +201,7 @@ def penalised_where_runs(
 
 
 def _drive_penalised_where(episodes: int, keys: tuple[str, ...], s, run_dir):
-    from sirl.spec import thaw
+    from sirl.common.spec import thaw
 
     seeds = range(s.eval_seed(), s.eval_seed() + min(episodes, s.eval_episodes))
     if s.learns:

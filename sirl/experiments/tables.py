@@ -183,7 +183,7 @@ def write_table(df, path) -> None:
     """``df`` to CSV at ``path``, atomically."""
     from pathlib import Path
 
-    from sirl.atomic import write_csv_atomic
+    from sirl.common.atomic import write_csv_atomic
 
     write_csv_atomic(Path(path), df.to_dict("records"))
 

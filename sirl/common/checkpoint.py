@@ -35,9 +35,9 @@ import cloudpickle
 import numpy as np
 import torch
 
-from sirl import checksums
+from sirl.common import checksums
+from sirl.common.interrupts import deferring
 from sirl.errors import InputError
-from sirl.interrupts import deferring
 
 KEEP = 2  # complete checkpoints kept per run
 EXTRA_ATTRS = ("_last_prior",)  # agent attributes that model.save leaves out but a resumed run needs
@@ -169,8 +169,8 @@ def clear(out: str | Path) -> None:
 def _normalised(spec: dict) -> dict:
     """A ``run.json`` (this schema's, or the flat spec of older runs) as flat ``section.field`` keys, less the
     evaluation section (a run trains the same whatever it is evaluated on)."""
+    from sirl.common.spec import TrainSpec
     from sirl.config import SECTIONS
-    from sirl.spec import TrainSpec
 
     d = json.loads(json.dumps(spec))  # tuples -> lists, as run.json holds them
     if "schema" not in d:
@@ -200,7 +200,7 @@ def resume_point(out: str | Path, spec: dict) -> Path | str | None:
         except ValueError as e:
             raise InputError(f"resume: {str(run_json)!r} is unreadable ({e})") from e
         try:
-            new, saved = _normalised(spec), _normalised(saved)  # the method's defaults are filled in (sirl.spec)
+            new, saved = _normalised(spec), _normalised(saved)  # the method's defaults are filled in (sirl.common.spec)
         except ValueError as e:
             raise InputError(f"resume: {str(run_json)!r} is not a run configuration ({e})") from e
         for key in [*new, *(k for k in saved if k not in new)]:

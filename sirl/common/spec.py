@@ -1,6 +1,6 @@
 """What one training run is: :class:`TrainSpec`, the object that travels from the command line or a study to
 :func:`sirl.training.train`. ``run.json`` is its run configuration (:class:`sirl.config.RunConfig`) dumped with
-the schema version and the version of the run code (:mod:`sirl.runcode`), and loads back to an equal spec.
+the schema version and the version of the run code (:mod:`sirl.common.runcode`), and loads back to an equal spec.
 
 A spec holds resolved values: the method's default sigma_psi and hyper-parameters (``configs/methods.yaml``,
 through :mod:`sirl.registry`) are filled in when it is made, so ``run.json`` says everything the run used, and
@@ -61,7 +61,7 @@ class TrainSpec:
     def to_json(self, config: RunConfig | None = None) -> dict[str, Any]:
         """``run.json``: the run configuration (``config``, default this spec's: :meth:`RunConfig.from_spec`) with
         every default filled in, its ``schema`` version and the ``run_code_version`` it is computed with."""
-        from sirl import runcode
+        from sirl.common import runcode
 
         config = RunConfig.from_spec(self) if config is None else config
         return {"schema": SCHEMA, "run_code_version": runcode.code_version(), **config.to_dict()}

@@ -31,15 +31,15 @@ import hashlib
 import json
 from pathlib import Path
 
-ROOT = Path(__file__).parent
+ROOT = Path(__file__).parent.parent  # the package: RUN_CODE's patterns are relative to it
 
 RUN_CODE = ("envs/*.py", "experts/*.py", "agents/*.py", "fusion.py", "wrappers.py", "callbacks.py", "training.py",
-            "checkpoint.py", "episode.py", "evaluation.py", "registry.py", "config.py", "spec.py", "runner.py",
-            "../configs/methods.yaml")  # fmt: skip
+            "common/checkpoint.py", "episode.py", "evaluation.py", "registry.py", "config.py", "common/spec.py",
+            "runner.py", "../configs/methods.yaml")  # fmt: skip
 EPISODE_CODE = ("envs/*.py", "experts/*.py", "wrappers.py", "episode.py")  # what an expert's episode depends on
 
 RUN_CODE_VERSION = "8660cd65a9e2"  # bump by hand: see the module's docstring
-RUN_CODE_HASH = "b0134183380d"  # files_hash(RUN_CODE) at which RUN_CODE_VERSION was last confirmed
+RUN_CODE_HASH = "243643d248da"  # files_hash(RUN_CODE) at which RUN_CODE_VERSION was last confirmed
 
 _FILES: dict[tuple[str, ...], str] = {}
 _VERSIONS: dict[tuple[str, ...], str] = {}
