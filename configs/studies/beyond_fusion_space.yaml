@@ -1,12 +1,8 @@
-# Beyond the paper: the paper's SIRL against one variant that fuses in action space, keeps its learners near the
-# buffer's actions (TD3+BC's cloning term, its published alpha 2.5 = bc_weight 0.4) and lowers SAC's target
-# entropy to -6 (a std about sigma_psi = 0.01): fixed from arithmetic before any run, not tuned. Then the variant
-# with wider priors. Route00, the profile's long budget; the sparse expert drives the same evaluation episodes.
+# Fixed from arithmetic before any run, not tuned (why each value: docs/beyond/fusion-space.md).
 description: "Beyond the paper: SIRL fused in action space with TD3+BC learners"
 notebook: beyond_fusion_space
 parameters:
-  eval_episodes: 20      # evaluation episodes per run (the sparse expert drives the same ones); 20 since the
-                         # ablation's, so its paper and sigma_psi 0.1 runs are the ablation's (10 before)
+  eval_episodes: 20      # evaluation episodes per run (the sparse expert drives the same ones), as the ablation's
   rl_only_episodes: 3    # of those, driven again by each run's ensemble alone (mode rl-only)
 runs:
   - methods: [sirl]

@@ -1,7 +1,5 @@
-# Table 2: SIRL on the first route with each sigma_psi of the paper's study (in the agent's normalised action
-# units). sigma_psi = 0.01 is SIRL's default, so those runs are Table 1's. The paper says "sigma_psi^2 is
-# defined as a hyper-parameter", so its values may be variances: the second group reads them so
-# (sigma_psi = sqrt(value); sqrt(0.01) = 0.1 is the first group's 0.1 run).
+# The paper's sigma_psi values (sigma_psi 0.01, the default, is Table 1's run); its "sigma_psi^2 is defined as a
+# hyper-parameter" may mean variances, so the second group reads them so (sigma_psi = sqrt(value)).
 description: "Table 2: SIRL's RC and TR on route00 for each sigma_psi"
 notebook: table2_sigma_study
 parameters:

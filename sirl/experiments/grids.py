@@ -8,8 +8,9 @@ experts take none), ``eval_routes`` (``train``: the training route; ``train+gene
 route is one of the profile's ``generalise_from``; or a list), ``eval_episodes`` (default the profile's),
 ``sigma_psi`` (a list: one run per value), ``variants`` (``{label: hyper-parameter overrides}``, where a
 ``sigma_psi`` key sets the run's sigma_psi and an ``env_config`` mapping is laid over the profile's env
-config, e.g. ``{env_config: {mode: gap}}`` for the sparse prior in gap mode; labels go to the ``variant``
-column) and ``tag_hyper`` (hyper keys copied into columns of their own). Each expands over the profile's
+config, e.g. ``{env_config: {mode: gap}}`` for the sparse prior in gap mode; ``extends: LABEL`` takes another
+variant of the study, by its label, and lays these overrides on it, its env config merged key by key; labels go to
+the ``variant`` column) and ``tag_hyper`` (hyper keys copied into columns of their own). Each expands over the profile's
 seeds. A value ``{param: NAME}`` is the study's parameter NAME (``{param: NAME, read_as: variance}``: its
 square roots, for values that are a variance, as the paper's sigma_psi^2 may be). A group ``{from: STUDY}``
 takes another study's runs, filtered by ``methods`` (a list or ``learners``), ``routes`` (``first``,
@@ -62,6 +63,32 @@ def _budget(study: Study, v, where: str) -> int:
     return int(m.group(1) or 1) * getattr(p, m.group(2))
 
 
+def _variant_table(study: Study) -> dict:
+    """Every variant of the study's own run groups, by label (a label given twice must say the same)."""
+    table: dict = {}
+    for g in study.runs:
+        variants = _value(study, g.get("variants")) if "from" not in g else None
+        for label, overrides in (variants or {}).items() if isinstance(variants, dict) else ():
+            if table.setdefault(label, overrides) != overrides:
+                raise InputError(f"{study.path.name}: variant {label!r} is defined twice, differently")
+    return table
+
+
+def _resolved(study: Study, table: dict, label, chain: tuple = ()) -> dict:
+    """Variant ``label``'s overrides with ``extends`` resolved: its parent's (resolved), these laid on them."""
+    raw = dict(table[label] or {})
+    parent = raw.pop("extends", None)
+    if parent is None:
+        return raw
+    if parent not in table or parent in (*chain, label):
+        allowed = sorted(str(k) for k in table if k != label and k not in chain)
+        raise InputError(f"{study.path.name}: variants[{label!r}].extends: bad value {parent!r}; allowed: another "
+                         f"variant of the study, not one that extends it: {allowed}")  # fmt: skip
+    base = _resolved(study, table, parent, (*chain, label))
+    env = {**(base.get("env_config") or {}), **(raw.get("env_config") or {})}
+    return {**base, **raw, **({"env_config": env} if env else {})}
+
+
 def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
     p, where = study.profile, f"runs[{i}]"
     methods = _value(study, g["methods"])
@@ -79,6 +106,9 @@ def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
     seeds = [x for x in p.seeds if x in seeds]
     if not isinstance(sigmas, list) or not isinstance(variants, dict) or not isinstance(tag_keys, list):
         raise InputError(f"{study.path.name}: {where}: sigma_psi must be a list, variants a mapping, tag_hyper a list")
+    table = _variant_table(study)
+    variants = {label: _resolved(study, table, label) if label in table else overrides
+                for label, overrides in variants.items()}  # fmt: skip
     out = []
     for method in methods:
         learns = registry.get(method).learns
