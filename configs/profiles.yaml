@@ -35,13 +35,13 @@ quick:                # the default of `make reproduce`: every table and figure 
   hyper: {}
   checkpoint_every: 1000
 
-paper:                # the paper's scale, more seeds; hours: spread it over a Ray cluster
-  seeds: [0, 1, 2, 3, 4]
-  steps: 100000
-  long_steps: 1000000
+paper:                # the paper at this town's scale: 30 000 env steps (10-13 SIRL training episodes on each
+  seeds: [0, 1, 2, 3, 4]  # route), 5 seeds, 20 evaluation episodes; tens of core-hours: a grid across sessions
+  steps: 30000
+  long_steps: 30000
   routes: [route00, route01, route02, route03]
-  eval_episodes: 5
+  eval_episodes: 20
   generalise_from: [route00, route01, route02, route03]
   env_config: {}
   hyper: {}
-  checkpoint_every: 10000
+  checkpoint_every: 2000

@@ -60,3 +60,29 @@ def test_a_variant_extends_another_and_a_group_names_its_seeds(tmp_path):
 def test_a_bad_extends_or_seeds_is_named(tmp_path, change, names):
     with pytest.raises(InputError, match=names):
         _specs(tmp_path, STUDY.replace(*change))
+
+
+def test_the_confirmation_is_the_final_design_on_seeds_and_episodes_no_study_has_used():
+    from dataclasses import replace
+
+    from sirl import experiments as X
+
+    final = [s for s in X.study_specs(X.load_study("safe_sirl", "quick"))
+             if dict(s.tags).get("variant") == "safe sirl (final)"]  # fmt: skip
+    used_seeds = {s.seed for s in final}
+    used_episodes = max(s.eval_seed() + s.eval_episodes for s in final)
+    for profile in ("quick", "paper"):
+        confirm = X.study_specs(X.load_study("safe_sirl_confirm", profile))
+        design = [s for s in confirm if s.method == "sirl"]
+        assert {s.seed for s in design} == {5, 6, 7, 8, 9} and not {s.seed for s in design} & used_seeds
+        assert {s.steps for s in design} == {30_000} and {s.eval_episodes for s in confirm} == {20}
+        assert min(s.eval_seed() for s in confirm) > used_episodes, "episodes no earlier study has driven"
+        for route in ("route00", "route01", "route02", "route03"):
+            mine = next(s for s in design if s.route == route)
+            theirs = next(s for s in final if s.route == route)
+            assert mine.train_spec() == replace(theirs.train_spec(), seed=mine.seed), f"the final design, on {route}"
+        labels = {dict(s.tags)["variant"] for s in confirm if s.method == "sparse-expert"}
+        assert labels == {"sparse-expert", "own prior"}
+        for s in design:  # each reference drives the design's episodes: same seed, routes, episodes, seed base
+            refs = [r for r in confirm if r.method == "sparse-expert" and r.route == s.route and r.seed == s.seed]
+            assert len(refs) == 2 and all(r.routes == s.routes and r.eval_seed() == s.eval_seed() for r in refs)

@@ -149,8 +149,8 @@ class Study:
         return self.parameters[key]
 
 
-GROUP_KEYS = ("methods", "routes", "budget", "eval_routes", "eval_episodes", "sigma_psi", "variants", "tag_hyper",
-              "seeds")  # fmt: skip
+GROUP_KEYS = ("methods", "routes", "budget", "eval_routes", "eval_episodes", "eval_seed_base", "sigma_psi",
+              "variants", "tag_hyper", "seeds")  # fmt: skip
 FROM_KEYS = ("from", "methods", "routes", "seeds")
 
 

@@ -5,7 +5,8 @@ the others; or a list),
 and optionally ``seeds`` (a list: those of the profile's seeds, e.g. a screen at fewer seeds than the study;
 default all of them), ``budget`` (``steps``, ``long_steps``, ``N*steps``, ``N*long_steps`` or a number of env steps;
 experts take none), ``eval_routes`` (``train``: the training route; ``train+generalise``: and ``test`` where the
-route is one of the profile's ``generalise_from``; or a list), ``eval_episodes`` (default the profile's),
+route is one of the profile's ``generalise_from``; or a list), ``eval_episodes`` (default the profile's), ``eval_seed_base`` (evaluation episode i of seed s: episode seed
+``eval_seed_base + 100 s + i``; default 10 000, the seeds every study before the confirmatory one used),
 ``sigma_psi`` (a list: one run per value), ``variants`` (``{label: hyper-parameter overrides}``, where a
 ``sigma_psi`` key sets the run's sigma_psi and an ``env_config`` mapping is laid over the profile's env
 config, e.g. ``{env_config: {mode: gap}}`` for the sparse prior in gap mode; ``extends: LABEL`` takes another
@@ -97,6 +98,7 @@ def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
     routes = _routes(study, _value(study, g.get("routes", "train")), f"{where}.routes")
     eval_routes = _value(study, g.get("eval_routes", "train"))
     n_eval = _value(study, g.get("eval_episodes", p.eval_episodes))
+    seed_base = {"eval_seed_base": g["eval_seed_base"]} if "eval_seed_base" in g else {}
     sigmas = _value(study, g.get("sigma_psi", [None]))
     variants = _value(study, g.get("variants")) or {None: {}}
     tag_keys = _value(study, g.get("tag_hyper", []))
@@ -136,6 +138,7 @@ def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
                             "eval_routes": evals,
                             "eval_episodes": n_eval,
                             "env_config": {**p.env_config, **variant_env},
+                            **seed_base,
                         }
                         if learns:
                             out.append(spec(method, route, seed, steps, sigma_psi=sigma, hyper={**p.hyper, **hyper},
