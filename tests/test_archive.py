@@ -6,6 +6,7 @@ from __future__ import annotations
 import gzip
 import json
 import shutil
+from types import SimpleNamespace
 
 import pandas as pd
 import pytest
@@ -209,3 +210,66 @@ def test_cached_per_run_keeps_the_runs_that_finished_when_one_fails(grid, tmp_pa
         probes._cached_per_run(done, tmp_path, "probe.csv", _drive_or_fail, workers=2)
     assert (tmp_path / done[0].name() / "probe.csv").exists(), "the run that finished is kept"
     assert not (tmp_path / done[1].name() / "probe.csv").exists()
+
+
+def _old_scheme(run_dir, archived: bool) -> None:
+    """Rewrite a finished run's result.json as the key scheme before the run configuration wrote it: the flat
+    spec (dicts as [key, value] pairs), and the name and key that scheme gave (asdict of the spec, less its tags)."""
+    from sirl.common import runcode
+    from sirl.runner import from_result
+
+    path = run_dir / ("result.json.gz" if archived else "result.json")
+    raw = gzip.decompress(path.read_bytes()) if archived else path.read_bytes()
+    done = json.loads(raw)
+    s = from_result(done)
+    flat = {"method": s.method, "route": s.route, "seed": s.seed, "steps": s.steps, "sigma_psi": s.sigma_psi,
+            "traffic": s.traffic, "eval_routes": list(s.eval_routes), "eval_episodes": s.eval_episodes,
+            "env_config": [[k, v] for k, v in s.env_config], "hyper": [[k, list(v) if isinstance(v, tuple) else v]
+                                                                   for k, v in s.hyper]}  # fmt: skip
+    key = runcode.key_of(flat)
+    old = {k: v for k, v in done.items() if k not in ("config", "schema", "run_code_version", "tags")}
+    old.update(spec={**flat, "tags": []}, key=key, name=f"{s.name().rsplit('_', 1)[0]}_{key}")
+    blob = json.dumps(old).encode()
+    path.write_bytes(gzip.compress(blob) if archived else blob)
+    run_dir.rename(run_dir.with_name(old["name"]))
+
+
+def test_rekey_renames_the_runs_of_the_older_scheme_once_and_keeps_their_files(grid, tmp_path):
+    root, done, _ = grid
+    archive.save(done, root, tmp_path / "a")
+    expert = tmp_path / "a" / done[1].name()
+    files = sorted(f.name for f in expert.iterdir())
+    _old_scheme(expert, archived=True)
+    other = tmp_path / "a" / done[0].name()  # a run of another run code: its key is not what this code gives
+    _old_scheme(other, archived=True)
+    [other] = [d for d in (tmp_path / "a").iterdir() if d.name.startswith("sirl_")]
+    result = json.loads(gzip.decompress((other / "result.json.gz").read_bytes()))
+    (other / "result.json.gz").write_bytes(gzip.compress(json.dumps({**result, "key": "0" * 12}).encode()))
+    [old] = [d.name for d in (tmp_path / "a").iterdir() if d.name.startswith("sparse-expert_")]
+    assert old != done[1].name()
+    assert archive.restore(done, tmp_path / "cache", tmp_path / "a") == [], "under their old names: lost"
+    assert archive.rekey(tmp_path / "a") == [(old, done[1].name())]
+    assert other.exists(), "another run code's run keeps its name"
+    assert sorted(f.name for f in expert.iterdir()) == files
+    result = json.loads(gzip.decompress((expert / "result.json.gz").read_bytes()))
+    assert result["name"] == done[1].name() and result["schema"] == 1 and "spec" not in result
+    assert archive.rekey(tmp_path / "a") == [], "once"
+    log = (tmp_path / "a" / archive.RENAMED).read_text().splitlines()
+    assert log[0] == "old,new" and log[1].endswith(f",{done[1].name()}") and len(log) == 2
+    assert archive.restore(done, tmp_path / "cache2", tmp_path / "a") == [done[1].name()]
+
+
+def test_tabulating_from_the_archive_alone_names_the_runs_it_lacks(grid, tmp_path):
+    from sirl.errors import InputError
+    from sirl.experiments import StudyRun
+
+    root, done, never = grid
+    archive.save(done, root, tmp_path / "archive")
+    tiny = SimpleNamespace(name="tiny", profile=SimpleNamespace(name="smoke"))
+    study = StudyRun(tiny, [*done, never], tmp_path / "cache", tmp_path, tmp_path, tmp_path / "archive")
+    with pytest.raises(InputError, match=never.name()):
+        study.compute("archive")
+    assert not is_done(never, tmp_path / "cache"), "nothing computed"
+    assert all(is_done(s, tmp_path / "cache") for s in done), "the archived runs restored"
+    with pytest.raises(ValueError, match="compute"):
+        study.compute("yes")

@@ -455,14 +455,15 @@ def test_a_variant_can_set_env_config_and_a_bad_one_is_named(tmp_path):
     specs = X.study_specs(X.load_study("ablation_route00", "smoke"))
     gap = [s for s in specs if dict(s.tags).get("variant") == "(c) sparse prior in gap mode"]
     paper = [s for s in specs if dict(s.tags).get("variant") == "paper"]
-    pairs = zip(gap, paper, strict=True)
+    pairs = zip(gap, paper[: len(gap)], strict=True)  # a screen: the gap mode at the first seed alone
     assert gap and all(dict(s.env_config) == {**dict(p.env_config), "mode": "gap"} for s, p in pairs)
     assert all("mode" not in dict(s.env_config) for s in specs if s not in gap), "only the gap variant"
     assert gap[0].train_spec().env_args()["mode"] == "gap", "make_env's mode, not a hyper-parameter"
     configs = _copy_configs(tmp_path)
     path = configs / "studies" / "ablation_route00.yaml"
     raw = yaml.safe_load(path.read_text())
-    raw["runs"][0]["variants"]["(c) sparse prior in gap mode"] = {"env_config": "gap"}
+    [group] = [g for g in raw["runs"] if "(c) sparse prior in gap mode" in (g.get("variants") or {})]
+    group["variants"]["(c) sparse prior in gap mode"] = {"env_config": "gap"}
     path.write_text(yaml.safe_dump(raw))
     with pytest.raises(InputError, match=r"env_config: bad value 'gap'; allowed: a mapping"):
         X.study_specs(X.load_study("ablation_route00", "smoke", configs), configs)

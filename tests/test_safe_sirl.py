@@ -627,10 +627,11 @@ def test_the_command_line_trains_with_both_and_run_json_says_so(tmp_path):
             '{"time_limit_s": 4}']  # fmt: skip
     assert main(args) == 0
     spec = json.loads((out / "run.json").read_text())
-    assert spec["hyper"]["sigma_psi_hazard"] == 0.001 and spec["env_config"]["training_reward"] == "infraction"
-    assert spec["hyper"]["hazard_keys"] == ["hazard", "swerve"] and spec["env_config"]["lane_reward"] == 0.1
-    assert spec["env_config"]["pose_features"] is True and spec["env_config"]["flagged_interval_m"] == 1.0
-    assert spec["env_config"]["requery_on_light_change"] is True and spec["env_config"]["stop_line_hold"] is True
+    hyper, prior, shaping = spec["agent"]["hyper"], spec["prior"], spec["shaping"]
+    assert hyper["sigma_psi_hazard"] == 0.001 and shaping["training_reward"] == "infraction"
+    assert hyper["hazard_keys"] == ["hazard", "swerve"] and shaping["lane_reward"] == 0.1
+    assert shaping["pose_features"] is True and prior["flagged_interval_m"] == 1.0
+    assert prior["requery_on_light_change"] is True and prior["stop_line_hold"] is True
     assert main(["evaluate", str(out), "--episodes", "1"]) == 0, "its evaluation builds the env with them"
     from sirl.evaluation import evaluate
 

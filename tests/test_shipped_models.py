@@ -39,7 +39,7 @@ def test_a_policy_of_another_network_is_refused(tmp_path):
     train(spec, tmp_path / "full")
     export_policy(tmp_path / "full", tmp_path / "small")
     run = json.loads((tmp_path / "small" / "run.json").read_text())
-    run["hyper"]["net_arch"] = [16, 16]
+    run["agent"]["hyper"]["net_arch"] = [16, 16]
     (tmp_path / "small" / "run.json").write_text(json.dumps(run))
     with pytest.raises(InputError, match=f"{POLICY_FILE} does not fit 'sac'"):
         load(tmp_path / "small")

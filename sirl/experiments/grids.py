@@ -5,8 +5,9 @@ the others; or a list),
 and optionally ``seeds`` (a list: those of the profile's seeds, e.g. a screen at fewer seeds than the study;
 default all of them), ``budget`` (``steps``, ``long_steps``, ``N*steps``, ``N*long_steps`` or a number of env steps;
 experts take none), ``eval_routes`` (``train``: the training route; ``train+generalise``: and ``test`` where the
-route is one of the profile's ``generalise_from``; or a list), ``eval_episodes`` (default the profile's), ``eval_seed_base`` (evaluation episode i of seed s: episode seed
-``eval_seed_base + 100 s + i``; default 10 000, the seeds every study before the confirmatory one used),
+route is one of the profile's ``generalise_from``; or a list), ``eval_episodes`` (default the profile's),
+``eval_seed_base`` (evaluation episode i of seed s: episode seed ``eval_seed_base + 100 s + i``; default 10 000,
+the seeds every study before the confirmatory one used),
 ``sigma_psi`` (a list: one run per value), ``variants`` (``{label: hyper-parameter overrides}``, where a
 ``sigma_psi`` key sets the run's sigma_psi and an ``env_config`` mapping is laid over the profile's env
 config, e.g. ``{env_config: {mode: gap}}`` for the sparse prior in gap mode; ``extends: LABEL`` takes another

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from sirl import registry
 from sirl.errors import InputError
 from sirl.experiments.probes import fresh_evals
 from sirl.experiments.studies.safe_sirl import (
@@ -76,7 +77,7 @@ def fresh_specs(study, policies):
     """The route00 runs of ``policies`` and of the plain sparse expert (the baseline's runs alone, no option of
     its own), to drive on fresh episodes (:func:`sirl.experiments.fresh_evals`: env seeds from each run's
     evaluation seed + 50, which no study's evaluation drives), deployed as evaluated."""
-    plain_expert = [s for s in study.specs if s.method == "sparse-expert" and not s.tags]
+    plain_expert = [s for s in study.specs if s.method == registry.role("prior") and not s.tags]
     return [s for s in study.specs if s.route == "route00"
             and (s in plain_expert or dict(s.tags).get("variant") in policies)]  # fmt: skip
 
@@ -115,7 +116,8 @@ def route_tables(evals, train, policies, pairs):
                 by_seeds.setdefault(seeds, []).append(p)
         for seeds, ps in by_seeds.items():
             t = safe_sirl_table(evals[evals["train_seed"].isin(seeds)], train, r, e)
-            routes.append(t[t["policy"].isin([*ps, "sparse-expert", "dense-expert"])].reset_index(drop=True))
+            experts = [registry.role("prior"), registry.role("reference")]
+            routes.append(t[t["policy"].isin([*ps, *experts])].reset_index(drop=True))
     return routes
 
 
@@ -142,7 +144,7 @@ def prior_gaps(evals, train, policies, pairs, allowed):
     safety verdicts read with the CIs (:func:`safety_ci_verdicts`), one row per policy and route."""
     import pandas as pd
 
-    c = [[p, p, "sparse-expert"] for p in policies]
+    c = [[p, p, registry.role("prior")] for p in policies]
     gaps = pd.concat([mechanism_effects(evals, c, train, r, allowed, eval_route=e).assign(train_route=r, eval_route=e)
                       for r, e in pairs], ignore_index=True)  # fmt: skip
     gaps = safety_ci_verdicts(gaps[gaps["n_seeds"] > 0]).rename(columns={"mechanism": "policy"})
