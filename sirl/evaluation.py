@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ import numpy as np
 from sirl import registry
 from sirl.common import runcode
 from sirl.common.atomic import write_json_atomic
+from sirl.common.pool import worker_pool
 from sirl.config import PriorConfig
 from sirl.episode import ExpertDriver, ModelDriver
 from sirl.episode import run_episode as drive_episode
@@ -49,7 +49,7 @@ class EpisodeSpec:
         return f"{self.driver}_{route}_{self.seed}_{runcode.key_of(asdict(self), runcode.EPISODE_CODE)[:10]}"
 
 
-def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
+def expert_episode(spec: EpisodeSpec) -> dict[str, Any]:
     """Drive one expert episode and return its metrics, deviation histograms and collision log."""
     import gymnasium as gym
 
@@ -178,18 +178,19 @@ def _cached(spec: EpisodeSpec, cache: Path) -> dict[str, Any]:
     path = cache / f"{spec.key()}.json"
     if path.exists():
         return json.loads(path.read_text())
-    result = run_episode(spec)
+    result = expert_episode(spec)
     write_json_atomic(path, result)
     return result
 
 
-def run_episodes(specs: list[EpisodeSpec], cache: Path, workers: int | None = None, progress: bool = True) -> list:
-    """Run (or load from ``cache``) every episode, ``workers`` processes at a time (default: one per core)."""
+def expert_episodes(specs: list[EpisodeSpec], cache: Path, workers: int | None = None, progress: bool = True) -> list:
+    """Drive (or load from ``cache``) every expert episode, ``workers`` processes at a time (default: one per core),
+    in the runner's pool (:func:`sirl.common.pool.worker_pool`)."""
     from tqdm import tqdm
 
     workers = workers or os.cpu_count() or 1
     results: list[dict | None] = [None] * len(specs)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with worker_pool(workers) as pool:
         futures = {pool.submit(_cached, s, cache): i for i, s in enumerate(specs)}
         from concurrent.futures import as_completed
 
@@ -236,7 +237,7 @@ def experts_main(args) -> int:
 
     out = Path(args.out)
     specs = expert_specs(args.seeds, args.random_routes, args.traffic, args.n_samples)
-    rows = run_episodes(specs, out / "episodes", args.workers)
+    rows = expert_episodes(specs, out / "episodes", args.workers)
     df, summary = summarise(rows)
     df.drop(columns=["route_group"]).to_csv(out / "episodes.csv.tmp", index=False)
     (out / "episodes.csv.tmp").replace(out / "episodes.csv")

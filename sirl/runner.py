@@ -271,7 +271,7 @@ def drive_expert(s: RunSpec, first_seed: int | None = None, episodes: int | None
     spec seed), in the spec's traffic and env config. The env config's prior options (``flagged_interval_m``, ...:
     :data:`sirl.training.PRIOR_OPTIONS`) go to the sparse expert, as :func:`sirl.training.make_env` gives them to a
     learner's prior. A row per episode, as ``eval.csv``'s."""
-    from sirl.evaluation import EpisodeSpec, run_episode
+    from sirl.evaluation import EpisodeSpec, expert_episode
     from sirl.training import PRIOR_OPTIONS
 
     first = s.eval_seed() if first_seed is None else first_seed
@@ -280,7 +280,7 @@ def drive_expert(s: RunSpec, first_seed: int | None = None, episodes: int | None
     rows = []
     for route in s.routes:
         for ep in range(s.eval_episodes if episodes is None else episodes):
-            out = run_episode(EpisodeSpec(s.method, route, first + ep, config, expert))
+            out = expert_episode(EpisodeSpec(s.method, route, first + ep, config, expert))
             rows.append({"eval_route": route, "episode": ep, "seed": first + ep, "mode": "expert",
                          **{k: v for k, v in out.items() if not isinstance(v, list | dict)}})  # fmt: skip
     return rows

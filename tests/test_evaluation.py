@@ -23,9 +23,9 @@ SHORT = {"traffic": "light", "time_limit_s": 8.0}
 
 
 @pytest.mark.parametrize("driver", ["dense-expert", "sparse-expert"])
-def test_run_episode_record(driver):
+def test_expert_episode_record(driver):
     spec = ev.EpisodeSpec(driver, "route01", 0, SHORT, {"n_samples": 2} if driver == "sparse-expert" else {})
-    r = ev.run_episode(spec)
+    r = ev.expert_episode(spec)
     assert r["truncated"] and r["steps"] == 80
     assert sum(r["lat_hist"]) == sum(r["head_hist"]) == 80
     assert sum(r["speed_limited_by"].values()) == 80
@@ -36,7 +36,7 @@ def test_run_episode_record(driver):
 def test_cache_is_used_and_keys_differ(tmp_path, monkeypatch):
     spec = ev.EpisodeSpec("dense-expert", "route01", 0, SHORT)
     first = ev._cached(spec, tmp_path)
-    monkeypatch.setattr(ev, "run_episode", lambda s: (_ for _ in ()).throw(AssertionError("not cached")))
+    monkeypatch.setattr(ev, "expert_episode", lambda s: (_ for _ in ()).throw(AssertionError("not cached")))
     assert ev._cached(spec, tmp_path) == json.loads(json.dumps(first))
     assert spec.key() != ev.EpisodeSpec("dense-expert", "route01", 1, SHORT).key()
     assert not list(tmp_path.glob(".*.tmp")), "no temp files left behind"
@@ -77,6 +77,6 @@ def test_the_prior_of_an_evaluation_env_replays_the_sparse_expert_on_each_seed(r
     same = []
     for seed in (3, 4):
         got = run_episode(env, PriorDriver(), seed).metrics
-        want = ev.run_episode(ev.EpisodeSpec("sparse-expert", "route00", seed, config, SPARSE_TABLE_OPTIONS))
+        want = ev.expert_episode(ev.EpisodeSpec("sparse-expert", "route00", seed, config, SPARSE_TABLE_OPTIONS))
         same.append({k: want[k] for k in got} == got)
     assert same == [reseeded] * 2

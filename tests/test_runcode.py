@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from sirl.common import runcode
-from sirl.evaluation import EpisodeSpec, run_episode
+from sirl.evaluation import EpisodeSpec, expert_episode
 from sirl.runner import spec
 
 REPO = Path(__file__).resolve().parent.parent
@@ -106,7 +106,7 @@ def _bump_hint(what: str, got) -> str:
 def test_the_golden_expert_episodes_are_the_versions(name):
     assert runcode.RUN_CODE_VERSION in FINGERPRINTS, "bumped RUN_CODE_VERSION: record its golden episodes"
     driver, route, seed, config, options = EPISODES[name]
-    out = run_episode(EpisodeSpec(driver, route, seed, config, options))
+    out = expert_episode(EpisodeSpec(driver, route, seed, config, options))
     got = (out["steps"], round(out["total_reward"], 6), round(out["distance_m"], 6), out["speed_limited_by"])
     assert got == FINGERPRINTS[runcode.RUN_CODE_VERSION][name], _bump_hint(f"the {name}'s golden episode", got)
 
