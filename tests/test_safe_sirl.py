@@ -352,7 +352,7 @@ def test_an_expert_run_gives_the_prior_options_of_its_env_config_to_the_sparse_e
     from sirl.runner import drive_expert, spec
 
     seen = []
-    monkeypatch.setattr(sirl.evaluation, "run_episode", lambda e: seen.append(e) or {"total_reward": 1.0})
+    monkeypatch.setattr(sirl.evaluation, "expert_episode", lambda e: seen.append(e) or {"total_reward": 1.0})
     s = spec("sparse-expert", "route00", 1, eval_episodes=2, env_config={"flagged_interval_m": 1.0, "weather": "fog"})
     rows = drive_expert(s)
     assert [e.seed for e in seen] == [s.eval_seed(), s.eval_seed() + 1] and len(rows) == 2
