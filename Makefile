@@ -7,9 +7,9 @@ STAMP := $(VENV)/.installed
 PROFILE ?= quick
 FIND_LINKS := $(if $(wildcard /opt/wheels),--find-links /opt/wheels,)
 export PYGAME_HIDE_SUPPORT_PROMPT := 1
-# The venv is installed without bytecode (uv's default); Python compiles each module the first time it is imported
-# and keeps the .pyc, but only if PYTHONDONTWRITEBYTECODE is not set (some machines set it), so it is unset here.
-# Otherwise every process would recompile torch (about 20 CPU-s).
+# The venv is installed with its bytecode compiled (uv --compile-bytecode, and compileall for sirl itself), so every
+# command starts as fast whatever PYTHONDONTWRITEBYTECODE says: where it is set (some machines set it) and no .pyc
+# exists, every process recompiles torch (about 10 s a command). It is unset here too, for modules compiled later.
 unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: setup test test-all lint format bench experts-table models quickstart reproduce readme lock clean lab tables \
@@ -22,8 +22,9 @@ setup: $(STAMP)
 $(STAMP): environment.lock pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet $(FIND_LINKS) "$$(grep '^uv==' environment.lock)"
-	$(BIN)/uv pip install --quiet --python $(BIN)/python $(FIND_LINKS) -r environment.lock
+	$(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python $(FIND_LINKS) -r environment.lock
 	$(BIN)/uv pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
+	$(BIN)/python -m compileall -q -j 0 sirl
 	@touch $(STAMP)
 
 # pytest exits 5 when it collects no tests: that is a broken suite, so it fails loudly.
