@@ -34,6 +34,7 @@ from sirl.cli import main
 from sirl.common import checkpoint
 from sirl.envs import METRIC_KEYS, NAMED_ROUTES
 from sirl.envs.config import TRAFFIC, WEATHERS
+from sirl.errors import InputError
 from sirl.training import load
 from tests.helpers import Crash, train
 
@@ -507,3 +508,39 @@ def test_fuzz_env_many_episodes():
     before = dict(COUNTS)
     _fuzz_test(max_examples=500, max_time_s=20.0, episodes=3, derandomize=False)()
     print(f"fuzz (slow): { {k: COUNTS[k] - before[k] for k in COUNTS} }")
+
+
+# -- bad input where a value enters beyond the command line: the grids' entry point, the env's step --------------
+@pytest.mark.parametrize(
+    ("argv", "names"),
+    [
+        (["no_such_study"], ["study", "no_such_study", "allowed"]),
+        (["table1", "--profile", "nope"], ["profile", "nope", "allowed"]),
+        (["table1", "--workers", "0"], ["--workers", "0", "allowed"]),
+    ],
+)
+def test_the_grids_entry_point_names_a_bad_study_profile_or_worker_count(argv, names, capsys):
+    from sirl.experiments.__main__ import main as grids
+
+    try:
+        rc = grids(argv)
+    except SystemExit as e:  # argparse's own exit for a bad --workers
+        rc = e.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and "Traceback" not in "\n".join(err)
+    assert all(n in err[-1] for n in names), err
+
+
+@pytest.mark.parametrize(
+    "action",
+    [np.array([0.1 + 1j, 0.2]), np.array([True, False]), np.zeros((2, 1)), "go", [0.1], [[0.1, 0.2]]],
+    ids=["complex", "bool", "(2, 1)", "text", "one number", "(1, 2)"],
+)
+def test_the_env_refuses_an_action_that_is_not_two_real_numbers(action):
+    env = gym.make("sirl/Town-v0", config={"route": "route00", "traffic": "none"})
+    env.reset(seed=0)
+    with pytest.raises(InputError, match=r"action: bad value .*allowed: 2 real numbers, shape \(2,\)"):
+        env.unwrapped.step(action)
+    obs, *_ = env.unwrapped.step(np.array([0.0, 0.5], dtype=np.float32))  # float32, as a policy gives it
+    assert obs.shape == env.observation_space.shape
+    env.close()

@@ -35,6 +35,7 @@ from sirl.envs.traffic import (
     Traffic,
     route_slots,
 )  # fmt: skip
+from sirl.errors import InputError
 
 METRIC_KEYS = (
     "total_reward", "route_completion", "outside_route_lanes", "collisions", "collisions_vehicle",
@@ -340,9 +341,12 @@ class TownEnv(AbstractEnv):
         the time limit has passed and stepping on is allowed, as before."""
         if getattr(self, "_terminated", False):
             raise RuntimeError("step() after the episode terminated; call reset() first")
-        a = np.asarray(action, dtype=float).reshape(-1)
-        if a.shape != (2,):
-            raise ValueError(f"action: expected shape (2,) (steer, throttle), got {np.shape(action)}")
+        raw = np.asarray(action)
+        if raw.shape != (2,) or raw.dtype.kind not in "fiu":  # not complex, bool, text or a (2, 1) array
+            shown = raw.tolist() if raw.size <= 8 else "an array"  # one line, whatever the array
+            raise InputError(f"action: bad value {shown!r} (shape {raw.shape}, dtype {raw.dtype}); allowed: 2 real "
+                             "numbers, shape (2,): (steer, throttle)")  # fmt: skip
+        a = raw.astype(float)
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action: must be finite, got {a.tolist()}")
         a = np.clip(a, self.action_space.low, self.action_space.high)

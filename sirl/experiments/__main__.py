@@ -4,10 +4,23 @@ seed-major, and archive the finished ones (:mod:`sirl.experiments.archive`)."""
 from __future__ import annotations
 
 import argparse
+import sys
 
+from sirl.errors import InputError
 from sirl.experiments import archive, study
 from sirl.experiments.grids import seed_major
 from sirl.runner import run_grid
+
+
+def _workers(text: str) -> int:
+    """``--workers``: an integer >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"bad value {text!r}; allowed: an integer >= 1")
+    return n
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -16,13 +29,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sirl.experiments", description=main.__doc__)
     ap.add_argument("studies", nargs="+", help="study names (configs/studies/NAME.yaml)")
     ap.add_argument("--profile", default="quick", help="the profile (configs/profiles.yaml)")
-    ap.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
+    ap.add_argument("--workers", type=_workers, default=None, help="processes (default: one per core)")
     ap.add_argument("--runs-dir", default="runs", help="the runs cache (relative: to the repository root)")
     ap.add_argument("--data-dir", default="data", help="the tables' folder, with the runs' archive in PROFILE/runs/")
     ap.add_argument("--archive-only", action="store_true",
                     help="compute nothing: archive the finished runs (data/PROFILE/runs/) and stop")  # fmt: skip
     args = ap.parse_args(argv)
-    runs = [study(name, args.profile, args.runs_dir, args.data_dir) for name in args.studies]
+    try:  # a bad study or profile: one line and exit 2, before anything runs
+        runs = [study(name, args.profile, args.runs_dir, args.data_dir) for name in args.studies]
+    except InputError as e:
+        print(f"python -m sirl.experiments: error: {e}", file=sys.stderr)
+        return 2
     specs = seed_major(list(dict.fromkeys(s for r in runs for s in r.specs)))
     restored = archive.restore(specs, runs[0].runs, runs[0].archive)
     print(f"{len(specs)} runs of {', '.join(args.studies)} ({args.profile}) in {runs[0].runs}; "
