@@ -122,11 +122,12 @@ beyond-grid: setup
 # Every table (data/PROFILE/*.csv) and figure (figures/PROFILE/*.png) of every notebook, from the archived runs alone
 # (data/PROFILE/runs/, restored into runs/PROFILE/): nothing is trained, and a run the archive lacks is an error that
 # names it. The executed copies go to a scratch folder, so a clean tree stays clean when the archive is complete.
-# TABLES_PROFILES: the profiles with an archive; TABLES: the notebooks whose runs are all archived.
+# TABLES_PROFILES: the profiles whose notebooks' runs are archived (paper: its grids are under way, see
+# data/paper/runs/); TABLES: the notebooks whose runs are all archived.
 # TABLES_PENDING: those whose runs are not all archived yet (`make tables TABLES=NAME` names the missing runs):
 # the paper's tables in quick (34 of Table 1's 72 runs archived), the target-entropy study (none) and the
 # fusion-space study (two variants' seed 0 were computed before the archive).
-TABLES_PROFILES ?= $(notdir $(patsubst %/runs/,%,$(wildcard data/*/runs/)))
+TABLES_PROFILES ?= quick
 TABLES ?= ablation_route00 safe_sirl
 TABLES_PENDING := table1_driving_performance table2_sigma_study table3_first_episode table4_generalisation \
 	quickstart beyond_target_entropy beyond_fusion_space
