@@ -81,3 +81,32 @@ def test_claims_report_safety_beside_tr(tmp_path):
     assert _paid("agrees", {"verdict": "inconclusive"}) == "agrees on TR, safety inconclusive"
     assert _paid("agrees", {"verdict": "no less safe"}) == "agrees"
     assert _paid("inconclusive", {"verdict": "less safe"}) == "inconclusive"
+
+
+# -- rare events: exact intervals, never a t-interval of zeros ---------------------------------------------------
+def test_clopper_pearson_against_its_closed_forms():
+    low, high = stats.clopper_pearson(0, 400)
+    assert low == 0 and high == pytest.approx(1 - 0.025 ** (1 / 400))  # 0.0092: no red light in 400 episodes
+    assert high == pytest.approx(0.00918, abs=1e-5)
+    low, high = stats.clopper_pearson(1, 400)  # the sparse expert's one red light in 400
+    assert low == pytest.approx(1 - 0.975 ** (1 / 400)) and high == pytest.approx(0.01385, abs=1e-4)
+    low, high = stats.clopper_pearson(7, 7)
+    assert high == 1 and low == pytest.approx(0.025 ** (1 / 7))
+    for k in (0, 3, 10):  # it covers the point estimate and widens as the confidence grows
+        lo95, hi95 = stats.clopper_pearson(k, 10)
+        lo99, hi99 = stats.clopper_pearson(k, 10, 0.99)
+        assert lo99 <= lo95 <= k / 10 <= hi95 <= hi99
+    with pytest.raises(ValueError, match="events, trials"):
+        stats.clopper_pearson(5, 4)
+
+
+def test_the_rate_ratio_is_exact_symmetric_and_read_as_a_verdict():
+    ratio, low, high = stats.rate_ratio_ci(10, 20)
+    assert ratio == 0.5 and low < 0.5 < high
+    inv = stats.rate_ratio_ci(20, 10)
+    assert inv[1] == pytest.approx(1 / high) and inv[2] == pytest.approx(1 / low)
+    p_high = 1 - 0.025 ** (1 / 20)  # 0 of the 20 events are ours: p = r / (1 + r) at most p_high
+    assert stats.rate_ratio_ci(0, 20)[2] == pytest.approx(p_high / (1 - p_high))
+    assert stats.rate_verdict(0, 20) == "safer" and stats.rate_verdict(20, 0) == "worse"
+    assert stats.rate_verdict(0, 1) == "not distinguishable", "one red light against none: not told apart"
+    assert stats.rate_verdict(0, 0) == "no event" and np.isnan(stats.rate_ratio_ci(0, 0)[0])

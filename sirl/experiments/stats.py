@@ -7,6 +7,8 @@ half-width of a 95% Student-t confidence interval over seeds.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -208,3 +210,40 @@ def paired_safety(ours, ref, confidence: float = 0.95) -> dict:
     names = {**SAFETY_LABELS, "driving_score": "DS"}
     parts = [f"{names[k]} {ours[k].mean():.2f}/{ref[k].mean():.2f}" for k in (*SAFETY_KINDS, "driving_score")]
     return {"verdict": verdict_, "text": ", ".join(parts), "diff": diff}
+
+
+def clopper_pearson(events: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) interval of a binomial proportion: ``events`` in ``trials``. With 0 events the
+    lower end is 0 and the upper end is ``1 - (alpha/2) ** (1 / trials)``: 0 red lights in 400 episodes bound the
+    rate at 0.0092 per episode, which a t-interval of zeros ([0, 0]) would hide."""
+    from scipy.stats import beta
+
+    if not (isinstance(events, int) and isinstance(trials, int) and 0 <= events <= trials and trials >= 1):
+        raise ValueError(f"events, trials: bad value {(events, trials)!r}; allowed: integers 0 <= events <= trials")
+    a = 1 - confidence
+    low = 0.0 if events == 0 else float(beta.ppf(a / 2, events, trials - events + 1))
+    high = 1.0 if events == trials else float(beta.ppf(1 - a / 2, events + 1, trials - events))
+    return low, high
+
+
+def rate_ratio_ci(ours: int, ref: int, confidence: float = 0.95) -> tuple[float, float, float]:
+    """``(ratio, low, high)``: the ratio of two Poisson counts over equal exposure (the same episodes), ours / ref,
+    with its exact conditional interval: given the ``ours + ref`` events, ours is binomial with p = r / (1 + r), so
+    the Clopper-Pearson interval of p gives r's. ``nan`` ratio where neither side has an event (nothing to compare:
+    report each side's :func:`clopper_pearson` bound instead); ``inf`` ends where one side has none."""
+    n = ours + ref
+    if n == 0:
+        return math.nan, math.nan, math.nan
+    lo, hi = clopper_pearson(ours, n, confidence)
+    ratio = math.inf if ref == 0 else ours / ref
+    return ratio, lo / (1 - lo), (math.inf if hi >= 1 else hi / (1 - hi))
+
+
+def rate_verdict(ours: int, ref: int, confidence: float = 0.95) -> str:
+    """The safety reading of two event counts on the same episodes: ``worse`` where the exact interval of the rate
+    ratio lies above 1, ``safer`` where below, ``not distinguishable`` otherwise, ``no event`` where neither side
+    has one."""
+    _, low, high = rate_ratio_ci(ours, ref, confidence)
+    if math.isnan(low):
+        return "no event"
+    return "worse" if low > 1 else "safer" if high < 1 else "not distinguishable"
