@@ -247,3 +247,13 @@ def rate_verdict(ours: int, ref: int, confidence: float = 0.95) -> str:
     if math.isnan(low):
         return "no event"
     return "worse" if low > 1 else "safer" if high < 1 else "not distinguishable"
+
+
+def poisson_upper(events: int, exposure: int, confidence: float = 0.95) -> float:
+    """The exact upper end of a Poisson rate's two-sided interval: ``events`` in ``exposure`` episodes (with none:
+    ``-ln(alpha/2) / exposure``, 0.0092 per episode for none in 400)."""
+    from scipy.stats import chi2
+
+    if not (isinstance(events, int) and events >= 0 and isinstance(exposure, int) and exposure >= 1):
+        raise ValueError(f"events, exposure: bad value {(events, exposure)!r}; allowed: integers >= 0 and >= 1")
+    return float(chi2.ppf(1 - (1 - confidence) / 2, 2 * events + 2) / 2 / exposure)
