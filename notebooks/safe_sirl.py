@@ -38,7 +38,7 @@ probe_episodes = 3  # evaluation episodes per run driven again to split its pena
 # the design; None: the study's parameter of that name (configs/studies/safe_sirl.yaml says what each is)
 gif_policies = None  # {policy: GIF file} on route00 (seed 0); the first is shown here
 route_policies = None  # the designs on route01-03 and test, and over the training routes together
-heldout_seeds = None  # the seeds whose evaluation no design decision has seen
+heldout_seeds = None  # the seeds held out of the swerve flag's decision (later designs were chosen on every seed)
 fresh_policies = None  # the designs driven again on fresh route00 episodes, beside the sparse expert
 probe_policies = None  # the learning policies whose penalised steps are split, beside the sparse expert
 contrasts = None  # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)

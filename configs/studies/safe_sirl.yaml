@@ -26,7 +26,7 @@ parameters:
     - "sparse expert + flagged queries + light re-query"  # its prior alone
     - "safe sirl (final)"
     - "sparse expert + flagged queries + light re-query + stop-line hold"  # its prior alone
-  heldout_seeds: [2, 3, 4]   # seeds whose evaluation no design decision has seen (the swerve flag came after 0-1)
+  heldout_seeds: [2, 3, 4]   # held out of the swerve flag's one decision (made on 0-1); later designs saw them all
   # the designs driven again on route00 on fresh episodes, beside the sparse expert (needs the models, or their cache):
   # episodes no study drives, for the designs fixed after the first design's evaluation at every seed; fixed before
   # any of them was driven

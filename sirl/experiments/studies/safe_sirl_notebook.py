@@ -27,7 +27,7 @@ class Design:
     policies: frozenset[str]
     gif_policies: dict[str, str]  # policy -> its GIF's file name under the figures folder
     route_policies: list[str]  # the designs on the other routes and test, and over the routes together
-    heldout_seeds: list[int]  # the seeds whose evaluation no design decision has seen
+    heldout_seeds: list[int]  # the seeds held out of the swerve flag's decision (later designs saw every seed)
     fresh_policies: list[str]  # driven again on route00 on fresh episodes, beside the sparse expert
     probe_policies: list[str]  # the learning policies whose penalised steps are split, beside the sparse expert
     contrasts: list[list[str]]  # [mechanism, with, without]
@@ -63,9 +63,9 @@ def design(study, **given) -> Design:
 
 
 def heldout_table(evals, train, seeds):
-    """:func:`safe_sirl_table` on route00 over ``seeds`` alone (the held-out seeds, whose evaluation episodes no
-    design decision has seen: the swerve flag was added to the first design after the evaluation of seeds 0 and 1
-    of its first version, now "first - swerve flag"); None where no run of them is done."""
+    """:func:`safe_sirl_table` on route00 over ``seeds`` alone (the seeds held out of one decision: the swerve flag
+    was added to the first design after the evaluation of seeds 0 and 1 of its first version, now "first - swerve
+    flag"; every later design was chosen on all seeds); None where no run of them is done."""
     held = evals["train_seed"].isin(seeds)
     if not held.any():
         return None
