@@ -86,3 +86,11 @@ def test_the_confirmation_is_the_final_design_on_seeds_and_episodes_no_study_has
         for s in design:  # each reference drives the design's episodes: same seed, routes, episodes, seed base
             refs = [r for r in confirm if r.method == "sparse-expert" and r.route == s.route and r.seed == s.seed]
             assert len(refs) == 2 and all(r.routes == s.routes and r.eval_seed() == s.eval_seed() for r in refs)
+
+
+def test_train_in_a_list_of_evaluation_routes_is_the_training_route_and_a_bad_route_is_named(tmp_path):
+    text = STUDY.replace("eval_routes: train}", "eval_routes: [train, test]}")
+    specs = _specs(tmp_path, text)
+    assert {s.routes for s in specs} == {("route00", "test")}
+    with pytest.raises(InputError, match=r"eval_routes: bad value \['trian'\]"):
+        _specs(tmp_path / "b", STUDY.replace("eval_routes: train}", "eval_routes: [trian, test]}"))

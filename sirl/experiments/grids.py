@@ -5,7 +5,8 @@ the others; or a list),
 and optionally ``seeds`` (a list: those of the profile's seeds, e.g. a screen at fewer seeds than the study;
 default all of them), ``budget`` (``steps``, ``long_steps``, ``N*steps``, ``N*long_steps`` or a number of env steps;
 experts take none), ``eval_routes`` (``train``: the training route; ``train+generalise``: and ``test`` where the
-route is one of the profile's ``generalise_from``; or a list), ``eval_episodes`` (default the profile's),
+route is one of the profile's ``generalise_from``; or a list of routes, where ``train`` is the training route),
+``eval_episodes`` (default the profile's),
 ``eval_seed_base`` (evaluation episode i of seed s: episode seed ``eval_seed_base + 100 s + i``; default 10 000,
 the seeds every study before the confirmatory one used),
 ``sigma_psi`` (a list: one run per value), ``variants`` (``{label: hyper-parameter overrides}``, where a
@@ -52,6 +53,16 @@ def _routes(study: Study, v, where: str) -> tuple[str, ...]:
     if isinstance(v, list) and v and all(isinstance(r, str) for r in v):
         return tuple(v)
     raise InputError(f"{study.path.name}: {where}: bad value {v!r}; allowed: {list(named)} or a list of routes")
+
+
+def _known(study: Study, routes: tuple[str, ...], where: str) -> None:
+    """Every entry of ``routes`` names a route the env drives (checked here, not after a run's training)."""
+    from sirl.envs.town import NAMED_ROUTES
+
+    allowed = [*NAMED_ROUTES, "random"]
+    bad = [r for r in routes if r not in allowed]
+    if bad:
+        raise InputError(f"{study.path.name}: {where}: bad value {bad!r}; allowed: 'train' or routes of {allowed}")
 
 
 def _budget(study: Study, v, where: str) -> int:
@@ -121,8 +132,9 @@ def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
                 evals = (route,)
             elif eval_routes == "train+generalise":
                 evals = (route, "test") if route in p.generalise_from else (route,)
-            else:
-                evals = _routes(study, eval_routes, f"{where}.eval_routes")
+            else:  # a list: "train" in it is the training route, every other entry a route's name
+                evals = tuple(route if r == "train" else r for r in _routes(study, eval_routes, f"{where}.eval_routes"))
+                _known(study, evals, f"{where}.eval_routes")
             for label, overrides in variants.items():
                 hyper = dict(overrides or {})
                 variant_sigma = hyper.pop("sigma_psi", None)
