@@ -273,3 +273,12 @@ def test_tabulating_from_the_archive_alone_names_the_runs_it_lacks(grid, tmp_pat
     assert all(is_done(s, tmp_path / "cache") for s in done), "the archived runs restored"
     with pytest.raises(ValueError, match="compute"):
         study.compute("yes")
+
+
+def test_coverage_lists_every_run_with_what_the_archive_holds_of_it(grid, tmp_path):
+    root, done, never = grid
+    archive.save(done, root, tmp_path)
+    c = archive.coverage([*done, never], tmp_path)
+    assert list(c["run"]) == [s.name() for s in [*done, never]] and list(c["archived"]) == [True, True, False]
+    assert c["cpu"].iloc[0] and c["wall_s"].iloc[0] > 0 and c["cpu"].isna().iloc[2]
+    assert list(c["eval_routes"]) == ["route00"] * 3

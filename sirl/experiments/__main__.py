@@ -7,7 +7,7 @@ import argparse
 import sys
 
 from sirl.errors import InputError
-from sirl.experiments import archive, study
+from sirl.experiments import archive, study, write_table
 from sirl.experiments.grids import seed_major
 from sirl.runner import run_grid
 
@@ -51,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         saved = archive.save(specs, runs[0].runs, runs[0].archive)
         print(f"{len(saved)} runs archived in {runs[0].archive}", flush=True)
+        for r in runs:  # what each study has in the archive, with the CPU and wall time of each run
+            write_table(archive.coverage(r.specs, r.archive), r.archive / f"COVERAGE_{r.study.name}.csv")
     return 0
 
 

@@ -176,3 +176,21 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def coverage(specs, archive: str | Path):
+    """What of ``specs`` the archive holds: a row per run (its name, method, variant, route, seed, env steps,
+    evaluation routes and episodes, whether it is archived, and where it is, the CPU and wall time it ran with)."""
+    import json
+
+    import pandas as pd
+
+    rows = []
+    for s in specs:
+        done = Path(archive) / s.name() / f"{DONE}.gz"
+        result = json.loads(gzip.decompress(done.read_bytes())) if done.is_file() else {}
+        rows.append({"run": s.name(), "method": s.method, "variant": dict(s.tags).get("variant"), "route": s.route,
+                     "seed": s.seed, "steps": s.steps, "eval_routes": " ".join(s.routes),
+                     "eval_episodes": s.eval_episodes, "archived": done.is_file(), "cpu": result.get("cpu"),
+                     "wall_s": result.get("wall_s")})  # fmt: skip
+    return pd.DataFrame(rows)
