@@ -186,7 +186,8 @@ def test_the_grid_command_restores_and_archives(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)  # the grid command's figures folder (relative) there, not in the repository
     argv = ["table1", "--profile", "smoke", "--runs-dir", dirs["runs_dir"], "--data-dir", dirs["data_dir"]]
     assert main([*argv, "--archive-only"]) == 0
-    assert sorted(p.name for p in s.archive.iterdir()) == [expert.name()]
+    assert sorted(p.name for p in s.archive.iterdir() if p.is_dir()) == [expert.name()]
+    assert (s.archive / "COVERAGE_table1.csv").is_file(), "what the study has in the archive, written at the stop"
     assert "0 restored" in capsys.readouterr().out
     (s.runs / expert.name() / "result.json").unlink()
     assert main([*argv, "--archive-only"]) == 0
