@@ -121,13 +121,7 @@ def freeze(value: Any) -> Any:
 
 
 def thaw(pairs: tuple) -> dict[str, Any]:
-    """:class:`Pairs` (or any ``(key, value)`` pairs) as a dict; tuples as lists, as JSON holds them."""
-
-    def plain(v):
-        if isinstance(v, Pairs):
-            return {k: plain(x) for k, x in v}
-        return [plain(x) for x in v] if isinstance(v, tuple) else v
-
+    """:class:`Pairs` (or any ``(key, value)`` pairs) as a dict; tuples as lists, as JSON holds them (:func:`plain`)."""
     return {k: plain(v) for k, v in pairs}
 
 

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import inspect
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from sirl import registry
-from sirl.config import SCHEMA, SECTIONS, TRAFFIC_DEFAULT, Pairs, RunConfig, default, freeze, thaw
+from sirl.config import SCHEMA, SECTIONS, TRAFFIC_DEFAULT, Pairs, RunConfig, default, freeze, plain, thaw
 from sirl.errors import InputError
 
 __all__ = ["TRAFFIC_DEFAULT", "Pairs", "TrainSpec", "freeze", "thaw", "train_spec"]
@@ -84,21 +84,10 @@ class TrainSpec:
     @classmethod
     def from_config(cls, c: RunConfig) -> TrainSpec:
         """The training part of a run configuration (its evaluation section is the runner's)."""
-        options = {**c.env.options, **_changed(c.prior), **_changed(c.shaping)}
+        changed = normalised_options(plain({**asdict(c.prior), **asdict(c.shaping)}))  # those not at their default
+        options = {**c.env.options, **changed}
         return cls(c.agent.method, freeze(c.env.route), c.seed, c.agent.steps, c.agent.sigma_psi, c.env.traffic,
                    freeze(options), freeze(c.agent.hyper))  # fmt: skip
-
-
-def _changed(section) -> dict[str, Any]:
-    """The fields of a section instance that differ from their defaults."""
-    from dataclasses import fields as section_fields
-
-    out = {}
-    for f in section_fields(section):
-        value = getattr(section, f.name)
-        if freeze(value) != freeze(default(type(section), f.name)):
-            out[f.name] = list(value) if isinstance(value, tuple) else value
-    return out
 
 
 def normalised_options(env_config: dict[str, Any]) -> dict[str, Any]:

@@ -44,9 +44,14 @@ def _files(run_dir: Path) -> list[Path]:
 
 def _gzip(f: Path) -> bytes:
     """``f`` as the bytes of ``FILE.gz``, with time stamp 0: the same run gives the same bytes."""
+    return _gzip_bytes(f.name, f.read_bytes())
+
+
+def _gzip_bytes(name: str, data: bytes) -> bytes:
+    """``data`` as the bytes of ``NAME.gz``, with time stamp 0."""
     buf = io.BytesIO()
-    with gzip.GzipFile(f"{f.name}.gz", "wb", fileobj=buf, mtime=0) as out:
-        out.write(f.read_bytes())
+    with gzip.GzipFile(f"{name}.gz", "wb", fileobj=buf, mtime=0) as out:
+        out.write(data)
     return buf.getvalue()
 
 
@@ -142,10 +147,7 @@ def rekey(root: str | Path) -> list[tuple[str, str]]:
                "key": s.key(), "name": s.name()}  # fmt: skip
         blob = json.dumps(new, indent=2).encode()
         if zipped:
-            buf = io.BytesIO()
-            with gzip.GzipFile(f"{DONE}.gz", "wb", fileobj=buf, mtime=0) as out:
-                out.write(blob)
-            write_bytes_atomic(run / f"{DONE}.gz", buf.getvalue())
+            write_bytes_atomic(run / f"{DONE}.gz", _gzip_bytes(DONE, blob))
         else:
             write_bytes_atomic(run / DONE, blob)
         run.rename(target)

@@ -102,7 +102,7 @@ def _resolved(study: Study, table: dict, label, chain: tuple = ()) -> dict:
     return {**base, **raw, **({"env_config": env} if env else {})}
 
 
-def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
+def _group(study: Study, g: dict, i: int, table: dict) -> list[RunSpec]:
     p, where = study.profile, f"runs[{i}]"
     methods = _value(study, g["methods"])
     for m in methods:
@@ -120,7 +120,6 @@ def _group(study: Study, g: dict, i: int) -> list[RunSpec]:
     seeds = [x for x in p.seeds if x in seeds]
     if not isinstance(sigmas, list) or not isinstance(variants, dict) or not isinstance(tag_keys, list):
         raise InputError(f"{study.path.name}: {where}: sigma_psi must be a list, variants a mapping, tag_hyper a list")
-    table = _variant_table(study)
     variants = {label: _resolved(study, table, label) if label in table else overrides
                 for label, overrides in variants.items()}  # fmt: skip
     out = []
@@ -179,8 +178,9 @@ def _derived(study: Study, g: dict, configs: Path) -> list[RunSpec]:
 def study_specs(study: Study, configs: Path = CONFIGS) -> list[RunSpec]:
     """Every run of ``study``, in the order of its groups (each run once)."""
     out: list[RunSpec] = []
+    table = _variant_table(study)  # every variant by its label, for extends
     for i, g in enumerate(study.runs):
-        out += _derived(study, g, configs) if "from" in g else _group(study, g, i)
+        out += _derived(study, g, configs) if "from" in g else _group(study, g, i, table)
     return list(dict.fromkeys(out))
 
 
