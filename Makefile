@@ -67,7 +67,7 @@ experts-table: setup
 # The notebooks, one per paper element: jupytext turns notebooks/NAME.py into a notebook, papermill runs it
 # with PROFILE (smoke | quick | paper: configs/profiles.yaml; each study's runs: configs/studies/*.yaml) and
 # keeps the executed copy in notebooks/executed/PROFILE/NAME.ipynb
-# (renamed into place when complete). Tables go to data/PROFILE/, figures to figures/PROFILE/, runs are
+# (renamed into place when complete; sirl.experiments.execute, the kernel on IPC sockets, not TCP). Tables go to data/PROFILE/, figures to figures/PROFILE/, runs are
 # cached in runs/PROFILE/: a rerun, or a run after an interruption, computes only the missing runs.
 # BACKEND=ray (RAY_ADDRESS=host:port for a cluster) and WORKERS=n are passed on when set; COMPUTE=False (the
 # ablation's, the safe-SIRL and the fusion-space notebooks: the studies of `make beyond-grid`) tabulates the runs
@@ -76,11 +76,7 @@ NB_OUT = notebooks/executed/$(PROFILE)
 NB_PARAMS = -p profile $(PROFILE) $(if $(BACKEND),-p backend $(BACKEND)) $(if $(WORKERS),-p workers $(WORKERS)) \
 	$(if $(RAY_ADDRESS),-r ray_address $(RAY_ADDRESS)) $(if $(COMPUTE),-p compute $(COMPUTE))
 define notebook
-	@mkdir -p $(NB_OUT)
-	$(BIN)/jupytext --quiet --to ipynb --output $(NB_OUT)/.$(1).in.ipynb notebooks/$(1).py
-	$(BIN)/papermill --no-progress-bar --log-level WARNING -k python3 --cwd $(CURDIR) $(NB_PARAMS) \
-		$(NB_OUT)/.$(1).in.ipynb $(NB_OUT)/.$(1).tmp.ipynb
-	@mv $(NB_OUT)/.$(1).tmp.ipynb $(NB_OUT)/$(1).ipynb && rm -f $(NB_OUT)/.$(1).in.ipynb
+	$(BIN)/python -m sirl.experiments.execute $(1) $(NB_OUT)/$(1).ipynb $(NB_PARAMS)
 	@echo "executed notebook: $(NB_OUT)/$(1).ipynb"
 endef
 
@@ -136,10 +132,8 @@ tables: setup
 	@start=$$(date +%s); scratch=$$(mktemp -d); trap 'rm -rf "$$scratch"' EXIT; \
 	for p in $(TABLES_PROFILES); do for nb in $(TABLES); do \
 		echo "tables: $$p $$nb"; \
-		$(BIN)/jupytext --quiet --to ipynb --output $$scratch/$$nb.in.ipynb notebooks/$$nb.py && \
-		$(BIN)/papermill --no-progress-bar --log-level WARNING -k python3 --cwd $(CURDIR) -p profile $$p \
-			-p compute archive $$scratch/$$nb.in.ipynb $$scratch/$$nb.ipynb 2>&1 | grep -v "without encryption" \
-			; test $${PIPESTATUS[0]} -eq 0 || { echo "tables: $$p $$nb failed" >&2; exit 1; }; \
+		$(BIN)/python -m sirl.experiments.execute $$nb $$scratch/$$nb.ipynb -p profile $$p -p compute archive \
+			|| { echo "tables: $$p $$nb failed" >&2; exit 1; }; \
 	done; done; echo "make tables took $$(( $$(date +%s) - start )) s"
 
 # The generated blocks of the README (results, claims, experts table) and of the study pages (the ablation, the

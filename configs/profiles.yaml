@@ -10,6 +10,7 @@
 #   env_config:       env config keys for every run (beside route and traffic)
 #   hyper:            hyper-parameter overrides for every learning run (on top of configs/methods.yaml)
 #   checkpoint_every: [env steps] an interrupted run goes on from its last checkpoint (null: none)
+#   caveat:           what the profile's numbers cannot show (null: none), printed with every study run in it
 #
 # A study (configs/studies/*.yaml) may override any of these for itself, per profile.
 
@@ -23,6 +24,7 @@ smoke:                # what `make test` runs: seconds per notebook, every code 
   env_config: {time_limit_s: 6.0}
   hyper: {learning_starts: 50, net_arch: [64, 64]}  # small networks: the code paths, not the numbers
   checkpoint_every: null
+  caveat: "smoke profile: it tests code paths only; its numbers mean nothing (tiny networks, 120 training steps)"
 
 quick:                # the default of `make reproduce`: every table and figure on 2 cores in well under an hour
   seeds: [0, 1, 2]
@@ -34,6 +36,7 @@ quick:                # the default of `make reproduce`: every table and figure 
   env_config: {}
   hyper: {}
   checkpoint_every: 1000
+  caveat: "quick profile: the paper's tables train 3600 env steps a run (about one training episode): SIRL is its prior in them"
 
 paper:                # the paper at this town's scale: 30 000 env steps (10-13 SIRL training episodes on each
   seeds: [0, 1, 2, 3, 4]  # route), 5 seeds, 20 evaluation episodes; tens of core-hours: a grid across sessions
@@ -45,3 +48,4 @@ paper:                # the paper at this town's scale: 30 000 env steps (10-13 
   env_config: {}
   hyper: {}
   checkpoint_every: 2000
+  caveat: null

@@ -42,6 +42,7 @@ from sirl.plots import save_figure, shown, town_map_figure
 
 study = X.study("quickstart", profile, runs_dir, data_dir, figures_dir)
 p, figures = study.profile, study.figures
+print(study)
 gif_seconds = 3 if profile == "smoke" else 60  # length of the GIF [simulated s]
 
 # %% [markdown]

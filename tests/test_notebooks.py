@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import nbformat
 import numpy as np
 import pandas as pd
 import pytest
@@ -34,17 +35,14 @@ def execute(name: str, shared: Path, **params) -> Path:
     """Runs ``notebooks/{name}.py`` in the smoke profile; its runs in the kernel itself (``workers`` 1: no worker
     processes to start, while the other xdist worker has the rest of the suite; the runner's tests cover
     several workers)."""
-    import jupytext
-    import papermill as pm
+    from sirl.experiments.execute import execute as run
 
-    nb = jupytext.read(NOTEBOOKS / f"{name}.py")
-    src = shared / "executed" / f"{name}.in.ipynb"
-    jupytext.write(nb, src)
-    out = shared / "executed" / f"{name}.ipynb"
     parameters = {"profile": "smoke", "runs_dir": str(shared / "runs"), "data_dir": str(shared / "data"),
                   "figures_dir": str(shared / "figures"), "workers": 1, **params}  # fmt: skip
-    pm.execute_notebook(src, out, parameters=parameters, kernel_name="python3", progress_bar=False,
-                        cwd=str(NOTEBOOKS.parent))  # fmt: skip
+    out = run(NOTEBOOKS / f"{name}.py", shared / "executed" / f"{name}.ipynb", parameters, cwd=NOTEBOOKS.parent)
+    printed = "".join(o.get("text", "") for c in nbformat.read(out, 4).cells for o in c.get("outputs", []))
+    assert "it tests code paths only" in printed, f"{name} says that the smoke profile's numbers mean nothing"
+    assert "without encryption" not in printed
     return shared / "data" / "smoke"
 
 

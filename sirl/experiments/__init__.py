@@ -201,7 +201,8 @@ class StudyRun:
         p = self.profile
         learners = {s.steps for s in self.specs if s.steps}
         budget = f", {'/'.join(map(str, sorted(learners)))} env steps per training run" if learners else ""
-        return f"{self.study.name} ({p.name}): {len(self.specs)} runs, seeds {list(p.seeds)}{budget}"
+        line = f"{self.study.name} ({p.name}): {len(self.specs)} runs, seeds {list(p.seeds)}{budget}"
+        return f"{line}\n{p.caveat}" if p.caveat else line
 
 
 def repo_root() -> Path:

@@ -21,7 +21,7 @@ from sirl.errors import InputError
 from sirl.registry import CONFIGS
 
 PROFILE_KEYS = ("seeds", "steps", "long_steps", "routes", "eval_episodes", "generalise_from", "env_config", "hyper",
-                "checkpoint_every")  # fmt: skip
+                "checkpoint_every", "caveat")  # fmt: skip
 STUDY_KEYS = ("description", "notebook", "parameters", "runs", "profiles")
 
 
@@ -58,6 +58,7 @@ class Profile:
     env_config: dict = field(default_factory=dict)
     hyper: dict = field(default_factory=dict)
     checkpoint_every: int | None = None
+    caveat: str | None = None  # what its numbers cannot show, printed with every study run in it
 
     def __post_init__(self) -> None:
         where = f"profile {self.name}"
@@ -76,6 +77,8 @@ class Profile:
                 _fail(f"{where}: {key}", getattr(self, key), "a mapping")
         if self.checkpoint_every is not None and not _int(self.checkpoint_every, 1):
             _fail(f"{where}: checkpoint_every", self.checkpoint_every, "null or an integer >= 1")
+        if self.caveat is not None and not isinstance(self.caveat, str):
+            _fail(f"{where}: caveat", self.caveat, "null or a string")
 
     def replaced(self, where: str, **overrides) -> Profile:
         """This profile with ``overrides`` (keys of :data:`PROFILE_KEYS`; lists become tuples)."""
