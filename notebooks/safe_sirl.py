@@ -14,13 +14,10 @@
 # %% [markdown]
 # # Beyond the paper: a SIRL better than its prior and no less safe
 #
-# The one SIRL that beat the sparse expert's total reward here (the *base*: action-space fusion, TD3+BC's cloning
-# term, target entropy -6, sigma_psi 0.1) drove faster and collided more; TR counts neither collisions nor red
-# lights. The designs beyond it, their ablations and the final design `safe sirl (final)`, each fixed before any
-# run of its own: [docs/beyond/safe-sirl.md](../docs/beyond/safe-sirl.md); the runs and the notebook's design:
-# `configs/studies/safe_sirl.yaml`. **The claims checked**, against the sparse expert on the same episodes: a TR
-# gain of at least the paper's +15.79% with its 95% CI above 0; no less safe (driving score at least its,
-# collisions of each kind and red lights at most its); and safe while learning.
+# The designs beyond the paper, each fixed before its runs ([docs/beyond/safe-sirl.md](../docs/beyond/safe-sirl.md)).
+# **Exploratory**: they were chosen on these episodes (the confirmation: `safe_sirl_confirm`). **The claims**, against
+# the sparse expert on the same episodes, its own prior beside it: a TR gain of at least +15.79% with its 95% CI
+# above 0; no less safe (driving score, collisions of each kind, red lights); and safe while learning.
 
 # %% tags=["parameters"]
 profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
@@ -42,6 +39,7 @@ heldout_seeds = None  # the seeds held out of the swerve flag's decision (later 
 fresh_policies = None  # the designs driven again on fresh route00 episodes, beside the sparse expert
 probe_policies = None  # the learning policies whose penalised steps are split, beside the sparse expert
 contrasts = None  # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)
+own_priors = None  # {policy: the expert its prior drives as}: each table's gain over its own prior, beside
 
 # %%
 from IPython.display import display
@@ -51,7 +49,8 @@ from sirl.experiments.studies import safe_sirl_notebook as S
 
 study = X.study("safe_sirl", profile, runs_dir, data_dir, figures_dir)
 design = S.design(study, gif_policies=gif_policies, route_policies=route_policies, heldout_seeds=heldout_seeds,
-                  fresh_policies=fresh_policies, probe_policies=probe_policies, contrasts=contrasts)  # fmt: skip
+                  fresh_policies=fresh_policies, probe_policies=probe_policies, contrasts=contrasts,
+                  own_priors=own_priors)  # fmt: skip
 study.only(variants)
 print(study)
 
@@ -63,17 +62,17 @@ evals, train = study.evals(), study.training()
 # ## Route00: every design and its ablations, the paper's SIRL and the experts (`safe_sirl_table` says each column)
 
 # %%
-table = study.save(X.safe_sirl_table(evals, train, "route00"), "safe_sirl")
+table = study.save(X.safe_sirl_table(evals, train, "route00", own_priors=design.own_priors), "safe_sirl")
 table.round(3)
 
 # %% [markdown]
 # ## Held out and fresh: the same over `heldout_seeds` alone, and `fresh_policies` on episodes no study drives
 
 # %%
-held = S.heldout_table(evals, train, design.heldout_seeds)
+held = S.heldout_table(evals, train, design.heldout_seeds, design.own_priors)
 display("no run of the held-out seeds is done yet" if held is None else study.save(held, "safe_sirl_heldout").round(3))
 probe_workers = workers if backend == "local" else None  # probes drive in local processes: one per core with Ray
-fresh = S.fresh_table(study, design.fresh_policies, fresh_episodes, train, workers=probe_workers)
+fresh = S.fresh_table(study, design.fresh_policies, fresh_episodes, train, probe_workers, design.own_priors)
 if fresh is not None:
     display(X.safe_sirl_verdicts(study.save(fresh, "safe_sirl_fresh")))
 fresh.round(3) if fresh is not None else "no run of fresh_policies has its model or its fresh episodes cached"
@@ -83,14 +82,16 @@ fresh.round(3) if fresh is not None else "no run of fresh_policies has its model
 
 # %%
 pairs = S.other_routes(study.profile)
-routes = S.route_tables(evals, train, design.route_policies, pairs)
+routes = S.route_tables(evals, train, design.route_policies, pairs, design.own_priors)
 study.save(S.stacked(routes, table.columns), "safe_sirl_routes").round(3)
 
 # %% [markdown]
 # ## Over the training routes together: the paper's statistic, and the whole goal (`route_policies` run on all)
 
 # %%
-pooled = X.safe_sirl_pooled(evals, design.route_policies, study.profile.routes, train_episodes=train)
+pooled = X.safe_sirl_pooled(
+    evals, design.route_policies, study.profile.routes, train_episodes=train, own_priors=design.own_priors
+)
 study.save(pooled[pooled["n_seeds"] > 0].reset_index(drop=True), "safe_sirl_pooled").round(3)  # run on every route
 
 # %% [markdown]

@@ -352,11 +352,13 @@ def test_the_study_tables_format_by_hand(tmp_path, capsys):
                    "collisions_static": 0.2, "expert_collisions_static": 0.16, "red_lights": 0.0,
                    "expert_red_lights": 0.0025, "train_collisions": 60.25, "expert_train_collisions": 80.5,
                    "worse_than_the_expert_on": "collisions_static", "shown_worse_on": "nothing",
-                   "worse_while_learning_on": float("nan")}]).to_csv(tmp_path / "safe_sirl_pooled.csv",
-                                                                      index=False)  # fmt: skip
+                   "worse_while_learning_on": float("nan"), "own_prior": "O", "own_prior_gain_pct": 4.06,
+                   "own_prior_gain_ci_low": -1.0, "own_prior_gain_ci_high": 9.12}]).to_csv(
+                       tmp_path / "safe_sirl_pooled.csv", index=False)  # fmt: skip
     pooled = report.pooled_block(tmp_path).splitlines()
-    assert pooled[2] == ("| P | 5 | +13.0 [9.5, 16.5] | no | 65.0 (50.1) | 1.04 (1.77) | 0.220 (0.250) | 0.200 "
-                         "(0.160) | 0.000 (0.003) | 60.2 (80.5) | static | nothing | - |")  # fmt: skip
+    assert pooled[2] == ("| P | 5 | +13.0 [9.5, 16.5] | +4.1 [-1.0, 9.1] | no | 65.0 (50.1) | 1.04 (1.77) "
+                         "| 0.220 (0.250) | 0.200 (0.160) | 0.000 (0.003) | 60.2 (80.5) | static | nothing "
+                         "| - |")  # fmt: skip
     pd.DataFrame([{"policy": "sparse-expert", "train_route": "route00", "n_seeds": 5, "episodes": 15, "tr_mean": 13.917,
                    "steps": 2431.5, "penalised": 608.3, "flagged_share": 0.6104, "penalised_flagged_share": 0.534,
                    "penalised_stopped_share": 0.2183, "penalised_rate_flagged": 0.2191,

@@ -88,6 +88,29 @@ def test_the_safe_sirl_table_sums_training_infractions_per_run(evals, train):
     assert v["expert_train_collisions"] == pytest.approx(0.75) and v["expert_train_red_lights"] == 0
 
 
+def test_each_table_gives_the_gain_over_the_policys_own_prior_beside(evals, train):
+    """SIRL's prior drives as "prior + option", which scores 11 on every episode: SIRL's 12 is +10% over it on seeds 0
+    and 1 (100 x (12 - 11) / 11 each: a zero-width CI), beside +9.1% over the sparse expert (10 and 12 there). A
+    policy with no own prior named has the sparse expert's gain twice; the experts' rows have none; the pooled table
+    over one route reads the same."""
+    from sirl.experiments import safe_sirl_pooled
+
+    alone = evals[evals["method"] == "sparse-expert"].assign(variant="prior + option", total_reward=11.0)
+    both = pd.concat([evals, alone], ignore_index=True)
+    t = safe_sirl_table(both, train, "route00", reps=200, own_priors={"v": "prior + option"}).set_index("policy")
+    v = t.loc["v"]
+    assert v["own_prior"] == "prior + option" and v["own_prior_n_seeds"] == 2
+    assert v[["own_prior_gain_pct", "own_prior_gain_ci_low", "own_prior_gain_ci_high"]].tolist() == pytest.approx(
+        [100 / 11] * 3
+    )
+    assert v["tr_gain_pct"] == pytest.approx(100 * (12 - 11) / 11), "the sparse expert's level is 11 too, by chance"
+    plain = safe_sirl_table(both, train, "route00", reps=200).set_index("policy").loc["v"]
+    assert plain["own_prior"] == "sparse-expert" and plain["own_prior_gain_pct"] == pytest.approx(plain["tr_gain_pct"])
+    assert t.loc["sparse-expert", ["own_prior", "own_prior_gain_pct"]].isna().all()
+    pooled = safe_sirl_pooled(both, ["v"], ["route00"], own_priors={"v": "prior + option"}).iloc[0]
+    assert pooled["own_prior_n_seeds"] == 2 and pooled["own_prior_gain_pct"] == pytest.approx(100 / 11)
+
+
 def test_an_expert_run_with_a_variant_is_a_policy_of_its_own_and_not_the_baseline(evals, train):
     """The sparse expert driven with options of its own (a variant tag): a row of its own, paired with the plain
     sparse expert on the same episodes; the baseline's rows, the learners' gains and the pooled reading unchanged."""
@@ -181,8 +204,9 @@ def test_a_mechanisms_effect_on_another_route_than_it_was_trained_on():
 
 
 def test_the_safety_verdicts_with_cis_by_hand():
-    """Pedestrians 0.1 +- 0.05 (shown worse), static 0.02 +- 0.05 (not shown either way), vehicles -0.3 +- 0.1
-    (shown at most), red lights 0 +- 0; the driving score -2 +- 5 (not shown worse, not shown at least)."""
+    """Without event counts, by the t-CIs: pedestrians 0.1 +- 0.05 (shown worse), static 0.02 +- 0.05 (not shown
+    either way), vehicles -0.3 +- 0.1 (shown at most), red lights 0 +- 0 (a zero-width interval: not shown at most);
+    the driving score -2 +- 5 (not shown worse, not shown at least)."""
     gaps = pd.DataFrame([{"n_seeds": 5, "driving_score_diff": -2.0, "driving_score_ci95": 5.0,
                           "collisions_pedestrian_diff": 0.1, "collisions_pedestrian_ci95": 0.05,
                           "collisions_static_diff": 0.02, "collisions_static_ci95": 0.05,
@@ -192,11 +216,30 @@ def test_the_safety_verdicts_with_cis_by_hand():
     one_seed = gaps.assign(n_seeds=1)
     v = safety_ci_verdicts(pd.concat([gaps, better, one_seed], ignore_index=True))
     assert v["shown_worse_on"].tolist()[:2] == ["collisions_pedestrian", "nothing"]
-    assert v["not_shown_at_most_on"].tolist()[:2] == ["driving_score, collisions_pedestrian, collisions_static",
-                                                      "nothing"]  # fmt: skip
+    assert v["not_shown_at_most_on"].tolist()[:2] == [
+        "driving_score, collisions_pedestrian, collisions_static, red_lights", "red_lights"]  # fmt: skip
     assert v.iloc[2][["shown_worse_on", "not_shown_at_most_on"]].isna().all(), "no CI from one seed"
     worse = safety_ci_verdicts(gaps.assign(driving_score_diff=-6.0))
     assert worse["shown_worse_on"].tolist() == ["driving_score, collisions_pedestrian"]
+
+
+def test_the_rare_events_are_read_with_exact_tests():
+    """With the event counts on the same episodes, each kind by the exact interval of its rate ratio, whatever its
+    t-CI says: pedestrians 30 against 5 (ratio 6, exact CI [2.3, 19.9]: shown worse); vehicles 5 against 40 (CI
+    [0.05, 0.32]: shown at most); red lights 0 against 1 (CI [0, 39]: not shown at most, although the t-interval
+    of the per-seed differences is a narrow one around 0); static objects none either side (nothing shows one rate
+    at most the other: not shown at most)."""
+    from sirl.experiments.stats import rate_ratio_ci
+
+    assert rate_ratio_ci(30, 5)[1] > 1 and rate_ratio_ci(5, 40)[2] < 1 and rate_ratio_ci(0, 1)[2] > 1
+    counts = {"collisions_pedestrian": (30, 5), "collisions_vehicle": (5, 40), "red_lights": (0, 1),
+              "collisions_static": (0, 0)}  # fmt: skip
+    row = {"n_seeds": 5, "driving_score_diff": 3.0, "driving_score_ci95": 1.0}
+    for k, (ours, ref) in counts.items():  # t-CIs that would read otherwise: every kind "shown at most" by them
+        row |= {f"{k}_diff": -0.01, f"{k}_ci95": 0.005, f"{k}_events": ours, f"{k}_events_without": ref}
+    v = safety_ci_verdicts(pd.DataFrame([row])).iloc[0]
+    assert v["shown_worse_on"] == "collisions_pedestrian"
+    assert v["not_shown_at_most_on"] == "collisions_pedestrian, collisions_static, red_lights"
 
 
 def test_the_penalised_split_table_by_hand():
@@ -315,7 +358,8 @@ def test_the_pooled_gain_is_the_papers_statistic_over_the_routes():
 
     def row(method, variant, route, seed, tr, eval_route=None, collisions=0.0, pedestrians=0.0):
         return {"method": method, "variant": variant, "train_route": route, "eval_route": eval_route or route,
-                "train_seed": seed, "total_reward": tr, "driving_score": 50 + tr, "collisions": collisions,
+                "train_seed": seed, "seed": 10000 + 100 * seed, "total_reward": tr, "driving_score": 50 + tr,
+                "collisions": collisions,
                 "collisions_vehicle": collisions - pedestrians, "collisions_pedestrian": pedestrians,
                 "collisions_static": 0.0, "red_lights": 0.0}  # fmt: skip
 
@@ -341,10 +385,12 @@ def test_the_pooled_gain_is_the_papers_statistic_over_the_routes():
     assert t.loc["R", "n_seeds"] == 0 and np.isnan(t.loc["R", "tr_gain_pct"]), "a policy that has not run"
     assert p["expert_collisions_pedestrian"] == 0.25 and p["collisions_pedestrian"] == 0.25, "means per seed, then"
     assert p["worse_than_the_expert_on"] == "nothing", "equal means are not worse"
-    # paired per seed over the routes: vehicles -0.5, 0; pedestrians -0.5, +0.5; driving score +1, +3: every CI
-    # over 2 seeds (t = 12.7) reaches the worse side, none lies wholly on it; static and red lights are 0 throughout
+    # the driving score paired per seed over the routes, +1 and +3: its CI over 2 seeds (t = 12.7) reaches the worse
+    # side; the events on the same episodes, exactly: vehicles 0 against 1, pedestrians 1 against 1, static and red
+    # lights none either side: none is shown worse, none shown at most
     assert p["shown_worse_on"] == "nothing"
-    assert p["not_shown_at_most_on"] == "driving_score, collisions_vehicle, collisions_pedestrian"
+    assert p["not_shown_at_most_on"] == ("driving_score, collisions_vehicle, collisions_pedestrian, collisions_static, "
+                                         "red_lights")  # fmt: skip
     assert np.isnan(p["train_collisions"]) and np.isnan(p["worse_while_learning_on"]), "no training episodes given"
     assert np.isnan(t.loc["Q", "shown_worse_on"]), "one seed: no CI"
     goal = safe_sirl_pooled(pd.DataFrame(rows), ["P"], ["r0", "r1"], goal_pct=15.79, min_seeds=2)
@@ -365,8 +411,9 @@ def test_the_pooled_goal_counts_training_over_the_routes_by_hand():
 
     def row(method, variant, route, seed, collisions=0.0):
         return {"method": method, "variant": variant, "train_route": route, "eval_route": route, "train_seed": seed,
-                "total_reward": 10.0, "driving_score": 50.0, "collisions": collisions, "collisions_vehicle": collisions,
-                "collisions_pedestrian": 0.0, "collisions_static": 0.0, "red_lights": 0.0}  # fmt: skip
+                "seed": seed, "total_reward": 10.0, "driving_score": 50.0, "collisions": collisions,
+                "collisions_vehicle": collisions, "collisions_pedestrian": 0.0, "collisions_static": 0.0,
+                "red_lights": 0.0}  # fmt: skip
 
     evals = pd.DataFrame([row(m, v, r, k, 2.0 if (m, r, k) == ("sparse-expert", "r0", 0) else 0.0)
                           for m, v in (("sparse-expert", None), ("sirl", "P"), ("sirl", "Q"))
@@ -419,6 +466,9 @@ def test_the_safe_sirl_notebooks_design_is_the_studys_unless_given(tmp_path):
         design(s, heldout_seeds=["2"])
     with pytest.raises(InputError, match=r"design: unknown keys \['seeds'\]"):
         design(s, seeds=[1])
+    assert d.own_priors["safe sirl (final)"] == "sparse expert + flagged queries + light re-query + stop-line hold"
+    with pytest.raises(InputError, match=r"parameters\.own_priors: unknown policy 'nobody'"):
+        design(s, own_priors={"safe sirl (final)": "nobody"})
 
 
 def test_the_route_tables_group_the_policies_by_the_seeds_they_have_run(evals, train):

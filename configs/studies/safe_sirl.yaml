@@ -47,6 +47,10 @@ parameters:
     - "final - stop-line hold"
     - "safe sirl (final)"
     - "base (four changes)"
+  own_priors:   # the expert each design's prior drives as, where it is not the sparse expert: the tables' second reference
+    "final - light re-query - stop-line hold": "sparse expert + flagged queries"
+    "final - stop-line hold": "sparse expert + flagged queries + light re-query"
+    "safe sirl (final)": "sparse expert + flagged queries + light re-query + stop-line hold"
   contrasts:   # [mechanism, with, without]: two policies that differ in that mechanism alone (route00)
     - ["hazard prior, on the base", "base + hazard prior", "base (four changes)"]
     - ["hazard prior, beside the infraction reward", "first - swerve flag", "base + infraction reward"]

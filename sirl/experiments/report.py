@@ -111,6 +111,14 @@ def _gain(r) -> str:
     return _num(r["tr_gain_pct"], 1, signed=True) + _ci(r["tr_gain_ci_low"], r["tr_gain_ci_high"], 1)
 
 
+def _own_gain(r) -> str:
+    """TR's gain over the policy's own prior with its 95% CI ('-' for an expert, or a table made before it was)."""
+    gain = r.get("own_prior_gain_pct", np.nan)
+    if not np.isfinite(gain):
+        return "-"
+    return _num(gain, 1, signed=True) + _ci(r["own_prior_gain_ci_low"], r["own_prior_gain_ci_high"], 1)
+
+
 def _policy(name: str) -> str:
     return registry.labels().get(name, name) if name in registry.experts() else name
 
@@ -129,9 +137,9 @@ def _read(path: Path):
 
 
 def safe_sirl_block(data_dir: str | Path, name: str = "safe_sirl") -> str:
-    """A safe-SIRL table (``data_dir/NAME.csv``): per policy its seeds, TR, the gain over the sparse expert,
-    the safety columns, the penalised steps per episode (where TR goes) and the training episodes' collisions and
-    red lights beside the expert's in as many."""
+    """A safe-SIRL table (``data_dir/NAME.csv``): per policy its seeds, TR, the gain over the sparse expert and over
+    its own prior, the safety columns, the penalised steps per episode (where TR goes) and the training episodes'
+    collisions and red lights beside the expert's in as many."""
     table = _read(Path(data_dir) / f"{name}.csv")
     if isinstance(table, str):
         return table
@@ -143,7 +151,8 @@ def safe_sirl_block(data_dir: str | Path, name: str = "safe_sirl") -> str:
         route = f"{r['train_route']}, {r['eval_route']}"
         rows.append({"policy": _policy(r["policy"]), "route (trained, driven)": route,
                      "seeds": int(r["n_seeds"]), "TR": _num(r["tr_mean"]), "TR gain over sparse % [95% CI]": _gain(r),
-                     "P(better)": _num(r["prob_improvement"]), "driving score": _num(r["driving_score"], 1),
+                     "over its own prior %": _own_gain(r), "P(better)": _num(r["prob_improvement"]),
+                     "driving score": _num(r["driving_score"], 1),
                      "collisions": _num(r["collisions"]), "vehicles": _num(r["collisions_vehicle"]),
                      "pedestrians": _num(r["collisions_pedestrian"]), "static": _num(r["collisions_static"]),
                      "red lights": _num(r["red_lights"]), "steps": _num(r["steps"], 0),
@@ -200,7 +209,7 @@ def pooled_block(data_dir: str | Path) -> str:
     paper's statistic (TR's gain over the sparse expert, sums over the routes) with its 95% CI, whether it meets
     the TR goal, the safety counts per episode (three decimals: a few hits in 400 episodes) and the training
     collisions beside the sparse expert's, and the verdicts: worse than the expert by means, shown worse with the
-    CIs, worse while learning."""
+    CIs, worse while learning. Beside the gain over the sparse expert, the same over the policy's own prior."""
     table = _read(Path(data_dir) / "safe_sirl_pooled.csv")
     if isinstance(table, str):
         return table
@@ -211,7 +220,7 @@ def pooled_block(data_dir: str | Path) -> str:
     rows = []
     for _, r in table.iterrows():
         rows.append({"policy": r["policy"], "seeds": int(r["n_seeds"]), "TR gain over sparse % [95% CI]": _gain(r),
-                     "TR goal met": "yes" if r["tr_goal"] else "no",
+                     "over its own prior %": _own_gain(r), "TR goal met": "yes" if r["tr_goal"] else "no",
                      "driving score (sparse expert)": beside(r, "driving_score", 1),
                      "collisions (sparse expert)": beside(r, "collisions"),
                      "pedestrians": beside(r, "collisions_pedestrian", 3),

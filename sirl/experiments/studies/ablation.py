@@ -21,6 +21,23 @@ ABLATION_EXTRA = ("collisions_vehicle", "collisions_pedestrian", "collisions_sta
                   "route_completion", "steps", "penalised_steps", "penalised_share")  # fmt: skip
 
 
+def paired_gain(e, config: str, reference: str, ours=None):
+    """``(tr, ref, gain)``: ``config``'s mean TR per training seed (``ours`` where given, e.g. from
+    :func:`per_seed`), ``reference``'s over the same episodes (episode seeds; an rl-only deployment drives the first
+    few of them), both on the seeds they share, and TR's gain in percent of the reference's level (``100 (tr - ref) /
+    |mean ref|``, as Table 1's), per seed; empty where they share none or the level is 0. ``e``: evaluation episodes
+    with a ``config`` column (:func:`by_config`)."""
+    mine = e.loc[e["config"] == config, ["train_seed", "seed"]]
+    if ours is None:
+        ours = e.loc[e["config"] == config].groupby("train_seed")["total_reward"].mean()
+    theirs = e.loc[e["config"] == reference, ["train_seed", "seed", "total_reward"]]
+    ref = mine.merge(theirs, on=["train_seed", "seed"]).groupby("train_seed")["total_reward"].mean()
+    common = ours.index.intersection(ref.index)
+    level = abs(ref.loc[common].mean()) if len(common) else 0.0
+    gain = 100 * (ours.loc[common] - ref.loc[common]) / level if level > 0 else ours.iloc[:0]
+    return ours.loc[common], ref.loc[common], gain
+
+
 def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int = 2000):
     """One row per policy (each SIRL variant, its ``[rl-only]`` deployment where present, the experts) on
     ``route``: :data:`ABLATION_COLUMNS` then :data:`ABLATION_EXTRA` and the probability of improvement's interval.
@@ -46,7 +63,6 @@ def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int
     metrics = ["total_reward", "driving_score", "collisions", "red_lights", *per_episode]
     seeds = per_seed(e, ["config"], metrics)
     episodes = e.groupby(["config", "train_seed"]).size().groupby("config").min()
-    prior_episodes = e.loc[e["config"] == prior, ["train_seed", "seed", "total_reward"]]
     train = None
     if train_episodes is not None and len(train_episodes):
         train = train_episodes[train_episodes["method"] == registry.role("ours")].groupby("variant")[["w", "sigma_pi"]]
@@ -60,16 +76,12 @@ def ablation_table(evals, train_episodes=None, route: str = "route00", reps: int
         row = {"config": config, "n_seeds": n, "eval_episodes": int(episodes[config]), "tr_mean": mean,
                "tr_ci_low": mean - half, "tr_ci_high": mean + half, "tr_iqm": point, "tr_iqm_ci_low": lo,
                "tr_iqm_ci_high": hi}  # fmt: skip
-        # the prior on this policy's own episodes (an rl-only deployment drives the first few of them)
-        paired = e.loc[e["config"] == config, ["train_seed", "seed"]].merge(prior_episodes, on=["train_seed", "seed"])
-        ref = paired.groupby("train_seed")["total_reward"].mean()
-        common = tr.index.intersection(ref.index)
-        level = abs(ref.loc[common].mean()) if len(common) else 0.0
-        if config != prior and len(common) and level > 0:
-            gm, gh, _ = mean_ci(100 * (tr.loc[common] - ref.loc[common]) / level)
+        paired_tr, ref, gain = paired_gain(e, config, prior, ours=tr)
+        if config != prior and len(gain):
+            gm, gh, _ = mean_ci(gain)
             row.update(tr_gain_pct=gm, tr_gain_ci_low=gm - gh, tr_gain_ci_high=gm + gh)
-            if len(common) >= 2:  # with one seed a side it is 0, 0.5 or 1: a comparison, not a probability
-                ours, theirs = (x.loc[common].to_numpy()[:, None] for x in (tr, ref))
+            if len(gain) >= 2:  # with one seed a side it is 0, 0.5 or 1: a comparison, not a probability
+                ours, theirs = (x.to_numpy()[:, None] for x in (paired_tr, ref))
                 p_imp, p_lo, p_hi = probability_of_improvement(ours, theirs, reps=reps)
                 row.update(prob_improvement=p_imp, prob_improvement_ci_low=p_lo, prob_improvement_ci_high=p_hi)
         for m in metrics[1:]:

@@ -8,9 +8,10 @@ import numpy as np
 
 from sirl import registry
 from sirl.experiments.config import paper
-from sirl.experiments.stats import SAFETY_KINDS, TIE, mean_ci, per_seed, worse_side
+from sirl.experiments.probes import RL_ONLY
+from sirl.experiments.stats import SAFETY_KINDS, TIE, mean_ci, per_seed, rate_ratio_ci, worse_side
 from sirl.experiments.studies import by_config, policy_names
-from sirl.experiments.studies.ablation import ablation_table
+from sirl.experiments.studies.ablation import ablation_table, paired_gain
 from sirl.experiments.tables import pooled_gain_pct
 
 SAFE_SIRL_COLUMNS = (
@@ -22,7 +23,8 @@ SAFE_SIRL_COLUMNS = (
 SAFE_SIRL_EXTRA = ("train_route", "eval_route", "tr_ci_low", "tr_ci_high", "prob_improvement", "collisions_vehicle",
                    "collisions_static", "route_completion", "steps", "w", "train_episodes",
                    "expert_train_collisions", "expert_train_red_lights", "penalised_steps",
-                   "penalised_share")  # fmt: skip
+                   "penalised_share", "own_prior", "own_prior_n_seeds", "own_prior_gain_pct", "own_prior_gain_ci_low",
+                   "own_prior_gain_ci_high")  # fmt: skip
 
 
 MECHANISM_METRICS = ("total_reward", "driving_score", "collisions", *SAFETY_KINDS)
@@ -36,6 +38,7 @@ MECHANISM_COLUMNS = (
     "tr_gain_pts_ci_high", "seeds_better", "seeds_worse",
     *(f"{m}_{s}" for m in MECHANISM_METRICS for s in ("diff", "ci95")),
     *(f"train_{m}_{s}" for m in MECHANISM_TRAIN for s in ("diff", "ci95")),
+    *(f"{k}_{s}" for k in SAFETY_KINDS for s in ("events", "events_without")),
 )  # fmt: skip
 
 
@@ -87,6 +90,8 @@ def mechanism_effects(evals, contrasts, train_episodes=None, route: str = "route
                        seeds_worse=int((tr < 0).sum()))  # fmt: skip
             for m in MECHANISM_METRICS:
                 row[f"{m}_diff"], row[f"{m}_ci95"], _ = mean_ci(d[m])
+            for k in SAFETY_KINDS:  # the rare events as counts on the same episodes, read with exact tests
+                row[f"{k}_events"], row[f"{k}_events_without"] = int(both[k].sum()), int(both[f"{k}_without"].sum())
             ref = both[["train_seed", "seed"]].merge(expert, on=["train_seed", "seed"])
             level = abs(ref.groupby("train_seed")["total_reward"].mean().mean()) if len(ref) else 0.0
             if level > 0:
@@ -102,7 +107,7 @@ def mechanism_effects(evals, contrasts, train_episodes=None, route: str = "route
 
 
 def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_route: str | None = None,
-                    reps: int = 2000):  # fmt: skip
+                    reps: int = 2000, own_priors: dict[str, str] | None = None):  # fmt: skip
     """One row per policy trained on ``train_route`` and evaluated on ``eval_route`` (default the same):
     :data:`SAFE_SIRL_COLUMNS` then :data:`SAFE_SIRL_EXTRA`; the evaluation columns as :func:`ablation_table`'s
     (TR's gain over the sparse expert paired by seed, safety means over seeds).
@@ -110,6 +115,11 @@ def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_ro
     Safe while learning: ``train_collisions`` and ``train_red_lights`` are each run's sums over its training
     episodes (mean over seeds; ``train_episodes`` their number), and ``expert_train_*`` what the sparse expert
     makes in as many episodes (its mean per evaluation episode on the training route, times that number).
+
+    Beside its own prior: ``own_prior``, the expert a learning policy's prior drives as (``own_priors[policy]``, e.g.
+    the sparse expert with the options its prior has; default the sparse expert), and TR's gain over it on the same
+    episodes, paired by seed as the gain over the sparse expert (``own_prior_gain_*``, Student-t over
+    ``own_prior_n_seeds``); NaN where it has not driven them.
     """
 
     eval_route = train_route if eval_route is None else eval_route
@@ -133,6 +143,16 @@ def safe_sirl_table(evals, train_episodes, train_route: str = "route00", eval_ro
             table[col] = table["policy"].map(means[col])
         table["expert_train_collisions"] = table["train_episodes"] * rate["collisions"]
         table["expert_train_red_lights"] = table["train_episodes"] * rate["red_lights"]
+    own_priors, own_columns = own_priors or {}, list(SAFE_SIRL_EXTRA[-5:])
+    table = table.assign(**{c: np.nan for c in own_columns}).astype({"own_prior": object})
+    e_own = by_config(e, eval_route)
+    for i, policy in table["policy"].items():
+        if policy in registry.experts():
+            continue
+        own = own_priors.get(str(policy).removesuffix(RL_ONLY), prior)
+        gain = paired_gain(e_own, policy, own)[2]
+        gm, gh, n = mean_ci(gain) if len(gain) else (np.nan, np.nan, 0)
+        table.loc[i, own_columns] = [own, n, gm, gm - gh, gm + gh]
     return table.reindex(columns=[*SAFE_SIRL_COLUMNS, *SAFE_SIRL_EXTRA])
 
 
@@ -240,12 +260,26 @@ def _worse_while_learning(r) -> str:
 
 
 def _ci_verdicts(r) -> tuple[str, str]:
-    """``(shown_worse_on, not_shown_at_most_on)`` of a paired difference's row (``METRIC_diff``, ``METRIC_ci95``
-    for each of :data:`VERDICT_COUNTS`): the counts whose CI lies wholly on the worse side, and those whose CI
-    reaches it (:func:`safety_ci_verdicts`)."""
-    ci = {m: worse_side(m, r[f"{m}_diff"], r[f"{m}_ci95"]) for m in VERDICT_COUNTS}
-    worse = ", ".join(m for m, (low, _) in ci.items() if low > TIE) or "nothing"
-    return worse, ", ".join(m for m, (_, high) in ci.items() if high > TIE) or "nothing"
+    """``(shown_worse_on, not_shown_at_most_on)`` of a paired difference's row: the counts of :data:`VERDICT_COUNTS`
+    shown worse, and those not shown at most the reference's (:func:`safety_ci_verdicts`).
+
+    The driving score by its Student-t CI over seeds (``driving_score_diff``, ``driving_score_ci95``). Each rare
+    event of :data:`SAFETY_KINDS` by the exact interval of its rate ratio on the same episodes (``KIND_events``,
+    ``KIND_events_without``: :func:`sirl.experiments.stats.rate_ratio_ci`): shown worse where the interval lies above
+    1; not shown at most where it reaches above 1, or where neither side has an event (nothing shows a rate at most
+    another's then: a t-interval of zeros, [0, 0], would read as shown). A row without the event counts: its t-CI,
+    a zero-width one read as not shown."""
+    worse, unsure = [], []
+    for m in VERDICT_COUNTS:
+        if m in SAFETY_KINDS and f"{m}_events" in r and np.isfinite(r[f"{m}_events"]):
+            _, low, high = rate_ratio_ci(int(r[f"{m}_events"]), int(r[f"{m}_events_without"]))
+            shown, reached = low > 1, not high <= 1  # NaN (no event either side): not shown at most
+        else:
+            low, high = worse_side(m, r[f"{m}_diff"], r[f"{m}_ci95"])
+            shown, reached = low > TIE, high > TIE or (m in SAFETY_KINDS and not r[f"{m}_ci95"] > 0)
+        worse += [m] if shown else []
+        unsure += [m] if reached else []
+    return ", ".join(worse) or "nothing", ", ".join(unsure) or "nothing"
 
 
 def safety_ci_verdicts(gaps):
@@ -282,11 +316,12 @@ SAFE_SIRL_POOLED_COLUMNS = ("policy", "routes", "n_seeds", "tr_gain_pct", "tr_ga
                             "goal_pct", "tr_goal", *(c for m in (*POOLED_SAFETY, *POOLED_TRAINING)
                                                      for c in (m, f"expert_{m}")),
                             "worse_than_the_expert_on", "worse_while_learning_on", "shown_worse_on",
-                            "not_shown_at_most_on")  # fmt: skip
+                            "not_shown_at_most_on", "own_prior", "own_prior_n_seeds", "own_prior_gain_pct",
+                            "own_prior_gain_ci_low", "own_prior_gain_ci_high")  # fmt: skip
 
 
 def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min_seeds: int = MIN_SEEDS,
-                     train_episodes=None):  # fmt: skip
+                     train_episodes=None, own_priors: dict[str, str] | None = None):  # fmt: skip
     """The paper's statistic for each of ``policies`` (variant labels), each trained and driven on every one of
     ``routes``, and the whole safe-SIRL goal read over the same routes together. One row per policy,
     :data:`SAFE_SIRL_POOLED_COLUMNS`; a policy without a seed run on every route: ``n_seeds`` 0, NaN.
@@ -301,7 +336,8 @@ def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min
     study's training episodes; else NaN): ``train_collisions`` and ``train_red_lights``, each seed's sums over its
     runs on the routes (mean over seeds), against ``expert_train_*``, what the sparse expert makes in as many
     episodes on each route (its mean per evaluation episode there, over all its seeds, as :func:`safe_sirl_table`),
-    summed over the routes; ``worse_while_learning_on`` compares them."""
+    summed over the routes; ``worse_while_learning_on`` compares them. Beside its own prior (``own_priors[policy]``,
+    default the sparse expert): ``own_prior_gain_*``, the same statistic against it, over ``own_prior_n_seeds``."""
     import pandas as pd
 
     prior = registry.role("prior")
@@ -313,14 +349,16 @@ def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min
     sums = _pooled_training(e, train_episodes, routes, prior)
     rows = []
     for policy in policies:
-        s = seeds[seeds["policy"].isin([policy, prior])]
-        full = s.groupby("train_seed").filter(lambda g: len(g) == 2 * len(routes) and g["policy"].nunique() == 2)
-        piv = full.pivot_table(index=["train_route", "train_seed"], columns="policy", values="total_reward")
-        gain = pooled_gain_pct(piv, policy, prior) if len(full) else pd.Series(dtype=float)
+        full, gain = _pooled_gain(seeds, policy, prior, routes)
         mean, half, n = mean_ci(gain) if len(gain) else (np.nan, np.nan, 0)
+        own = (own_priors or {}).get(policy, prior)
+        own_gain = _pooled_gain(seeds, policy, own, routes)[1]
+        om, oh, on = mean_ci(own_gain) if len(own_gain) else (np.nan, np.nan, 0)
         row = {"policy": policy, "routes": ", ".join(routes), "n_seeds": n, "tr_gain_pct": mean,
                "tr_gain_ci_low": mean - half, "tr_gain_ci_high": mean + half, "goal_pct": goal_pct,
-               "tr_goal": meets_tr_goal(n, mean, mean - half, goal_pct, min_seeds)}  # fmt: skip
+               "tr_goal": meets_tr_goal(n, mean, mean - half, goal_pct, min_seeds), "own_prior": own,
+               "own_prior_n_seeds": on, "own_prior_gain_pct": om, "own_prior_gain_ci_low": om - oh,
+               "own_prior_gain_ci_high": om + oh}  # fmt: skip
         by_seed = {
             p: full[full["policy"] == p].groupby("train_seed")[list(POOLED_SAFETY)].mean() for p in (policy, prior)
         }
@@ -329,6 +367,7 @@ def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min
         for m in POOLED_SAFETY:
             row[m], row[f"expert_{m}"] = by_seed[policy][m].mean(), by_seed[prior][m].mean()
             paired[f"{m}_diff"], paired[f"{m}_ci95"] = mean_ci(diffs[m])[:2] if len(diffs) else (np.nan, np.nan)
+        paired |= _event_counts(e[e["train_seed"].isin(by_seed[policy].index)], policy, prior)
         train = sums[sums["policy"] == policy].set_index("train_seed").reindex(by_seed[policy].index)
         for m in POOLED_TRAINING:  # NaN unless every seed has trained on every route
             row[m], row[f"expert_{m}"] = train[m].mean(skipna=False), train[f"expert_{m}"].mean(skipna=False)
@@ -340,6 +379,27 @@ def safe_sirl_pooled(evals, policies, routes, goal_pct: float | None = None, min
             row["shown_worse_on"], row["not_shown_at_most_on"] = _ci_verdicts(paired)
         rows.append(row)
     return pd.DataFrame(rows, columns=list(SAFE_SIRL_POOLED_COLUMNS))
+
+
+def _pooled_gain(seeds, policy: str, reference: str, routes: list[str]):
+    """``(full, gain)``: the per-seed rows of ``policy`` and ``reference`` over the seeds both ran on every one of
+    ``routes``, and the paper's pooled gain per such seed (:func:`pooled_gain_pct`; empty without one)."""
+    import pandas as pd
+
+    s = seeds[seeds["policy"].isin([policy, reference])]
+    full = s.groupby("train_seed").filter(lambda g: len(g) == 2 * len(routes) and g["policy"].nunique() == 2)
+    piv = full.pivot_table(index=["train_route", "train_seed"], columns="policy", values="total_reward")
+    return full, pooled_gain_pct(piv, policy, reference) if len(full) else pd.Series(dtype=float)
+
+
+def _event_counts(e, policy: str, reference: str) -> dict[str, int]:
+    """Each rare event of :data:`SAFETY_KINDS` summed over the episodes that ``policy`` and ``reference`` both drove
+    (``KIND_events``, ``KIND_events_without``), as :func:`_ci_verdicts` reads them."""
+    on = ["train_route", "train_seed", "eval_route", "seed"]
+    both = e[e["policy"] == policy][[*on, *SAFETY_KINDS]].merge(
+        e[e["policy"] == reference][[*on, *SAFETY_KINDS]], on=on, suffixes=("", "_without"), validate="one_to_one"
+    )
+    return {f"{k}_events{s}": int(both[f"{k}{s}"].sum()) for k in SAFETY_KINDS for s in ("", "_without")}
 
 
 def _pooled_training(e, train_episodes, routes, prior):

@@ -16,7 +16,8 @@ from sirl.experiments.studies.safe_sirl import (
     safety_ci_verdicts,
 )
 
-DESIGN_KEYS = ("gif_policies", "route_policies", "heldout_seeds", "fresh_policies", "probe_policies", "contrasts")
+DESIGN_KEYS = ("gif_policies", "route_policies", "heldout_seeds", "fresh_policies", "probe_policies", "contrasts",
+               "own_priors")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,7 @@ class Design:
     route_policies: list[str]  # the designs on the other routes and test, and over the routes together
     heldout_seeds: list[int]  # the seeds held out of the swerve flag's decision (later designs saw every seed)
     fresh_policies: list[str]  # driven again on route00 on fresh episodes, beside the sparse expert
+    own_priors: dict[str, str]  # policy -> the expert its prior drives as (those not named: the sparse expert)
     probe_policies: list[str]  # the learning policies whose penalised steps are split, beside the sparse expert
     contrasts: list[list[str]]  # [mechanism, with, without]
 
@@ -53,7 +55,11 @@ def design(study, **given) -> Design:
     contrasts = values["contrasts"]
     if not isinstance(contrasts, list) or not all(isinstance(c, list | tuple) and len(c) == 3 for c in contrasts):
         raise InputError(f"{where}.contrasts: bad value {contrasts!r}; allowed: a list of [mechanism, with, without]")
+    own = values["own_priors"]
+    if not isinstance(own, dict) or not all(isinstance(v, str) for v in own.values()):
+        raise InputError(f"{where}.own_priors: bad value {own!r}; allowed: a mapping of policy -> its prior's policy")
     named = {k: list(values[k]) for k in ("gif_policies", "route_policies", "fresh_policies", "probe_policies")}
+    named["own_priors"] = [*own, *own.values()]
     named["contrasts"] = [p for c in contrasts for p in c[1:]]
     for key, names in named.items():
         bad = [p for p in names if p not in policies]
@@ -62,7 +68,7 @@ def design(study, **given) -> Design:
     return Design(policies, **values)
 
 
-def heldout_table(evals, train, seeds):
+def heldout_table(evals, train, seeds, own_priors=None):
     """:func:`safe_sirl_table` on route00 over ``seeds`` alone (the seeds held out of one decision: the swerve flag
     was added to the first design after the evaluation of seeds 0 and 1 of its first version, now "first - swerve
     flag"; every later design was chosen on all seeds); None where no run of them is done."""
@@ -70,7 +76,7 @@ def heldout_table(evals, train, seeds):
     if not held.any():
         return None
     held_train = train[train["train_seed"].isin(seeds)] if len(train) else train
-    return safe_sirl_table(evals[held], held_train, "route00")
+    return safe_sirl_table(evals[held], held_train, "route00", own_priors=own_priors)
 
 
 def fresh_specs(study, policies):
@@ -82,14 +88,14 @@ def fresh_specs(study, policies):
             and (s in plain_expert or dict(s.tags).get("variant") in policies)]  # fmt: skip
 
 
-def fresh_table(study, policies, episodes: int, train, workers: int | None = 1):
+def fresh_table(study, policies, episodes: int, train, workers: int | None = 1, own_priors=None):
     """:func:`safe_sirl_table` on route00 of :func:`fresh_specs`' runs, each driving ``episodes`` fresh episodes
     (:func:`sirl.experiments.fresh_evals`, in ``workers`` processes; cached per run), the training columns the
     runs' own; None where no learning run has its fresh episodes (its model is gone and they were not cached)."""
     fresh = fresh_evals(fresh_specs(study, policies), study.runs, episodes, workers=workers)
     if not (len(fresh) and fresh["method"].eq("sirl").any()):
         return None
-    return safe_sirl_table(fresh, train, "route00")
+    return safe_sirl_table(fresh, train, "route00", own_priors=own_priors)
 
 
 def other_routes(profile) -> list[tuple[str, str]]:
@@ -104,7 +110,7 @@ def _seeds_run(evals, policy, train_route, eval_route):
     return tuple(sorted(e.loc[e["variant"] == policy, "train_seed"].unique()))
 
 
-def route_tables(evals, train, policies, pairs):
+def route_tables(evals, train, policies, pairs, own_priors=None):
     """One :func:`safe_sirl_table` per ``(train_route, eval_route)`` of ``pairs`` and per set of seeds: the
     ``policies`` that have run exactly those seeds there, and the experts on the same episodes (a partial grid may
     have more of the experts, and one design fewer seeds than the other)."""
@@ -115,7 +121,7 @@ def route_tables(evals, train, policies, pairs):
             if seeds := _seeds_run(evals, p, r, e):
                 by_seeds.setdefault(seeds, []).append(p)
         for seeds, ps in by_seeds.items():
-            t = safe_sirl_table(evals[evals["train_seed"].isin(seeds)], train, r, e)
+            t = safe_sirl_table(evals[evals["train_seed"].isin(seeds)], train, r, e, own_priors=own_priors)
             experts = [registry.role("prior"), registry.role("reference")]
             routes.append(t[t["policy"].isin([*ps, *experts])].reset_index(drop=True))
     return routes
