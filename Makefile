@@ -14,7 +14,7 @@ unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: setup test test-all lint format bench experts-table models quickstart reproduce readme lock clean lab tables \
 	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6 \
-	beyond-target-entropy beyond-fusion-space ablation safe-sirl beyond-grid
+	beyond-target-entropy beyond-fusion-space ablation safe-sirl safe-sirl-confirm beyond-grid
 
 setup: $(STAMP)
 
@@ -109,6 +109,13 @@ ablation: setup
 safe-sirl: setup
 	$(call notebook,safe_sirl)
 
+# The safe-SIRL confirmation (configs/studies/safe_sirl_confirm.yaml, fixed before its runs): 60 runs at the paper's
+# scale, always in the paper profile (its grid: python -m sirl.experiments safe_sirl_confirm --profile paper);
+# data/paper/safe_sirl_confirm.csv.
+safe-sirl-confirm: PROFILE = paper
+safe-sirl-confirm: setup
+	$(call notebook,safe_sirl_confirm)
+
 # The runs of the ablation, the safe-SIRL study and the fusion-space study (they share some), every seed 0 before
 # any seed 1, so a grid cut short covers every configuration: then `make ablation safe-sirl beyond-fusion-space`
 # tabulates them.
@@ -126,7 +133,7 @@ beyond-grid: setup
 TABLES_PROFILES ?= quick
 TABLES ?= ablation_route00 safe_sirl
 TABLES_PENDING := table1_driving_performance table2_sigma_study table3_first_episode table4_generalisation \
-	quickstart beyond_target_entropy beyond_fusion_space
+	quickstart beyond_target_entropy beyond_fusion_space safe_sirl_confirm
 tables: setup
 	@echo "tables: not rebuilt, their runs not all archived yet: $(filter-out $(TABLES),$(TABLES_PENDING))"
 	@start=$$(date +%s); scratch=$$(mktemp -d); trap 'rm -rf "$$scratch"' EXIT; \

@@ -248,3 +248,21 @@ def test_safe_sirl(shared):
     for column in ("flagged_share", "penalised_flagged_share", "penalised_rate_unflagged"):
         _in_range(split.reset_index(), column, 0.0, 1.0)
     _figure(shared, "safe_sirl_route00.gif")
+
+
+def test_safe_sirl_confirm(shared):
+    """The confirmation in the smoke profile (seeds 5-6, one episode per run and route): a row per reference and
+    route with its episodes (a route's 2, the four routes' 8, test's 8 from the four routes' models, random's 2 from
+    route00's), on the registered range, and the headline on the pooled row against the sparse expert alone. A
+    6-second smoke episode often scores TR 0, where no gain is defined: ``n_seeds`` counts the seeds that have one."""
+    data = execute("safe_sirl_confirm", shared)
+    t = pd.read_csv(data / "safe_sirl_confirm.csv")
+    routes = ["route00", "route01", "route02", "route03", "all", "test", "random"]
+    assert list(zip(t["reference"], t["route"], strict=True)) == [(r, x) for r in ("sparse-expert", "own prior")
+                                                                  for x in routes]  # fmt: skip
+    assert t["eval_episodes"].tolist() == [2, 2, 2, 2, 8, 8, 2] * 2
+    assert t["n_seeds"].between(0, 2).all() and t.loc[t["n_seeds"] > 0, "min_seed"].isin([5, 6]).all()
+    assert (t["eval_seed_min"] >= 1_000_000).all() and (t["eval_seed_max"] < 1_000_000 + 100 * 7).all()
+    heads = t[t["headline"].notna()]
+    assert list(zip(heads["reference"], heads["route"], strict=True)) == [("sparse-expert", "all")]
+    assert heads["headline"].iloc[0] in ("confirmed", "not confirmed")
