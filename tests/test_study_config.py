@@ -94,3 +94,21 @@ def test_train_in_a_list_of_evaluation_routes_is_the_training_route_and_a_bad_ro
     assert {s.routes for s in specs} == {("route00", "test")}
     with pytest.raises(InputError, match=r"eval_routes: bad value \['trian'\]"):
         _specs(tmp_path / "b", STUDY.replace("eval_routes: train}", "eval_routes: [trian, test]}"))
+
+
+def test_the_default_profile_is_one_name_that_make_and_the_notebooks_repeat():
+    """``DEFAULT_PROFILE`` is the default of ``study()`` and of ``python -m sirl.experiments``; make's ``PROFILE`` and
+    each notebook's ``profile`` parameter must be literals (papermill and make read no Python), so they are checked
+    here: the confirmation alone, registered in the paper profile, defaults to it."""
+    import inspect
+    import re
+
+    from sirl.experiments import study
+    from sirl.experiments.config import DEFAULT_PROFILE
+
+    root = Path(__file__).parents[1]
+    assert inspect.signature(study).parameters["profile_name"].default == DEFAULT_PROFILE
+    assert re.search(r"^PROFILE \?= (\w+)$", (root / "Makefile").read_text(), re.M).group(1) == DEFAULT_PROFILE
+    for nb in sorted((root / "notebooks").glob("*.py")):
+        found = re.search(r'^profile = "(\w+)"', nb.read_text(), re.M).group(1)
+        assert found == ("paper" if nb.stem == "safe_sirl_confirm" else DEFAULT_PROFILE), nb.name

@@ -26,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from sirl.experiments.config import Profile, Study, load_study, paper, profile, profiles
+from sirl.experiments.config import DEFAULT_PROFILE, Profile, Study, load_study, paper, profile, profiles
 from sirl.experiments.figures import action_distributions, learning_curves, variant_curves
 from sirl.experiments.grids import study_specs
 from sirl.experiments.probes import (
@@ -212,7 +212,7 @@ def repo_root() -> Path:
     return here.parent if here.name == "notebooks" else here
 
 
-def study(name: str, profile_name: str = "quick", runs_dir: str = "runs", data_dir: str = "data",
+def study(name: str, profile_name: str = DEFAULT_PROFILE, runs_dir: str = "runs", data_dir: str = "data",
           figures_dir: str = "figures", configs: str | Path = CONFIGS) -> StudyRun:  # fmt: skip
     """Study ``name`` (``configs/studies/NAME.yaml``) under profile ``profile_name``, with its folders.
 

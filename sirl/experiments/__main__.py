@@ -8,6 +8,7 @@ import sys
 
 from sirl.errors import InputError
 from sirl.experiments import archive, study, write_table
+from sirl.experiments.config import DEFAULT_PROFILE
 from sirl.experiments.grids import seed_major
 from sirl.runner import run_grid
 
@@ -28,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     into ``runs/PROFILE``; the notebooks then tabulate them."""
     ap = argparse.ArgumentParser(prog="python -m sirl.experiments", description=main.__doc__)
     ap.add_argument("studies", nargs="+", help="study names (configs/studies/NAME.yaml)")
-    ap.add_argument("--profile", default="quick", help="the profile (configs/profiles.yaml)")
+    ap.add_argument("--profile", default=DEFAULT_PROFILE, help="configs/profiles.yaml (default: %(default)s)")
     ap.add_argument("--workers", type=_workers, default=None, help="processes (default: one per core)")
     ap.add_argument("--runs-dir", default="runs", help="the runs cache (relative: to the repository root)")
     ap.add_argument("--data-dir", default="data", help="the tables' folder, with the runs' archive in PROFILE/runs/")

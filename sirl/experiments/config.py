@@ -22,6 +22,7 @@ from sirl.registry import CONFIGS
 
 PROFILE_KEYS = ("seeds", "steps", "long_steps", "routes", "eval_episodes", "generalise_from", "env_config", "hyper",
                 "checkpoint_every", "caveat")  # fmt: skip
+DEFAULT_PROFILE = "quick"  # the profile of make's targets, python -m sirl.experiments and the notebooks' parameter
 STUDY_KEYS = ("description", "notebook", "parameters", "runs", "profiles")
 
 
