@@ -22,7 +22,7 @@ import numpy as np
 
 from sirl import registry
 from sirl.common import runcode
-from sirl.common.atomic import write_json_atomic
+from sirl.common.atomic import atomic_path, write_json_atomic
 from sirl.common.pool import worker_pool
 from sirl.config import PriorConfig
 from sirl.episode import ExpertDriver, ModelDriver
@@ -239,10 +239,9 @@ def experts_main(args) -> int:
     specs = expert_specs(args.seeds, args.random_routes, args.traffic, args.n_samples)
     rows = expert_episodes(specs, out / "episodes", args.workers)
     df, summary = summarise(rows)
-    df.drop(columns=["route_group"]).to_csv(out / "episodes.csv.tmp", index=False)
-    (out / "episodes.csv.tmp").replace(out / "episodes.csv")
-    summary.to_csv(out / "summary.csv.tmp", index=False)
-    (out / "summary.csv.tmp").replace(out / "summary.csv")
+    for name, table in (("episodes.csv", df.drop(columns=["route_group"])), ("summary.csv", summary)):
+        with atomic_path(out / name) as tmp:
+            table.to_csv(tmp, index=False)
     hist = []
     for driver in (registry.role("reference"), registry.role("prior")):
         sel = [r for r in rows if r["driver"] == driver and r["route"] != "random"]

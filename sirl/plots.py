@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from sirl import registry
+from sirl.common.atomic import atomic_path
 from sirl.envs.town import CONNECTOR, NAMED_ROUTES, TURN_NAMES, TownMap, default_town
 
 DPI = 180  # PNGs: sharp at print size, small enough for the README
@@ -105,9 +106,8 @@ def save_figure(fig: plt.Figure, out: str | Path, dpi: int = DPI) -> Path:
     """Save atomically (temp file, then rename), cropped to what is drawn (a legend outside the axes included)."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp" + out.suffix)
-    fig.savefig(tmp, dpi=dpi, bbox_inches="tight", pad_inches=STYLE["savefig.pad_inches"])
-    tmp.replace(out)
+    with atomic_path(out, out.suffix) as tmp:  # savefig's format: the suffix
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", pad_inches=STYLE["savefig.pad_inches"])
     plt.close(fig)
     return out
 

@@ -33,9 +33,10 @@ from typing import Any
 from sirl import registry
 from sirl.common import runcode, threads
 from sirl.common import spec as run_spec
-from sirl.common.atomic import write_json_atomic
+from sirl.common.atomic import atomic_path, write_json_atomic
 from sirl.common.pool import exit_with_parent, worker_pool  # noqa: F401 (the probes' pool is the runner's)
 from sirl.common.precision import cpu_model
+from sirl.common.runlock import open_lock
 from sirl.common.spec import TRAFFIC_DEFAULT, TrainSpec, freeze, thaw
 from sirl.config import EVAL_SEED, SCHEMA, RunConfig
 from sirl.errors import InputError
@@ -184,7 +185,7 @@ def execute(s: RunSpec, root: str | Path, position: int | None = None,
     if done.exists():
         return json.loads(done.read_text())
     run_dir.mkdir(parents=True, exist_ok=True)
-    with (run_dir / ".lock").open("w") as lock:
+    with open_lock(run_dir / ".lock", "the runner's lock of the run") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # two grids asking for the same run: one computes, the other waits
         if done.exists():
             return json.loads(done.read_text())
@@ -260,9 +261,8 @@ def adopt_training(donor: str | Path, run_dir: str | Path) -> None:
     donor, run_dir = Path(donor), Path(run_dir)
     for name in ("run.json", "episodes.csv", "first_episode_actions.csv", "model.zip"):
         if (donor / name).exists():
-            tmp = run_dir / f".{name}.adopt"
-            shutil.copyfile(donor / name, tmp)
-            tmp.replace(run_dir / name)
+            with atomic_path(run_dir / name) as tmp:
+                shutil.copyfile(donor / name, tmp)
 
 
 def drive_expert(s: RunSpec, first_seed: int | None = None, episodes: int | None = None) -> list[dict]:

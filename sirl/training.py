@@ -21,7 +21,7 @@ import gymnasium as gym
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sirl import registry
-from sirl.common.atomic import write_csv_atomic, write_json_atomic
+from sirl.common.atomic import atomic_path, write_bytes_atomic, write_csv_atomic, write_json_atomic
 from sirl.common.interrupts import deferred
 from sirl.common.runcheck import check_model
 from sirl.common.runlock import locked
@@ -152,10 +152,8 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     if model.num_timesteps < spec.steps:
         model.learn(spec.steps - model.num_timesteps, callback=[log, *saver, *callbacks], progress_bar=progress_bar,
                     tb_log_name=spec.method, reset_num_timesteps=start is None)  # fmt: skip
-    tmp = out / ".model.tmp.zip"
-    with deferred():  # Ctrl-C waits for the save to finish
+    with deferred(), atomic_path(out / "model.zip", ".zip") as tmp:  # Ctrl-C waits for the save to finish
         model.save(tmp)
-        tmp.replace(out / "model.zip")
     checkpoint.clear(out)
     env.close()
     return model, log.rows
@@ -195,20 +193,17 @@ def export_policy(run_dir: str | Path, out: str | Path) -> Path:
     """Write the actor weights of the run in ``run_dir`` to ``out/policy.pt``, with its ``run.json`` and
     ``episodes.csv``: a small run that :func:`load` (``sirl evaluate``, ``sirl render --run``) can drive, without
     the critics, the optimisers or the replay buffer (SIRL route00: about 1 MB against its 12 MB model.zip)."""
-    import shutil
-
     import torch
 
     model, _ = load(run_dir)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     weights = {k: v.detach().cpu().clone() for k, v in model.policy.actor.state_dict().items()}
-    tmp = out / f".{POLICY_FILE}.tmp"
-    torch.save(weights, tmp)
-    tmp.replace(out / POLICY_FILE)
+    with atomic_path(out / POLICY_FILE) as tmp:
+        torch.save(weights, tmp)
     for name in ("run.json", "episodes.csv"):
         if (Path(run_dir) / name).exists():
-            shutil.copyfile(Path(run_dir) / name, out / name)
+            write_bytes_atomic(out / name, (Path(run_dir) / name).read_bytes())
     return out / POLICY_FILE
 
 

@@ -15,6 +15,7 @@ import sys
 from sirl import registry
 from sirl.cli.parser import DRIVERS, ROUTES, UsageError, _device, _keys, build_parser  # noqa: F401 (the API)
 from sirl.common import interrupts, limits
+from sirl.common.atomic import atomic_path
 from sirl.errors import InputError
 
 
@@ -184,12 +185,9 @@ def render(args) -> int:
     info = run_episode(env, driver, args.seed, on_step=frame, max_steps=steps).info
     env.close()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(args.out).with_suffix(".tmp.gif")
-    try:
+    # atomic: a half-written GIF is never left under the final name, and a failed write leaves no temp file
+    with atomic_path(args.out, ".gif") as tmp:
         imageio.mimsave(tmp, frames, duration=1000 * args.every / args.fps, loop=0)
-        tmp.replace(args.out)  # atomic: a half-written GIF is never left under the final name
-    finally:
-        tmp.unlink(missing_ok=True)  # whatever failed, no X.tmp.gif left behind
     print(f"wrote {args.out}: {len(frames)} frames, metrics {json.dumps(info['metrics'])}")
     return 0
 

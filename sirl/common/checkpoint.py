@@ -45,8 +45,12 @@ _PREFIX, _TMP = "step_", ".tmp-"
 
 
 def checkpoint_dir(out: str | Path) -> Path:
-    """Where the checkpoints of the run in ``out`` live."""
-    return Path(out) / "checkpoints"
+    """Where the checkpoints of the run in ``out`` live; an :class:`InputError` when that name is a link (its
+    target would receive the checkpoints and never be cleared)."""
+    path = Path(out) / "checkpoints"
+    if path.is_symlink():
+        raise InputError(f"{str(path)!r} is a link; allowed: a directory of the run's own (or nothing); remove it")
+    return path
 
 
 def _step_of(path: Path) -> int | None:

@@ -5,6 +5,10 @@ run.json of one beside the model of the other); the second gets :class:`RunDirBu
 the holder's pid, before it writes anything. The kernel drops an ``flock`` when its holder dies, however it
 dies, so a lock left by a killed process is stale by construction: the next writer takes it (and says so).
 The experiment runner's own per-run lock (``DIR/.lock``, waited for) is another file, taken around this one.
+
+Both are opened by :func:`open_lock`: never through a link (``O_NOFOLLOW``), and only when the name is a plain
+file of one link (or nothing yet, then created): a lock name planted as a link to another file would
+otherwise have that file truncated.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import fcntl
 import functools
 import inspect
 import os
+import stat
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -25,6 +30,23 @@ LOCK_NAME = ".writer.lock"
 
 class RunDirBusy(InputError):
     """Another live process is writing into the run directory."""
+
+
+def open_lock(path: str | Path, why: str = "a lock file"):
+    """``path`` opened for reading and writing (created if missing, never truncated), as a text file; an
+    :class:`InputError` naming it when it is a link, not a plain file, or a file with other names (a hard link)."""
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    except OSError as e:
+        raise InputError(f"{str(path)!r} ({why}): cannot be opened ({e.strerror}); allowed: a plain file, not a "
+                         "link; remove it") from None  # fmt: skip
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1:
+        os.close(fd)
+        raise InputError(f"{str(path)!r} ({why}): not a plain file of its own (a hard link or a special file); "
+                         "remove it")  # fmt: skip
+    return os.fdopen(fd, "r+")
 
 
 @contextlib.contextmanager
@@ -39,7 +61,7 @@ def hold(out: str | Path) -> Iterator[Path]:
     created = [p for p in [out, *out.parents] if not p.exists()]
     out.mkdir(parents=True, exist_ok=True)
     path = out / LOCK_NAME
-    f = path.open("a+")
+    f = open_lock(path, "the run's writer lock")
     try:
         fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
