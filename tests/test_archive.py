@@ -11,7 +11,8 @@ from types import SimpleNamespace
 import pandas as pd
 import pytest
 
-from sirl.experiments import archive, probes
+from sirl.errors import InputError
+from sirl.experiments import archive, manifest, probes
 from sirl.runner import eval_episodes, is_done, run_grid, spec, training_episodes
 
 SHORT = {"time_limit_s": 6.0}  # 60-step episodes
@@ -164,8 +165,9 @@ def test_restore_keeps_the_cache_files_and_writes_result_last(grid, tmp_path):
     run = tmp_path / "cache" / s.name()
     run.mkdir(parents=True)
     (run / "eval.csv").write_text("kept\n")  # a file the cache has wins
-    (tmp_path / "archive" / s.name() / "result.json.gz").unlink()  # an archive cut off before its last file
-    assert archive.restore([s], tmp_path / "cache", tmp_path / "archive") == []
+    (tmp_path / "archive" / s.name() / "result.json.gz").unlink()  # an archive that lost its last file
+    with pytest.raises(InputError, match=rf"run '{s.name()}': file 'result.json.gz' is listed in SHA256SUMS but "):
+        archive.restore([s], tmp_path / "cache", tmp_path / "archive")
     assert not (run / "result.json").exists()
     archive.save([s], root, tmp_path / "archive2")
     assert archive.restore([s], tmp_path / "cache", tmp_path / "archive2") == [s.name()]
@@ -247,6 +249,8 @@ def test_rekey_renames_the_runs_of_the_older_scheme_once_and_keeps_their_files(g
     result = json.loads(gzip.decompress((other / "result.json.gz").read_bytes()))
     (other / "result.json.gz").write_bytes(gzip.compress(json.dumps({**result, "key": "0" * 12}).encode()))
     [old] = [d.name for d in (tmp_path / "a").iterdir() if d.name.startswith("sparse-expert_")]
+    (tmp_path / "a" / manifest.SUMS).unlink()  # an archive of the older scheme, listed as it was committed
+    manifest.bless(tmp_path / "a")
     assert old != done[1].name()
     assert archive.restore(done, tmp_path / "cache", tmp_path / "a") == [], "under their old names: lost"
     assert archive.rekey(tmp_path / "a") == [(old, done[1].name())]
@@ -257,11 +261,11 @@ def test_rekey_renames_the_runs_of_the_older_scheme_once_and_keeps_their_files(g
     assert archive.rekey(tmp_path / "a") == [], "once"
     log = (tmp_path / "a" / archive.RENAMED).read_text().splitlines()
     assert log[0] == "old,new" and log[1].endswith(f",{done[1].name()}") and len(log) == 2
-    assert archive.restore(done, tmp_path / "cache2", tmp_path / "a") == [done[1].name()]
+    assert archive.restore(done, tmp_path / "cache2", tmp_path / "a") == [done[1].name()], "the manifest followed"
+    assert not manifest.problems(tmp_path / "a")
 
 
 def test_tabulating_from_the_archive_alone_names_the_runs_it_lacks(grid, tmp_path):
-    from sirl.errors import InputError
     from sirl.experiments import StudyRun
 
     root, done, never = grid

@@ -4,7 +4,8 @@ One module a job:
 
 - :mod:`~sirl.experiments.config`: ``configs/`` loaded and validated (profiles, the paper's numbers, studies);
 - :mod:`~sirl.experiments.grids`: the runs of a study;
-- :mod:`~sirl.experiments.archive`: the finished runs' results kept in the repository (``data/PROFILE/runs/``);
+- :mod:`~sirl.experiments.archive`: the finished runs' results kept in the repository (``data/PROFILE/runs/``), and
+  :mod:`~sirl.experiments.manifest` its SHA-256 sums, checked at every read;
 - :mod:`~sirl.experiments.stats`: means and Student-t intervals over seeds;
 - :mod:`~sirl.experiments.tables`: the paper's tables; :mod:`~sirl.experiments.studies`: the studies', one module a
   study;
@@ -107,11 +108,12 @@ class StudyRun:
 
     def cached(self) -> StudyRun:
         """Keep only the runs finished in :attr:`runs` or archived (a partial grid, tabulated without computing);
-        the finished runs not archived yet are archived."""
+        the finished runs not archived yet are archived (first: a save that was stopped is completed before the
+        archive is checked against its manifest and restored)."""
         from sirl.runner import is_done
 
-        self.restore()
         self.archive_runs()
+        self.restore()
         self.specs = [s for s in self.specs if is_done(s, self.runs)]
         return self
 
@@ -143,8 +145,8 @@ class StudyRun:
         raise ValueError(f"compute: bad value {compute!r}; allowed: True, False or 'archive'")
 
     def restore(self) -> list[str]:
-        """Copy the archived runs this cache lacks into it (:func:`sirl.experiments.archive.restore`); returns
-        their names."""
+        """Copy the archived runs this cache lacks into it (:func:`sirl.experiments.archive.restore`: the archive
+        checked against its manifest first); returns their names."""
         from sirl.experiments import archive
 
         return archive.restore(self.specs, self.runs, self.archive)

@@ -35,13 +35,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--archive-only", action="store_true",
                     help="compute nothing: archive the finished runs (data/PROFILE/runs/) and stop")  # fmt: skip
     args = ap.parse_args(argv)
-    try:  # a bad study or profile: one line and exit 2, before anything runs
+    # a bad study or profile, or an archive that differs from its manifest (naming the run and the file): one
+    # line and exit 2, before anything runs. The finished runs are archived first (completing a save that was
+    # stopped), then the archive is checked and restored.
+    try:
         runs = [study(name, args.profile, args.runs_dir, args.data_dir) for name in args.studies]
+        specs = seed_major(list(dict.fromkeys(s for r in runs for s in r.specs)))
+        early = archive.save(specs, runs[0].runs, runs[0].archive)
+        restored = archive.restore(specs, runs[0].runs, runs[0].archive)
     except InputError as e:
         print(f"python -m sirl.experiments: error: {e}", file=sys.stderr)
         return 2
-    specs = seed_major(list(dict.fromkeys(s for r in runs for s in r.specs)))
-    restored = archive.restore(specs, runs[0].runs, runs[0].archive)
     print(f"{len(specs)} runs of {', '.join(args.studies)} ({args.profile}) in {runs[0].runs}; "
           f"{len(restored)} restored from {runs[0].archive}", flush=True)  # fmt: skip
     try:
@@ -49,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
             run_grid(specs, runs[0].runs, workers=args.workers, progress=False,
                      checkpoint_every=runs[0].profile.checkpoint_every)  # fmt: skip
     finally:
-        saved = archive.save(specs, runs[0].runs, runs[0].archive)
+        saved = early + archive.save(specs, runs[0].runs, runs[0].archive)
         print(f"{len(saved)} runs archived in {runs[0].archive}", flush=True)
         for r in runs:  # what each study has in the archive, with the CPU and wall time of each run
             write_table(archive.coverage(r.specs, r.archive), r.archive / f"COVERAGE_{r.study.name}.csv")

@@ -9,6 +9,9 @@ behind it (:func:`sirl.common.spec.key_of`), so an archived run is only ever res
 same run code (:func:`rekey` renames the runs of an older key scheme). What needs the model (renders,
 :func:`~sirl.experiments.probes.ensemble_spread`, a new
 ``rl_only_evals``, ``penalised_where_runs`` or ``fresh_evals`` length) skips a restored run.
+
+Every file archived is listed with its SHA-256 in the archive's manifest (:mod:`sirl.experiments.manifest`,
+``data/PROFILE/runs/SHA256SUMS``); :func:`restore` checks the whole archive against it before it copies anything.
 """
 
 from __future__ import annotations
@@ -16,9 +19,13 @@ from __future__ import annotations
 import gzip
 import io
 import shutil
+import tempfile
+import zlib
 from pathlib import Path
 
-from sirl.common.atomic import write_bytes_atomic
+from sirl.common.atomic import DIR_MODE, write_bytes_atomic
+from sirl.errors import InputError
+from sirl.experiments import manifest
 
 # what the tables read of a run (``result.json`` last: it marks the run finished)
 FILES = (
@@ -55,11 +62,22 @@ def _gzip_bytes(name: str, data: bytes) -> bytes:
     return buf.getvalue()
 
 
+def _listed(archive: Path, src: Path, dst: Path) -> list[str]:
+    """The files of the archived run ``dst`` that the manifest lacks and that are what :func:`save` writes from the
+    finished run ``src`` (the same bytes): a save stopped between a run's folder and its manifest lines."""
+    sums, out = manifest.read(archive), []
+    for f in sorted(dst.glob("*.gz")):
+        origin = src / f.name[: -len(".gz")]
+        if f"{dst.name}/{f.name}" not in sums and origin.is_file() and f.read_bytes() == _gzip(origin):
+            out.append(f.name)
+    return out
+
+
 def save(specs, runs: str | Path, archive: str | Path) -> list[str]:
     """Copy each finished run of ``specs`` in ``runs`` to ``archive/NAME/`` (every file of :data:`FILES` it has,
-    as ``FILE.gz``). Of a run already archived, only the files the archive lacks are added (the ensemble-alone
-    episodes driven after the run was archived); the archived ones are left as they are. Returns the names of the
-    runs archived or added to now."""
+    as ``FILE.gz``), listing each file in the archive's manifest (:mod:`sirl.experiments.manifest`). Of a run
+    already archived, only the files the archive lacks are added (the ensemble-alone episodes driven after the run
+    was archived); the archived ones are left as they are. Returns the names of the runs archived or added to now."""
     runs, archive, saved = Path(runs), Path(archive), []
     for s in specs:
         src, dst = runs / s.name(), archive / s.name()
@@ -69,24 +87,43 @@ def save(specs, runs: str | Path, archive: str | Path) -> list[str]:
             new = [f for f in _files(src) if not (dst / f"{f.name}.gz").is_file()]
             for f in new:
                 write_bytes_atomic(dst / f"{f.name}.gz", _gzip(f))
+            unlisted = _listed(archive, src, dst)
+            if unlisted:
+                manifest.update(archive, dst.name, unlisted)
             saved += [s.name()] if new else []
             continue
-        tmp = dst.with_name(dst.name + ".partial")
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
+        archive.mkdir(parents=True, exist_ok=True)
+        for stale in archive.glob(f".{dst.name}.*{manifest.PARTIAL}"):  # left by a save that was stopped
+            shutil.rmtree(stale, ignore_errors=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", suffix=manifest.PARTIAL, dir=archive))
+        tmp.chmod(DIR_MODE)
         for f in _files(src):
-            (tmp / f"{f.name}.gz").write_bytes(_gzip(f))
+            write_bytes_atomic(tmp / f"{f.name}.gz", _gzip(f))
         shutil.rmtree(dst, ignore_errors=True)
         tmp.rename(dst)
+        manifest.update(archive, dst.name, sorted(f.name for f in dst.iterdir()), fresh=True)
         saved.append(s.name())
     return saved
+
+
+def _unzipped(path: Path) -> bytes:
+    """An archived file's bytes, decompressed; an :class:`InputError` naming the run and the file when it is not
+    a whole gzip."""
+    try:
+        return gzip.decompress(path.read_bytes())
+    except (OSError, EOFError, zlib.error) as e:
+        raise InputError(f"archive {str(path.parent.parent)!r}: run {path.parent.name!r}: file {path.name!r} is not "
+                         f"a readable gzip ({type(e).__name__}: {e})") from None  # fmt: skip
 
 
 def restore(specs, runs: str | Path, archive: str | Path) -> list[str]:
     """Copy each run of ``specs`` that ``archive`` holds and ``runs`` has not finished into ``runs/NAME/``
     (``result.json`` last, so an interrupted restore leaves the run unfinished). A file the cache already has is
-    kept. Returns the names of the runs restored."""
+    kept. The whole archive is checked against its manifest first (:func:`sirl.experiments.manifest.verify`: an
+    :class:`InputError` naming the run and the file that changed, is missing or is not listed). Returns the names
+    of the runs restored."""
     runs, archive, restored = Path(runs), Path(archive), []
+    manifest.verify(archive)
     for s in specs:
         src, dst = archive / s.name(), runs / s.name()
         if not (src / f"{DONE}.gz").is_file() or (dst / DONE).is_file():
@@ -95,7 +132,7 @@ def restore(specs, runs: str | Path, archive: str | Path) -> list[str]:
         names = [f.name[: -len(".gz")] for f in sorted(src.glob("*.gz"))]
         for name in sorted(names, key=lambda n: n == DONE):
             if not (dst / name).exists():
-                write_bytes_atomic(dst / name, gzip.decompress((src / f"{name}.gz").read_bytes()))
+                write_bytes_atomic(dst / name, _unzipped(src / f"{name}.gz"))
         restored.append(s.name())
     return restored
 
@@ -108,7 +145,7 @@ def _read_result(run: Path) -> tuple[dict, bool]:
     import json
 
     if (run / f"{DONE}.gz").is_file():
-        return json.loads(gzip.decompress((run / f"{DONE}.gz").read_bytes())), True
+        return json.loads(_unzipped(run / f"{DONE}.gz")), True
     return json.loads((run / DONE).read_text()), False
 
 
@@ -118,15 +155,17 @@ def rekey(root: str | Path) -> list[tuple[str, str]]:
     schema (``config``, ``schema``, ``run_code_version``, ``key``, ``name``). Only a run whose recorded key is the
     one its own key scheme gives at this :data:`~sirl.common.runcode.RUN_CODE_VERSION` is renamed (anything else was
     computed by other run code, and keeps its name); a name already taken is an error. The renames are appended
-    to ``root/RENAMED.csv``; returns them."""
-    import csv
+    to ``root/RENAMED.csv``; returns them. An archive with a manifest is checked against it first, and its lines
+    follow the runs renamed (the rewritten ``result.json.gz`` hashed again)."""
     import json
 
     from sirl.common import runcode
-    from sirl.errors import InputError
     from sirl.runner import from_result
 
     root, renames = Path(root), []
+    sums = manifest.read(root)
+    if sums:
+        manifest.verify(root)
     for run in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.endswith(".partial")):
         if not ((run / DONE).is_file() or (run / f"{DONE}.gz").is_file()):
             continue
@@ -152,27 +191,35 @@ def rekey(root: str | Path) -> list[tuple[str, str]]:
             write_bytes_atomic(run / DONE, blob)
         run.rename(target)
         renames.append((run.name, target.name))
-    if renames:
+        if sums:
+            manifest.rename(root, run.name, target.name, [f"{DONE}.gz"] if zipped else [])
+    if renames:  # appended: the file written afresh and renamed over the old (never written through a link)
         log = root / RENAMED
-        fresh = not log.exists()
-        with log.open("a", newline="") as f:
-            w = csv.writer(f)
-            if fresh:
-                w.writerow(["old", "new"])
-            w.writerows(renames)
+        old = log.read_bytes() if log.is_file() else b"old,new\r\n"  # csv's line ends, as written before
+        write_bytes_atomic(log, old + "".join(f"{a},{b}\r\n" for a, b in renames).encode())
     return renames
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m sirl.experiments.archive rekey DIR...``: rename the runs of an older key scheme in each DIR."""
+    """``python -m sirl.experiments.archive rekey DIR...``: rename the runs of an older key scheme in each DIR.
+    ``manifest DIR...``: list in each archive's manifest the files it lacks (runs archived by code older than the
+    manifest), as they are now; a listed file that changed or is missing is an error (exit 2)."""
     import argparse
+    import sys
 
     ap = argparse.ArgumentParser(prog="python -m sirl.experiments.archive", description=main.__doc__)
-    ap.add_argument("command", choices=["rekey"])
+    ap.add_argument("command", choices=["rekey", "manifest"])
     ap.add_argument("dirs", nargs="+", help="archives (data/PROFILE/runs) or runs caches (runs/PROFILE)")
     args = ap.parse_args(argv)
-    for d in args.dirs:
-        print(f"{d}: {len(rekey(d))} runs renamed")
+    try:
+        for d in args.dirs:
+            if args.command == "rekey":
+                print(f"{d}: {len(rekey(d))} runs renamed")
+            else:
+                print(f"{d}: {len(manifest.bless(d))} files listed in {manifest.SUMS}")
+    except InputError as e:
+        print(f"python -m sirl.experiments.archive: error: {e}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -190,7 +237,7 @@ def coverage(specs, archive: str | Path):
     rows = []
     for s in specs:
         done = Path(archive) / s.name() / f"{DONE}.gz"
-        result = json.loads(gzip.decompress(done.read_bytes())) if done.is_file() else {}
+        result = json.loads(_unzipped(done)) if done.is_file() else {}
         rows.append({"run": s.name(), "method": s.method, "variant": dict(s.tags).get("variant"), "route": s.route,
                      "seed": s.seed, "steps": s.steps, "eval_routes": " ".join(s.routes),
                      "eval_episodes": s.eval_episodes, "archived": done.is_file(), "cpu": result.get("cpu"),
