@@ -27,6 +27,7 @@ import json
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any
 
+from sirl.common.limits import check_bounds
 from sirl.errors import InputError
 
 SCHEMA = 1  # the canonical form's layout: bump (with a migration in :func:`_upgrade`) when a section is reshaped
@@ -192,8 +193,10 @@ class RunConfig:
             if not isinstance(raw, dict) or sorted(set(raw) - set(allowed)):
                 bad = sorted(set(raw) - set(allowed)) if isinstance(raw, dict) else raw
                 raise InputError(f"{where}.{name}: bad keys {bad!r}; allowed: {allowed}")
+            check_bounds(f"{where}.{name}", raw)  # the command line's bounds (a net_arch of 10**5 widths: refused)
             values = {k: tuple(v) if isinstance(v, list) and k != "hyper" else v for k, v in raw.items()}
             sections[name] = section(**values)
+        check_bounds(where, {"seed": d["seed"]})
         return cls(d["seed"], **sections)
 
     def canonical(self) -> dict[str, Any]:

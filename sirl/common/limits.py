@@ -5,6 +5,10 @@ The upper bounds make a huge value refused with a message naming it instead of e
 useful. The env config's bounds (``{"obstacles": 10**20}`` would hang a reset) are the env's own:
 :data:`sirl.envs.config.ENV_MAX`, checked by :func:`sirl.envs.config.validate_config`, which :func:`check_args`
 calls for ``train``.
+
+The same bounds hold wherever else a value enters (:func:`check_bounds`): a profile or a study
+(``configs/*.yaml``, :mod:`sirl.experiments.config` and :mod:`sirl.experiments.grids`) and a run's ``run.json``
+(:meth:`sirl.config.RunConfig.from_dict`); :data:`KEY_FLAG` says which flag's bound each of their keys takes.
 """
 
 from __future__ import annotations
@@ -36,6 +40,63 @@ FLAG_MAX: dict[str, float] = {
     "--size": 4096,
 }
 NET_ARCH_MAX = (16, 4096)  # --net-arch: at most this many layers of at most this width
+
+
+#: a key of a profile, a study or a run configuration -> the flag whose bound (:data:`FLAG_MAX`) it takes
+KEY_FLAG: dict[str, str] = {
+    "seed": "--seed",
+    "seeds": "--seed",
+    "steps": "--steps",
+    "long_steps": "--steps",
+    "budget": "--steps",
+    "eval_episodes": "--episodes",
+    "episodes": "--episodes",
+    "checkpoint_every": "--checkpoint-every",
+    "n_agents": "--n-agents",
+    "n_samples": "--n-samples",
+    "interval_m": "--interval-m",
+    "flagged_interval_m": "--interval-m",
+    "sigma_psi": "--sigma-psi",
+    "target_entropy": "--target-entropy",
+    "bc_weight": "--bc-weight",
+}
+NESTED = ("hyper", "env_config", "options")  # mappings of keys checked in turn (hyper-parameters, env config)
+
+
+def _above(value, hi: float) -> bool:
+    """Whether ``value`` (a number, or a list of them) has a number above ``hi``."""
+    values = value if isinstance(value, list | tuple) else [value]
+    return any(isinstance(v, int | float) and not isinstance(v, bool) and v > hi for v in values)
+
+
+def _net_arch_bad(value) -> bool:
+    """Whether a ``net_arch`` (widths, or SB3's ``{pi: widths, qf: widths}``) is above :data:`NET_ARCH_MAX`."""
+    layers, width = NET_ARCH_MAX
+    lists = list(value.values()) if isinstance(value, dict) else [value]
+    return any(isinstance(w, list | tuple) and (len(w) > layers or _above(w, width)) for w in lists)
+
+
+def check_bounds(where: str, values: dict) -> None:
+    """Raise :class:`InputError` naming ``where``, the key, the value and the bound when a value of ``values`` (a
+    profile's or a study's keys, a section of ``run.json``) is above the bound of its flag (:data:`KEY_FLAG`), its
+    env config key (:data:`sirl.envs.config.ENV_MAX`) or :data:`NET_ARCH_MAX`; the mappings :data:`NESTED` are
+    checked key by key. Only the bounds: every other check stays where it was."""
+    from sirl.envs.config import ENV_MAX
+
+    for key, v in values.items():
+        if key in NESTED and isinstance(v, dict):
+            check_bounds(f"{where}.{key}", v)
+            continue
+        if key == "net_arch" and _net_arch_bad(v):
+            layers, width = NET_ARCH_MAX
+            bound = f"at most {layers} layers, each of width at most {width} (the bound of --net-arch)"
+        elif key in KEY_FLAG and _above(v, FLAG_MAX[KEY_FLAG[key]]):
+            bound = f"at most {number_text(FLAG_MAX[KEY_FLAG[key]])} (the bound of {KEY_FLAG[key]})"
+        elif key in ENV_MAX and _above(v, ENV_MAX[key][0]):
+            bound = f"at most {number_text(ENV_MAX[key][0])} ({ENV_MAX[key][1]})"
+        else:
+            continue
+        raise InputError(f"{where}.{key}: bad value {v!r}; allowed: {bound}")
 
 
 def flag_error(name: str, value: float) -> str | None:

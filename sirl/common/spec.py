@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from sirl import registry
+from sirl.common.limits import check_bounds
 from sirl.config import SCHEMA, SECTIONS, TRAFFIC_DEFAULT, Pairs, RunConfig, default, freeze, plain, thaw
 from sirl.errors import InputError
 
@@ -78,6 +79,7 @@ class TrainSpec:
             got = sorted(d) if isinstance(d, dict) else type(d).__name__
             raise InputError(f"run.json: bad value {got!r}; allowed: an object with the keys "
                              f"{['schema', 'run_code_version', 'seed', *SECTIONS]}")  # fmt: skip
+        check_bounds("run.json", d)
         return cls(**{**d, "route": freeze(d["route"]), "env_config": freeze(normalised_options(d["env_config"])),
                       "hyper": freeze(d["hyper"])})  # fmt: skip
 

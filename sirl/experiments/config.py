@@ -17,6 +17,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+from sirl.common.limits import check_bounds
 from sirl.errors import InputError
 from sirl.registry import CONFIGS
 
@@ -78,10 +79,12 @@ class Profile:
             _fail(f"{where}: checkpoint_every", self.checkpoint_every, "null or an integer >= 1")
 
     def replaced(self, where: str, **overrides) -> Profile:
-        """This profile with ``overrides`` (keys of :data:`PROFILE_KEYS`; lists become tuples)."""
+        """This profile with ``overrides`` (keys of :data:`PROFILE_KEYS`; lists become tuples), each within the
+        bounds of the command line (:func:`sirl.common.limits.check_bounds`)."""
         unknown = sorted(set(overrides) - set(PROFILE_KEYS))
         if unknown:
             raise InputError(f"{where}: unknown keys {unknown}; allowed: {list(PROFILE_KEYS)}")
+        check_bounds(where, overrides)
         tuples = {f.name for f in fields(self) if f.type.startswith("tuple")}
         values = {k: tuple(v) if k in tuples and isinstance(v, list) else v for k, v in overrides.items()}
         return replace(self, **values)

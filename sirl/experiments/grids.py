@@ -27,6 +27,7 @@ import re
 from pathlib import Path
 
 from sirl import registry
+from sirl.common.limits import check_bounds
 from sirl.errors import InputError
 from sirl.experiments.config import Study, load_study
 from sirl.registry import CONFIGS
@@ -122,10 +123,12 @@ def _group(study: Study, g: dict, i: int, table: dict) -> list[RunSpec]:
         raise InputError(f"{study.path.name}: {where}: sigma_psi must be a list, variants a mapping, tag_hyper a list")
     variants = {label: _resolved(study, table, label) if label in table else overrides
                 for label, overrides in variants.items()}  # fmt: skip
+    check_bounds(f"{study.path.name}: {where}", {"eval_episodes": n_eval, "sigma_psi": sigmas})  # the CLI's bounds
     out = []
     for method in methods:
         learns = registry.get(method).learns
         steps = _budget(study, _value(study, g.get("budget", "steps")), f"{where}.budget") if learns else 0
+        check_bounds(f"{study.path.name}: {where}", {"budget": steps})
         for route in routes:
             if eval_routes == "train":
                 evals = (route,)
@@ -141,6 +144,8 @@ def _group(study: Study, g: dict, i: int, table: dict) -> list[RunSpec]:
                 if not isinstance(variant_env, dict):
                     raise InputError(f"{study.path.name}: {where}.variants[{label!r}].env_config: bad value "
                                      f"{variant_env!r}; allowed: a mapping of env config keys")  # fmt: skip
+                bounded = {**hyper, "sigma_psi": variant_sigma, "env_config": variant_env}
+                check_bounds(f"{study.path.name}: {where}.variants[{label!r}]", bounded)
                 tags = {"variant": label} if label is not None else {}
                 tags.update({k: hyper[k] for k in tag_keys if k in hyper})
                 for sigma in sigmas:
