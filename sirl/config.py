@@ -32,6 +32,11 @@ from sirl.errors import InputError
 SCHEMA = 1  # the canonical form's layout: bump (with a migration in :func:`_upgrade`) when a section is reshaped
 EVAL_SEED = 10_000  # evaluation episode i of a run with seed s: seed EVAL_SEED + 100 s + i (EvalConfig.seed_base)
 TRAFFIC_DEFAULT = "dense"  # the paper's tables: dense traffic
+# periodic evaluation during training (run control, not part of a run): episode i of a run with seed s has seed
+# PERIODIC_EVAL_SEED + 10**6 s + i, above every training seed (< 2**32, the first training episode's; the later
+# ones continue its stream) and every final evaluation's (EVAL_SEED + 100 s + i; sirl evaluate's 1000 + i)
+PERIODIC_EVAL_SEED = 2**40
+LOG_EVERY = 1000  # training scalars (losses, w, sigma_pi, ...) go to TensorBoard every this many env steps
 
 
 def _absent(value: Any) -> dict:

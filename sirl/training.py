@@ -27,7 +27,7 @@ from sirl.common.runcheck import check_model
 from sirl.common.runlock import locked
 from sirl.common.spec import TRAFFIC_DEFAULT, TrainSpec
 from sirl.common.threads import set_training_threads
-from sirl.config import PRIOR_FIELDS, PriorConfig, ShapingConfig, split_options
+from sirl.config import LOG_EVERY, PRIOR_FIELDS, PriorConfig, ShapingConfig, split_options
 from sirl.errors import InputError
 
 PRIOR_OPTIONS = PRIOR_FIELDS  # make_env's arguments that are the prior's (sirl.config.PriorConfig)
@@ -98,7 +98,8 @@ def make_model(spec: TrainSpec, env: gym.Env, tensorboard_log: str | None = None
 @locked("out")  # one writer per run directory (sirl.common.runlock)
 def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_first_episode: bool = False,
           callbacks: list[BaseCallback] | tuple = (), checkpoint_every: int | None = None,
-          resume: bool = False, config=None):  # fmt: skip
+          resume: bool = False, config=None, eval_every: int | None = None, eval_episodes: int = 1,
+          log_every: int | None = LOG_EVERY):  # fmt: skip
     """Train ``spec`` for ``spec.steps`` env steps; writes ``out/run.json``, ``out/episodes.csv``, ``out/model.zip``.
 
     ``record_first_episode``: also ``out/first_episode_actions.csv`` (executed actions and the prior, per step).
@@ -111,6 +112,12 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     checkpoints) is removed first. ``config``: the run configuration ``run.json`` records (a runner's run, with its
     evaluation section; default ``spec``'s own, :meth:`sirl.config.RunConfig.from_spec`). Returns ``(model, rows of
     episodes.csv)``.
+
+    Run control beside the spec (none changes the run's numbers, none is part of its key): ``eval_every``: every
+    this many env steps, ``eval_episodes`` episodes of the deterministic policy on seeds of their own
+    (:class:`sirl.callbacks.PeriodicEval`), in ``out/eval_periodic.csv`` and TensorBoard; ``log_every``: the
+    training scalars written to TensorBoard every this many env steps (:class:`sirl.callbacks.ScalarLog`; None:
+    at episode ends only).
     """
     from sirl.callbacks import Checkpointer, EpisodeLog
     from sirl.common import checkpoint
@@ -119,9 +126,14 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
         raise InputError(
             f"spec: bad value {spec!r}; allowed: a sirl.common.spec.TrainSpec (see sirl.common.spec.train_spec)"
         )
+    cadences = {"checkpoint_every": checkpoint_every, "eval_every": eval_every, "log_every": log_every}
+    for name, every in {**cadences, "eval_episodes": eval_episodes}.items():
+        if (every is not None or name == "eval_episodes") and not (
+            isinstance(every, int) and not isinstance(every, bool) and every >= 1
+        ):
+            allowed = "an integer >= 1 (episodes)" if name == "eval_episodes" else "None or an integer >= 1 (env steps)"
+            raise InputError(f"{name}: bad value {every!r}; allowed: {allowed}")
     every = checkpoint_every
-    if every is not None and not (isinstance(every, int) and not isinstance(every, bool) and every >= 1):
-        raise InputError(f"checkpoint_every: bad value {every!r}; allowed: None or an integer >= 1 (env steps)")
     set_training_threads()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -149,6 +161,7 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
         else:
             log.path.unlink(missing_ok=True)
     saver = [Checkpointer(out, every, log)] if every else []
+    saver += _run_control(spec, out, eval_every, eval_episodes, log_every)
     if model.num_timesteps < spec.steps:
         model.learn(spec.steps - model.num_timesteps, callback=[log, *saver, *callbacks], progress_bar=progress_bar,
                     tb_log_name=spec.method, reset_num_timesteps=start is None)  # fmt: skip
@@ -159,6 +172,18 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     checkpoint.clear(out)
     env.close()
     return model, log.rows
+
+
+def _run_control(spec: TrainSpec, out: Path, eval_every: int | None, episodes: int, log_every: int | None) -> list:
+    """The callbacks of :func:`train`'s run control: the training scalars' cadence, the periodic evaluation."""
+    from sirl.callbacks import PeriodicEval, ScalarLog, periodic_seeds
+
+    found = [ScalarLog(log_every)] if log_every else []
+    if eval_every:
+        seed = periodic_seeds(spec.seed, 1)[0]
+        found.append(PeriodicEval(out / "eval_periodic.csv", eval_every, episodes,
+                                  lambda: make_env(seed=seed, **spec.env_args()), spec.method, spec.seed))  # fmt: skip
+    return found
 
 
 def read_spec(run_dir: str | Path) -> TrainSpec:

@@ -80,7 +80,16 @@ def drive(env: TownEnv, until, max_steps: int = 2000, **kw):
     return out
 
 
-RUN_ARGS = ("progress_bar", "record_first_episode", "callbacks", "checkpoint_every", "resume")
+RUN_ARGS = (
+    "progress_bar",
+    "record_first_episode",
+    "callbacks",
+    "checkpoint_every",
+    "resume",
+    "eval_every",
+    "eval_episodes",
+    "log_every",
+)
 
 
 def train(method, route, steps, seed, out, sigma_psi=None, traffic="dense", env_config=None, **kw):

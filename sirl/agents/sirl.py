@@ -335,9 +335,13 @@ class SIRL(OffPolicyAlgorithm):
             for i, (done, info) in enumerate(zip(dones, infos, strict=True))
         ]
 
+    def peek_episode_stats(self) -> dict[str, float]:
+        """Mean fusion weight w and sigma_pi over the steps since the last :meth:`pop_episode_stats`."""
+        return {k: float(np.mean(v)) if v else float("nan") for k, v in self._episode_stats.items()}
+
     def pop_episode_stats(self) -> dict[str, float]:
         """Mean fusion weight w and sigma_pi over the steps since the last call (for per-episode logs)."""
-        out = {k: float(np.mean(v)) if v else float("nan") for k, v in self._episode_stats.items()}
+        out = self.peek_episode_stats()
         self._episode_stats = {"w": [], "sigma_pi": []}
         return out
 

@@ -39,6 +39,24 @@ SIRL_FLAGS = (
 )
 
 
+def _with_hyper_options(args, hyper: dict) -> float | None:
+    """``--hyper-file`` and ``--hyper`` added to ``hyper`` (:mod:`sirl.cli.hyper`); a key that a flag of its own
+    also gives (``--net-arch`` and ``--hyper net_arch=...``) is refused. Returns the run's sigma_psi."""
+    from sirl.cli.hyper import hyper_options
+
+    if args.eval_every is None and args.eval_episodes != 1:
+        raise UsageError("argument --eval-episodes: only with --eval-every N")
+    options = hyper_options(args.method, args.hyper, args.hyper_file)
+    flags = {"sigma_psi": args.sigma_psi, **hyper}
+    for key in options:
+        if flags.get(key) is not None:
+            raise UsageError(f"argument --hyper: {key!r} is also given by --{key.replace('_', '-')}; allowed: "
+                             "one of them")  # fmt: skip
+    sigma_psi = options.pop("sigma_psi", args.sigma_psi)
+    hyper.update(options)
+    return sigma_psi
+
+
 def train_cmd(args) -> int:
     from pathlib import Path
 
@@ -76,11 +94,13 @@ def train_cmd(args) -> int:
         env_config["requery_on_light_change"] = True  # the same
     if args.stop_line_hold:
         env_config["stop_line_hold"] = True  # the same
-    spec = train_spec(args.method, args.route, args.seed, args.steps, args.sigma_psi, args.traffic, env_config,
+    sigma_psi = _with_hyper_options(args, hyper)
+    spec = train_spec(args.method, args.route, args.seed, args.steps, sigma_psi, args.traffic, env_config,
                       hyper)  # fmt: skip
     finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches
     _, rows = train(spec, args.out, progress_bar=not args.no_progress, checkpoint_every=args.checkpoint_every,
-                    resume=args.resume)  # fmt: skip
+                    resume=args.resume, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                    log_every=args.log_every or None)  # fmt: skip
     if finished:
         print(f"{args.out} is already complete: model.zip and episodes.csv ({len(rows)} episodes); nothing to do")
     else:

@@ -11,7 +11,7 @@ from collections.abc import Callable
 from sirl import __version__, registry
 from sirl.common import limits
 from sirl.common.precision import PRECISIONS
-from sirl.config import TRAFFIC_DEFAULT, PriorConfig
+from sirl.config import LOG_EVERY, TRAFFIC_DEFAULT, PriorConfig
 from sirl.envs.config import TRAFFIC, WEATHERS
 from sirl.envs.town import NAMED_ROUTES
 from sirl.episode import MODES
@@ -133,11 +133,14 @@ def _driver(text: str) -> str:
 
 
 class _Help(argparse.HelpFormatter):
-    """``--help`` shows every option's default."""
+    """``--help`` shows an option's default where it has one: not for a required flag, a switch or an option that
+    is off (or the method's own) unless given, nor where its text already says it."""
 
     def _get_help_string(self, action) -> str:
         text = action.help or ""
-        if action.default is argparse.SUPPRESS or not action.option_strings or "%(default)" in text:
+        off = action.default is None or action.default is False or action.default == []
+        quiet = off or action.required or action.default is argparse.SUPPRESS or not action.option_strings
+        if quiet or "%(default)" in text or "default:" in text:
             return text
         return f"{text} (default: %(default)s)".strip()
 
@@ -185,71 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--every", type=_positive_int("--every"), default=1, help="keep every n-th frame")
     r.add_argument("--size", type=_positive_int("--size"), default=600, help="frame width and height [px]")
     r.add_argument("--zoom", type=_positive_float("--zoom"), default=1.0, help="ego view: x the default scale")
-    t = sub.add_parser("train", help="train a method; writes DIR/run.json, DIR/episodes.csv and DIR/model.zip",
-                       formatter_class=_Help)  # fmt: skip
-    t.add_argument("--method", choices=list(registry.learners()), default=registry.role("ours"), help="the method")
-    t.add_argument("--route", type=_route, default="route00", help=f"one of {ROUTES} or comma-separated nodes")
-    t.add_argument("--steps", type=_positive_int("--steps"), required=True, help="env steps")
-    t.add_argument("--seed", type=_seed, default=0, help="seed of everything in the run")
-    t.add_argument("--out", required=True, help="run directory")
-    t.add_argument("--sigma-psi", "--sigma-prior", dest="sigma_psi", type=_positive_float("--sigma-psi"),
-                   default=None, help="the prior's std sigma_psi in normalised action units (methods that take one); "
-                   "None: the method's default (SIRL 0.01, kl 0.1)")  # fmt: skip
-    t.add_argument("--sigma-psi-space", choices=["pretanh", "action"], default=None,
-                   help="the unit of sigma_psi (sirl, kl): pretanh (the prior's pre-tanh std) or action (its "
-                   "action-space std, carried into pre-tanh space by tanh's derivative); None: pretanh")  # fmt: skip
-    t.add_argument("--sigma-psi-hazard", type=_positive_float("--sigma-psi-hazard"), default=None,
-                   help="SIRL, beyond the paper: the prior's std where the sparse expert flags a hazard "
-                   "(a pedestrian, a light, a leader, a crossing, an obstacle), sigma_psi elsewhere "
-                   "(None: off)")  # fmt: skip
-    t.add_argument("--hazard-keys", type=_keys, default=None,
-                   help="SIRL, with --sigma-psi-hazard: the prior's flags that count as a hazard, e.g. hazard,swerve "
-                   "(swerve: where the sparse expert steers around an obstacle), or each with the action dimensions "
-                   "it holds tight, e.g. hazard:1,swerve:0+1 (0 steer, 1 throttle) (None: hazard)")  # fmt: skip
-    t.add_argument("--training-reward", choices=["tr", "infraction"], default=None,
-                   help="beyond the paper: the learner's reward, tr (the paper's) or infraction (less a "
-                   "penalty per collision and red light, as the driving score weighs them; metrics "
-                   "unchanged) (None: tr)")  # fmt: skip
-    t.add_argument("--lane-reward", type=_positive_float("--lane-reward"), default=None,
-                   help="beyond the paper: the per-step bound of a dense lane-keeping term taken from the learner's "
-                   "reward (TR's pose error made dense, and a penalty for leaving the road; metrics unchanged) "
-                   "(None: off)")  # fmt: skip
-    t.add_argument("--pose-features", action="store_true", default=None,
-                   help="beyond the paper: 2 observation entries more, the pose error TR charges at TR's scale "
-                   "(0.5 at its threshold; the observation's own entries are 0.06 and 0.03 there) "
-                   "(default: off)")  # fmt: skip
-    t.add_argument("--flagged-interval-m", type=_positive_float("--flagged-interval-m"), default=None,
-                   help="beyond the paper: the prior's query interval [m] while its last query flagged a swerve "
-                   "round an obstacle or a pedestrian (every 5 m elsewhere; None: off)")  # fmt: skip
-    t.add_argument("--requery-on-light-change", action="store_true", default=None,
-                   help="beyond the paper: the prior queried also where the next light changes its state, so that "
-                   "a held go is re-decided at amber (default: off)")  # fmt: skip
-    t.add_argument("--stop-line-hold", action="store_true", default=None,
-                   help="beyond the paper: the prior brakes where the car stands at a stop line on amber or red, "
-                   "whatever its noisy samples say (default: off)")  # fmt: skip
-    t.add_argument("--n-agents", type=_positive_int("--n-agents"), default=None,
-                   help="SIRL: learners in the ensemble (None: configs/methods.yaml, 3)")  # fmt: skip
-    t.add_argument("--fusion-space", choices=["pretanh", "action"], default=None,
-                   help="SIRL: where the policy and the prior are fused (None: pretanh)")  # fmt: skip
-    t.add_argument("--rl-uncertainty", choices=["total", "epistemic"], default=None,
-                   help="SIRL: the RL policy's std in the fusion (None: total)")  # fmt: skip
-    t.add_argument("--bc-weight", type=_number("--bc-weight", float, 0, strict=False), default=None,
-                   help="SIRL: weight of TD3+BC's cloning term in the actor loss (None: 0)")  # fmt: skip
-    t.add_argument("--target-entropy", type=_number("--target-entropy", float, -1e6, strict=True), default=None,
-                   help="SIRL: SAC's target entropy of each learner (None: -dim(A) = -2)")  # fmt: skip
-    t.add_argument("--precision", choices=list(PRECISIONS), default=None,
-                   help="SIRL: the gradient steps' arithmetic; bf16 (autocast, fp32 master weights) only where the "
-                   "device multiplies bf16 natively (AMX, AVX512-BF16, CUDA) (None: fp32)")  # fmt: skip
-    t.add_argument("--device", default=None, help="torch device of the learners: cpu, cuda, cuda:N "
-                   "(None: configs/methods.yaml, cpu)")  # fmt: skip
-    t.add_argument("--traffic", choices=list(TRAFFIC), default=TRAFFIC_DEFAULT, help="traffic density")
-    t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.add_argument("--env-config", type=_env_config, default=None, help='extra env config, JSON: {"time_limit_s": 8}')
-    t.add_argument("--net-arch", type=_net_arch, default=None,
-                   help="hidden layer widths of every network (None: configs/methods.yaml, 256,256)")  # fmt: skip
-    every = _positive_int("--checkpoint-every")
-    t.add_argument("--checkpoint-every", type=every, default=None, help="a checkpoint every N env steps")
-    t.add_argument("--resume", action="store_true", help="go on from the last checkpoint in DIR (same arguments)")
+    _train_parser(sub)
 
     e = sub.add_parser("evaluate", help="drive episodes with a trained model", formatter_class=_Help)
     e.add_argument("run_dir", help="a directory written by sirl train")
@@ -265,3 +204,76 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("run_dir", help="a directory written by sirl train")
     x.add_argument("--out", required=True, help="the policy-only run directory to write")
     return p
+
+
+def _train_parser(sub) -> None:
+    """``sirl train``'s arguments in three groups: the paper's method, beyond the paper, run control."""
+    t = sub.add_parser("train", help="train a method; writes DIR/run.json, DIR/episodes.csv and DIR/model.zip",
+                       formatter_class=_Help, description="Train a method on the town. Flags left out take the "
+                       "method's defaults (configs/methods.yaml, or its class's).")  # fmt: skip
+    paper = t.add_argument_group("the paper's method")
+    paper.add_argument("--method", choices=list(registry.learners()), default=registry.role("ours"),
+                       help="the method")  # fmt: skip
+    paper.add_argument("--route", type=_route, default="route00", help=f"one of {ROUTES} or comma-separated nodes")
+    paper.add_argument("--traffic", choices=list(TRAFFIC), default=TRAFFIC_DEFAULT, help="traffic density")
+    paper.add_argument("--sigma-psi", "--sigma-prior", dest="sigma_psi", type=_positive_float("--sigma-psi"),
+                       metavar="STD", help="the prior's std in normalised action units (sirl, kl; default: SIRL "
+                       "0.01, kl 0.1)")  # fmt: skip
+    paper.add_argument("--n-agents", type=_positive_int("--n-agents"), metavar="N",
+                       help="SIRL's ensemble size (default: 3)")  # fmt: skip
+    paper.add_argument("--net-arch", type=_net_arch, metavar="W,W",
+                       help="hidden layer widths of every network (default: 256,256)")  # fmt: skip
+    paper.add_argument("--env-config", type=_env_config, metavar="JSON",
+                       help='extra env config, JSON: {"time_limit_s": 8}')  # fmt: skip
+    paper.add_argument("--hyper", action="append", default=[], metavar="KEY=VALUE",
+                       help="a hyper-parameter of the agent section, e.g. gamma=0.98 or agent.batch_size=256 "
+                       "(repeatable; docs/agents.md lists the keys)")  # fmt: skip
+    paper.add_argument("--hyper-file", metavar="FILE.yaml", help="hyper-parameters as a YAML mapping; --hyper wins")
+    beyond = t.add_argument_group("beyond the paper", "off, or the paper's choice, unless given")
+    beyond.add_argument("--sigma-psi-space", choices=["pretanh", "action"],
+                        help="sigma_psi's unit (sirl, kl): pre-tanh (default) or the action's std")  # fmt: skip
+    beyond.add_argument("--sigma-psi-hazard", type=_positive_float("--sigma-psi-hazard"), metavar="STD",
+                        help="SIRL: the prior's std where the sparse expert flags a hazard (a pedestrian, a light, "
+                        "a leader, a crossing, an obstacle)")  # fmt: skip
+    beyond.add_argument("--hazard-keys", type=_keys, metavar="KEYS",
+                        help="SIRL, with --sigma-psi-hazard: the flags that count, e.g. hazard,swerve, or with the "
+                        "action dimensions each holds, e.g. hazard:1,swerve:0+1 (default: hazard)")  # fmt: skip
+    beyond.add_argument("--training-reward", choices=["tr", "infraction"],
+                        help="the learner's reward: tr (the paper's) or less a penalty per collision and red "
+                        "light")  # fmt: skip
+    beyond.add_argument("--lane-reward", type=_positive_float("--lane-reward"), metavar="BOUND",
+                        help="per-step bound of a dense lane-keeping term in the learner's reward")  # fmt: skip
+    beyond.add_argument("--flagged-interval-m", type=_positive_float("--flagged-interval-m"), metavar="M",
+                        help="the prior's query interval [m] while it flags a swerve or a pedestrian")  # fmt: skip
+    for flag, text in (("--pose-features", "2 observation entries more: the pose error TR charges, at TR's scale"),
+                       ("--requery-on-light-change", "the prior queried also where the next light changes (a held "
+                        "go re-decided at amber)"),
+                       ("--stop-line-hold", "the prior brakes at a stop line on amber or red, whatever its samples "
+                        "say")):  # fmt: skip
+        beyond.add_argument(flag, action="store_true", default=None, help=text)
+    beyond.add_argument("--fusion-space", choices=["pretanh", "action"], help="SIRL: where policy and prior fuse")
+    beyond.add_argument("--rl-uncertainty", choices=["total", "epistemic"], help="SIRL: the policy's std in fusion")
+    beyond.add_argument("--bc-weight", type=_number("--bc-weight", float, 0, strict=False), metavar="W",
+                        help="SIRL: weight of a TD3+BC cloning term in the actor loss (default: 0)")  # fmt: skip
+    beyond.add_argument("--target-entropy", type=_number("--target-entropy", float, -1e6, strict=True), metavar="H",
+                        help="SIRL: SAC's target entropy of each learner (default: -dim(A) = -2)")  # fmt: skip
+    beyond.add_argument("--precision", choices=list(PRECISIONS),
+                        help="SIRL: bf16 gradient steps only where the device multiplies bf16 natively")  # fmt: skip
+    run = t.add_argument_group("run control", "where and how the run goes; none of these but --steps, --seed and "
+                               "--device changes its numbers")  # fmt: skip
+    run.add_argument("--out", required=True, metavar="DIR", help="run directory")
+    run.add_argument("--steps", type=_positive_int("--steps"), required=True, metavar="N", help="env steps")
+    run.add_argument("--seed", type=_seed, default=0, metavar="N", help="seed of everything in the run")
+    run.add_argument("--device", metavar="DEV", help="torch device of the learners: cpu (default), cuda, cuda:N")
+    run.add_argument("--checkpoint-every", type=_positive_int("--checkpoint-every"), metavar="N",
+                     help="a checkpoint every N env steps")  # fmt: skip
+    run.add_argument("--resume", action="store_true", help="go on from the last checkpoint in DIR (same arguments)")
+    run.add_argument("--eval-every", type=_positive_int("--eval-every"), metavar="N",
+                     help="evaluate every N env steps on held-out seeds: DIR/eval_periodic.csv and "
+                     "TensorBoard")  # fmt: skip
+    run.add_argument("--eval-episodes", type=_positive_int("--eval-episodes"), default=1, metavar="K",
+                     help="with --eval-every: episodes per evaluation")  # fmt: skip
+    run.add_argument("--log-every", type=_number("--log-every", int, 0, strict=False), default=LOG_EVERY,
+                     metavar="N", help="training scalars to TensorBoard every N env steps (0: episode ends "
+                     "only)")  # fmt: skip
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
