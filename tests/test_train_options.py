@@ -82,7 +82,7 @@ def test_hyper_file_is_read_and_hyper_wins_over_it(specs, tmp_path):
         (["--sigma-psi", "0.1", "--hyper", "sigma_psi=0.2"], ["'sigma_psi'", "--sigma-psi"]),
         (["--hyper-file", "/nonexistent/h.yaml"], ["--hyper-file", "cannot read"]),
         (["--eval-episodes", "3"], ["--eval-episodes", "--eval-every"]),
-        (["--eval-every", "0"], ["--eval-every", "0"]),
+        (["--eval-every", "0"], ["--eval-every", "an integer >= 1", "0"]),
     ],
 )
 def test_bad_hyper_and_run_control_exit_2_with_one_line(extra, names, specs, capsys):
