@@ -98,7 +98,8 @@ class ScalarLog(BaseCallback):
         n = self.num_timesteps
         if n % self.every == 0:
             for k, v in getattr(self.model, "peek_episode_stats", dict)().items():
-                self.logger.record(f"rollout/{k}", v)
+                if v == v:  # no steps since the episode's end: nan, left out
+                    self.logger.record(f"rollout/{k}", v)
             self.logger.dump(n)
         return True
 
@@ -126,8 +127,6 @@ class PeriodicEval(BaseCallback):
         n = self.num_timesteps
         if n and self.path.exists():  # resumed: the rows of its past, not those written after its checkpoint
             self.rows = [r for r in pd.read_csv(self.path).to_dict("records") if r["timesteps"] <= n]
-        elif not n:
-            self.path.unlink(missing_ok=True)
         self._done_at = {r["timesteps"] for r in self.rows}
 
     def _on_rollout_start(self) -> None:  # between two steps, as the checkpoints

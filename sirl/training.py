@@ -148,7 +148,7 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     model = make_model(spec, env, tensorboard_log=str(out / "tb"))
     if start is None:  # a fresh run with valid arguments: nothing an earlier run left may mix with it
         checkpoint.clear(out)
-        for name in ("model.zip", "episodes.csv"):
+        for name in ("model.zip", "episodes.csv", "eval_periodic.csv"):
             (out / name).unlink(missing_ok=True)
         write_json_atomic(out / "run.json", spec.to_json(config))
     log = EpisodeLog(out / "episodes.csv")

@@ -80,6 +80,8 @@ def test_hyper_file_is_read_and_hyper_wins_over_it(specs, tmp_path):
         (["--method", "sac", "--hyper", "ent_coef=auto_x"], ["'auto_x'", "ent_coef", "auto_X"]),
         (["--net-arch", "32,32", "--hyper", "net_arch=64"], ["'net_arch'", "--net-arch", "one of them"]),
         (["--sigma-psi", "0.1", "--hyper", "sigma_psi=0.2"], ["'sigma_psi'", "--sigma-psi"]),
+        (["--n-agents", "2", "--hyper", "n_agents=3"], ["'n_agents'", "--n-agents"]),  # 3: the default
+        (["--hyper", "hazard_keys=a,,b"], ["hazard_keys", "'a,,b'", "allowed"]),
         (["--hyper-file", "/nonexistent/h.yaml"], ["--hyper-file", "cannot read"]),
         (["--eval-episodes", "3"], ["--eval-episodes", "--eval-every"]),
         (["--eval-every", "0"], ["--eval-every", "an integer >= 1", "0"]),

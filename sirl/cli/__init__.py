@@ -42,16 +42,15 @@ SIRL_FLAGS = (
 def _with_hyper_options(args, hyper: dict) -> float | None:
     """``--hyper-file`` and ``--hyper`` added to ``hyper`` (:mod:`sirl.cli.hyper`); a key that a flag of its own
     also gives (``--net-arch`` and ``--hyper net_arch=...``) is refused. Returns the run's sigma_psi."""
-    from sirl.cli.hyper import hyper_options
+    from sirl.cli.hyper import changed, hyper_options
 
-    if args.eval_every is None and args.eval_episodes != 1:
-        raise UsageError("argument --eval-episodes: only with --eval-every N")
-    options = hyper_options(args.method, args.hyper, args.hyper_file)
+    given = hyper_options(args.method, args.hyper, args.hyper_file)
     flags = {"sigma_psi": args.sigma_psi, **hyper}
-    for key in options:
+    for key in given:
         if flags.get(key) is not None:
             raise UsageError(f"argument --hyper: {key!r} is also given by --{key.replace('_', '-')}; allowed: "
                              "one of them")  # fmt: skip
+    options = changed(args.method, given)
     sigma_psi = options.pop("sigma_psi", args.sigma_psi)
     hyper.update(options)
     return sigma_psi
@@ -94,6 +93,8 @@ def train_cmd(args) -> int:
         env_config["requery_on_light_change"] = True  # the same
     if args.stop_line_hold:
         env_config["stop_line_hold"] = True  # the same
+    if args.eval_every is None and args.eval_episodes != 1:
+        raise UsageError("argument --eval-episodes: only with --eval-every N")
     sigma_psi = _with_hyper_options(args, hyper)
     spec = train_spec(args.method, args.route, args.seed, args.steps, sigma_psi, args.traffic, env_config,
                       hyper)  # fmt: skip

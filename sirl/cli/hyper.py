@@ -139,7 +139,10 @@ def value_of(key: str, value: Any, default: Any, where: str) -> Any:
         if key == "net_arch":
             return _net_arch(",".join(map(str, parsed)) if isinstance(parsed, list) else str(value).strip("[] "))
         if key == "hazard_keys":
-            return _keys(text) if text is not None else parsed
+            if isinstance(parsed, dict):
+                return parsed  # keys with their action dimensions: the agent checks them
+            listed = isinstance(parsed, list) and all(isinstance(k, str) for k in parsed)
+            return _keys(text if text is not None else ",".join(parsed) if listed else "")
         if key == "device":
             return _device(str(value))
     except (ArgumentTypeError, UsageError) as e:
@@ -192,7 +195,7 @@ def read_file(path: str) -> dict[str, Any]:
 
 def hyper_options(method: str, pairs: list[str], file: str | None) -> dict[str, Any]:
     """The agent fields ``--hyper-file`` (first) and then ``--hyper KEY=VALUE`` (each key at most once) set, checked
-    and typed, less those at their default: ``{key: value}``."""
+    and typed: ``{key: value}`` (:func:`changed` drops those at their default)."""
     allowed = defaults(method)
     given: dict[str, Any] = {}
     for key, value in (read_file(file) if file else {}).items():
@@ -208,6 +211,12 @@ def hyper_options(method: str, pairs: list[str], file: str | None) -> dict[str, 
             raise InputError(f"argument --hyper: key {k!r} given twice; allowed: each key once")
         seen.add(k)
         given[k] = value_of(k, value, allowed[k], "argument --hyper")
+    return given
+
+
+def changed(method: str, given: dict[str, Any]) -> dict[str, Any]:
+    """``given`` less the values at their default (:func:`defaults`): those name the run without them."""
+    allowed = defaults(method)
     return {k: v for k, v in given.items() if _plain(v) != _plain(allowed[k])}
 
 
