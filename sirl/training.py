@@ -142,7 +142,7 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     log = EpisodeLog(out / "episodes.csv")
     if start is not None:  # the env and model above only checked the spec; the checkpoint's own go on
         env.close()
-        model, log.rows = checkpoint.restore(start, type(model))
+        model, log.rows = checkpoint.restore(start, model)  # the fresh model: what the configuration rebuilds
         env = model.get_env()
         if log.rows:
             write_csv_atomic(log.path, log.rows)  # drop rows the killed run wrote after its checkpoint
@@ -183,12 +183,33 @@ def load(run_dir: str | Path, env: gym.Env | None = None):
     spec = read_spec(run_dir)
     if not (Path(run_dir) / "model.zip").exists() and (Path(run_dir) / POLICY_FILE).exists():
         return _load_policy(Path(run_dir), spec, env), spec
+    from sirl.common import safezip
+
     cls = registry.get(spec.method).cls()
-    check_model(Path(run_dir) / "model.zip", spec.method)  # a zip of another class loads silently otherwise
+    path = Path(run_dir) / "model.zip"
+    check_model(path, spec.method)  # a zip of another class loads silently otherwise
     try:
-        return cls.load(Path(run_dir) / "model.zip", env=env, device="cpu"), spec
-    except Exception as e:  # missing, truncated or foreign zip: "not a readable run"
-        raise InputError(f"run directory {str(run_dir)!r}: no readable model.zip ({type(e).__name__}: {e})") from e
+        keys = safezip.serialized_keys(path)
+    except ValueError as e:  # missing, truncated or foreign zip: "not a readable run"
+        raise InputError(f"run directory {str(run_dir)!r}: no readable model.zip ({e})") from e
+    values = safezip.rebuilt(_template(spec, env)) if keys else {}  # its pickles, rebuilt from run.json
+    try:
+        return safezip.load(cls, path, values, env=env, device="cpu"), spec
+    except InputError:
+        raise
+    except Exception as e:  # a zip whose parts do not load: "not a readable run"
+        raise InputError(f"run directory {str(run_dir)!r}: no readable model.zip ({safezip.describe(e)})") from e
+
+
+def _template(spec: TrainSpec, env: gym.Env | None):
+    """A model of ``spec`` made afresh (a one-transition replay buffer, on the CPU): what the run's configuration
+    alone determines."""
+    import dataclasses
+
+    from sirl.common.spec import freeze, thaw
+
+    small = dataclasses.replace(spec, hyper=freeze({**thaw(spec.hyper), "buffer_size": 1, "device": "cpu"}))
+    return make_model(small, env if env is not None else make_env(seed=spec.seed, **spec.env_args()))
 
 
 def export_policy(run_dir: str | Path, out: str | Path) -> Path:
@@ -215,15 +236,9 @@ def export_policy(run_dir: str | Path, out: str | Path) -> Path:
 def _load_policy(run_dir: Path, spec: TrainSpec, env: gym.Env | None):
     """A model of ``spec`` whose actor holds ``run_dir/policy.pt``; its critics are untrained, so ``learn`` is
     refused."""
-    import dataclasses
-
     import torch
 
-    from sirl.common.spec import freeze, thaw
-
-    small = dataclasses.replace(spec, hyper=freeze({**thaw(spec.hyper), "buffer_size": 1, "device": "cpu"}))
-    env = env if env is not None else make_env(seed=spec.seed, **spec.env_args())
-    model = make_model(small, env)
+    model = _template(spec, env)
     try:
         weights = torch.load(run_dir / POLICY_FILE, map_location="cpu", weights_only=True)
         model.policy.actor.load_state_dict(weights)

@@ -213,7 +213,7 @@ SETUPS = {  # name -> how to make the run directory "{dir}" from the fixture run
     "bad-zip": lambda runs, to: _corrupt(_copy(runs, "done", to) / "model.zip", "garbage"),
     "half-zip": lambda runs, to: _corrupt(_copy(runs, "done", to) / "model.zip", "truncate"),
     "bad-run-json": lambda runs, to: _corrupt(_copy(runs, "done", to) / "run.json", "garbage"),
-    "bad-state": lambda runs, to: _corrupt(checkpoint.latest(_copy(runs, "crashed", to)) / "state.pkl", "truncate"),
+    "bad-state": lambda runs, to: _corrupt(checkpoint.latest(_copy(runs, "crashed", to)) / "env.pkl", "truncate"),
     "bad-ckpt-zip": lambda runs, to: _corrupt(checkpoint.latest(_copy(runs, "crashed", to)) / "model.zip", "garbage"),
 }
 

@@ -137,16 +137,16 @@ def test_2_a_failed_render_leaves_no_temporary_gif(tmp_path, monkeypatch, capsys
 # -- 3. Ctrl-C during a checkpoint save -------------------------------------------------------------
 SLOW_SAVE = """
 import pathlib, signal, sys, time
-import cloudpickle
+import sirl.common.safestate as safestate
 # Ctrl-C as at a terminal: a shell starts background jobs with SIGINT ignored, and Python keeps that (a test
 # run started with `&` would otherwise send signals that the child never sees).
 signal.signal(signal.SIGINT, signal.default_int_handler)
-dump = cloudpickle.dump
-def slow(*a, **k):  # the checkpoint's state.pkl: tell the test, then take a while
+dump = safestate.dump
+def slow(*a, **k):  # the checkpoint's state.json: tell the test, then take a while
     pathlib.Path(sys.argv[1]).write_text("saving")
     time.sleep(2.0)
     return dump(*a, **k)
-cloudpickle.dump = slow
+safestate.dump = slow
 from sirl.cli import main
 sys.exit(main(sys.argv[2:]))
 """
@@ -326,7 +326,7 @@ def test_6_a_bad_config_in_reset_options_leaves_the_previous_config_installed():
 
 
 # -- 7. checkpoint checksums ---------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["state.pkl", "model.zip"])
+@pytest.mark.parametrize("name", ["env.pkl", "state.npz", "model.zip"])
 def test_7_four_overwritten_bytes_in_a_checkpoint_are_refused_naming_the_file(name, runs, tmp_path, capsys):
     run = _copy(runs, "crashed", tmp_path / "crashed")
     path = checkpoint.latest(run) / name
@@ -343,7 +343,7 @@ def test_7_four_overwritten_bytes_in_a_checkpoint_are_refused_naming_the_file(na
 def test_7_checkpoints_carry_their_sums_and_a_clean_one_resumes(runs, tmp_path):
     run = _copy(runs, "crashed", tmp_path / "crashed")
     sums = (checkpoint.latest(run) / "SHA256SUMS").read_text()
-    assert "model.zip" in sums and "state.pkl" in sums
+    assert all(name in sums for name in checkpoint.FILES), sums
     assert main(quick(run, "sac", "--checkpoint-every", "10", "--resume")) == 0
     assert (run / "model.zip").exists()
 

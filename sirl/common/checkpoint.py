@@ -2,23 +2,30 @@
 
 A checkpoint is taken every ``every`` env steps, between two iterations of stable-baselines3's learning loop
 (after the gradient steps of step ``n``, before the action of step ``n + 1``), into
-``DIR/checkpoints/step_<n:09d>/``:
+``DIR/checkpoints/step_<n:09d>/``, and carries no code (:data:`FILES`):
 
 - ``model.zip``: the model's own ``save`` (networks, optimisers, entropy coefficients, ``num_timesteps``,
-  ``_n_updates``, ``_last_obs``, the episode counters, SIRL's per-episode fusion stats, ...);
-- ``state.pkl``: what ``save`` leaves out: the replay buffer (its filled part only; KL-SAC's prior columns
-  included), the whole vectorised env as it is mid-episode (the town, the prior wrapper, the sparse expert
-  and its own random stream, SB3's ``Monitor``), the agent's current prior (``_last_prior``), the random
-  states (python, numpy, torch, the action space's) and the episode log's rows so far;
-- ``COMPLETE``, written last.
+  ``_n_updates``, the episode counters, SIRL's per-episode fusion stats, ...), read without its pickles
+  (:mod:`sirl.common.safezip`): what the configuration determines (spaces, policy class, schedule) is rebuilt
+  from the model the resumed run makes afresh, the run's progress (``_last_obs``, the episode-info deques, ...)
+  comes from ``state.json``;
+- ``state.json`` and ``state.npz`` (:func:`sirl.common.safestate.dump`: JSON, and arrays read with
+  ``allow_pickle=False``): what ``save`` leaves out or pickles: the replay buffer (its filled part only;
+  KL-SAC's prior columns included), the agent's current prior (``_last_prior``), the random states (python,
+  numpy, torch, the action space's), the episode log's rows so far and the progress entries of ``model.zip``;
+- ``env.pkl``: the whole vectorised env as it is mid-episode (the town, the prior wrapper, the sparse expert and
+  its own random stream, SB3's ``Monitor``), read by an allowlist unpickler that calls no code
+  (:func:`sirl.common.safestate.load_env`);
+- ``SHA256SUMS``, listing exactly these four files (:mod:`sirl.common.checksums`), and ``COMPLETE``, written last.
 
 A checkpoint is built in ``DIR/checkpoints/.tmp-<n>/`` and renamed into place, so a run killed at any moment
 leaves complete checkpoints and at most one ``.tmp-`` directory, which :func:`latest` ignores and the next
-save removes. The last :data:`KEEP` complete checkpoints are kept.
+save removes. The last :data:`KEEP` complete checkpoints are kept. A checkpoint of older versions (a
+``state.pkl``, a pickle that could run code) is refused, not read.
 
-Resuming (:func:`restore`) loads the model without resetting the env (``_last_obs`` is kept), puts the
-pickled env back, then the random states (``load`` reseeds everything, so they go last); the run goes on
-with ``learn(steps - num_timesteps, reset_num_timesteps=False)``.
+Resuming (:func:`restore`) loads the model without resetting the env (``_last_obs`` is kept), puts the saved env
+back, then the random states (``load`` reseeds everything, so they go last); the run goes on with
+``learn(steps - num_timesteps, reset_num_timesteps=False)``.
 """
 
 from __future__ import annotations
@@ -31,16 +38,18 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import cloudpickle
 import numpy as np
 import torch
 
-from sirl.common import checksums
+from sirl.common import checksums, safestate, safezip
 from sirl.common.interrupts import deferring
 from sirl.errors import InputError
 
 KEEP = 2  # complete checkpoints kept per run
 EXTRA_ATTRS = ("_last_prior",)  # agent attributes that model.save leaves out but a resumed run needs
+FILES = ("model.zip", "state.json", "state.npz", "env.pkl")  # a checkpoint's files, all in its SHA256SUMS
+LEGACY = "state.pkl"  # the pickled state of checkpoints before FILES: refused
+BUFFER_REBUILT = ("observation_space", "action_space", "device")  # the replay buffer's, from the resumed model
 _PREFIX, _TMP = "step_", ".tmp-"
 
 
@@ -70,18 +79,21 @@ def latest(out: str | Path) -> Path | None:
 
 
 def _pack_buffer(buffer) -> dict[str, Any]:
-    """The replay buffer's attributes with every per-transition array cut to its filled part."""
+    """The replay buffer's attributes (less :data:`BUFFER_REBUILT`) with every per-transition array cut to its
+    filled part."""
     n = buffer.buffer_size if buffer.full else buffer.pos
-    state = dict(vars(buffer))
+    state = {k: v for k, v in vars(buffer).items() if k not in BUFFER_REBUILT}
     cut = [k for k, v in state.items() if isinstance(v, np.ndarray) and v.shape[:1] == (buffer.buffer_size,)]
     for k in cut:
         state[k] = state[k][:n]
-    return {"class": type(buffer), "state": state, "cut": cut}
+    return {"class": _name(type(buffer)), "state": state, "cut": cut}
 
 
-def _unpack_buffer(packed: dict[str, Any]):
-    """The replay buffer back from :func:`_pack_buffer`: cut arrays padded with zeros to the full size."""
-    buffer = packed["class"].__new__(packed["class"])
+def _unpack_buffer(packed: dict[str, Any], buffer):
+    """``buffer`` (the resumed model's own, of the class the configuration gives) filled from
+    :func:`_pack_buffer`: cut arrays padded with zeros to the full size."""
+    if _name(type(buffer)) != packed["class"]:
+        raise ValueError(f"state.json: a replay buffer of class {packed['class']}, the run's is {_name(type(buffer))}")
     state = dict(packed["state"])
     for k in packed["cut"]:
         part = state[k]
@@ -90,6 +102,10 @@ def _unpack_buffer(packed: dict[str, Any]):
         state[k] = full
     buffer.__dict__.update(state)
     return buffer
+
+
+def _name(cls: type) -> str:
+    return f"{cls.__module__}.{cls.__qualname__}"
 
 
 @deferring  # Ctrl-C waits for the save to finish
@@ -106,8 +122,8 @@ def save(out: str | Path, model, rows: list[dict]) -> Path:
     state = {
         "step": step,
         "buffer": _pack_buffer(model.replay_buffer),
-        "env": model.get_env(),
         "extra": {k: getattr(model, k) for k in EXTRA_ATTRS if hasattr(model, k)},
+        "progress": {k: getattr(model, k) for k in safezip.PROGRESS_KEYS if hasattr(model, k)},
         "rng": {
             "python": random.getstate(),
             "numpy": np.random.get_state(),  # noqa: NPY002  (SB3's replay sampling uses the global RNG)
@@ -116,11 +132,9 @@ def save(out: str | Path, model, rows: list[dict]) -> Path:
         },
         "rows": list(rows),
     }
-    with (tmp / "state.pkl").open("wb") as f:
-        cloudpickle.dump(state, f)
-        f.flush()
-        os.fsync(f.fileno())
-    checksums.write(tmp, ["model.zip", "state.pkl"])  # checked by restore()
+    safestate.dump(state, tmp, "state")
+    safestate.dump_env(model.get_env(), tmp / "env.pkl")
+    checksums.write(tmp, list(FILES))  # checked by restore()
     (tmp / "COMPLETE").write_text(f"{step}\n")
     if final.exists():  # saved before: moved aside, not deleted, so that a crash here loses nothing
         os.replace(final, root / f"{_TMP}old-{step}")
@@ -131,34 +145,49 @@ def save(out: str | Path, model, rows: list[dict]) -> Path:
     return final
 
 
-def restore(path: str | Path, cls) -> tuple[Any, list[dict]]:
-    """The model of class ``cls`` and the episode log's rows, as they were at checkpoint ``path``.
+def restore(path: str | Path, template) -> tuple[Any, list[dict]]:
+    """The model and the episode log's rows, as they were at checkpoint ``path``; ``template``: a model the run's
+    configuration makes afresh (its class, spaces, policy class and schedule are the resumed model's).
 
-    Raises ``ValueError`` naming the checkpoint when it cannot be read.
+    Raises ``ValueError`` naming the checkpoint when it cannot be read, or is of an older format.
     """
     path = Path(path)
-    try:
-        checksums.verify(path)
-        with (path / "state.pkl").open("rb") as f:
-            state = cloudpickle.load(f)
-        model = cls.load(path / "model.zip", env=None, device="cpu", force_reset=False)
-    except Exception as e:  # any unreadable part: a truncated zip, a bad pickle, a missing file
+    if (path / LEGACY).exists():
         raise InputError(
-            f"checkpoint {str(path)!r}: unreadable ({type(e).__name__}: {e}); remove it to resume from an earlier one"
+            f"checkpoint {str(path)!r}: {LEGACY} is a checkpoint of an older sirl (a pickle, which this version "
+            "never loads: it could run code); train the run again without --resume, or resume it with the older "
+            "version"
+        )
+    try:
+        checksums.verify(path, FILES)
+        state = safestate.load(path, "state")
+        try:
+            env = safestate.load_env(path / "env.pkl")
+        except Exception as e:
+            raise ValueError(f"env.pkl: {e}") from e
+        progress = {k: v for k, v in state["progress"].items() if k in safezip.PROGRESS_KEYS}
+        values = {**safezip.rebuilt(template), **progress}
+        model = safezip.load(type(template), path / "model.zip", values, env=None, device="cpu", force_reset=False)
+        model.set_env(env, force_reset=False)
+        # as in the original run, the model samples the env's own action space (its random stream included)
+        model.observation_space, model.action_space = model.env.observation_space, model.env.action_space
+        model.replay_buffer = _unpack_buffer(state["buffer"], model.replay_buffer)
+        model.replay_buffer.device = model.device
+        for k, v in state["extra"].items():
+            if k not in EXTRA_ATTRS:
+                raise ValueError(f"state.json: extra: bad key {k!r}; allowed: {list(EXTRA_ATTRS)}")
+            setattr(model, k, v)
+        rng = state["rng"]  # last: load() reseeded everything
+        random.setstate(rng["python"])
+        np.random.set_state(rng["numpy"])  # noqa: NPY002
+        torch.set_rng_state(rng["torch"])
+        model.action_space.np_random.bit_generator.state = rng["action_space"]
+        rows = list(state["rows"])
+    except Exception as e:  # any unreadable part: a truncated zip, a refused global, a missing file
+        raise InputError(
+            f"checkpoint {str(path)!r}: unreadable ({safezip.describe(e)}); remove it to resume from an earlier one"
         ) from e
-    model.set_env(state["env"], force_reset=False)
-    # as in the original run, the model samples the env's own action space (its random stream included)
-    model.observation_space, model.action_space = model.env.observation_space, model.env.action_space
-    model.replay_buffer = _unpack_buffer(state["buffer"])
-    model.replay_buffer.device = model.device
-    for k, v in state["extra"].items():
-        setattr(model, k, v)
-    rng = state["rng"]  # last: load() reseeded everything
-    random.setstate(rng["python"])
-    np.random.set_state(rng["numpy"])  # noqa: NPY002
-    torch.set_rng_state(rng["torch"])
-    model.action_space.np_random.bit_generator.state = rng["action_space"]
-    return model, list(state["rows"])
+    return model, rows
 
 
 def clear(out: str | Path) -> None:

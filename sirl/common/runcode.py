@@ -1,10 +1,10 @@
 """The version of the code behind a run: part of every cached run's key, so part of every run's name.
 
 The run code (:data:`RUN_CODE`) is the source that makes a run's numbers: the env, the experts, the agents and the
-fusion, the wrappers, training and its callbacks, checkpoints, the episode loop, evaluation, the registry (and
-``configs/methods.yaml``), the run configuration's defaults, the spec and the runner. A run's key hashes its
-canonical configuration (:meth:`sirl.config.RunConfig.key`) and :data:`RUN_CODE_VERSION`, a version set by hand,
-not the files themselves:
+fusion, the wrappers, training and its callbacks, checkpoints (and their data formats), the episode loop,
+evaluation, the registry (and ``configs/methods.yaml``), the run configuration's defaults, the spec and the runner.
+A run's key hashes its canonical configuration (:meth:`sirl.config.RunConfig.key`) and :data:`RUN_CODE_VERSION`, a
+version set by hand, not the files themselves:
 
 - **bump** :data:`RUN_CODE_VERSION` when a change to the run code can change what an existing run computes (an
   episode, a number): every run is then computed afresh, and the archive of finished runs
@@ -34,12 +34,12 @@ from pathlib import Path
 ROOT = Path(__file__).parent.parent  # the package: RUN_CODE's patterns are relative to it
 
 RUN_CODE = ("envs/*.py", "experts/*.py", "agents/*.py", "fusion.py", "wrappers.py", "callbacks.py", "training.py",
-            "common/checkpoint.py", "episode.py", "evaluation.py", "registry.py", "config.py", "common/spec.py",
-            "runner.py", "../configs/methods.yaml")  # fmt: skip
+            "common/checkpoint.py", "common/safestate.py", "common/safezip.py", "episode.py", "evaluation.py",
+            "registry.py", "config.py", "common/spec.py", "runner.py", "../configs/methods.yaml")  # fmt: skip
 EPISODE_CODE = ("envs/*.py", "experts/*.py", "wrappers.py", "episode.py")  # what an expert's episode depends on
 
 RUN_CODE_VERSION = "8660cd65a9e2"  # bump by hand: see the module's docstring
-RUN_CODE_HASH = "86b9cee20498"  # files_hash(RUN_CODE) at which RUN_CODE_VERSION was last confirmed
+RUN_CODE_HASH = "8fbed0ec82b7"  # files_hash(RUN_CODE) at which RUN_CODE_VERSION was last confirmed
 
 _FILES: dict[tuple[str, ...], str] = {}
 _VERSIONS: dict[tuple[str, ...], str] = {}
