@@ -209,8 +209,10 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
         if not resume and (donor := trained_elsewhere(s, run_dir.parent)) is not None:
             adopt_training(donor, run_dir)
             trained_in, resume = donor.name, True
+        # its own run directory: a fresh start replaces what a killed try left (force)
         model, rows = train(s.train_spec(), run_dir, record_first_episode=True, callbacks=bars,
-                        checkpoint_every=checkpoint_every, resume=resume, config=s.config())  # fmt: skip
+                        checkpoint_every=checkpoint_every, resume=resume, config=s.config(),
+                        force=not resume)  # fmt: skip
         n_train = len(rows)
         eval_rows = []
         for route in s.routes:

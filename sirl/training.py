@@ -24,7 +24,8 @@ from sirl import registry
 from sirl.common.atomic import write_csv_atomic, write_json_atomic
 from sirl.common.interrupts import deferred
 from sirl.common.runcheck import check_model
-from sirl.common.runlock import locked
+from sirl.common.rundir import POLICY_FILE, check_train_out, clear_run
+from sirl.common.runlock import check_free, locked
 from sirl.common.spec import TRAFFIC_DEFAULT, TrainSpec
 from sirl.common.threads import set_training_threads
 from sirl.config import PRIOR_FIELDS, PriorConfig, ShapingConfig, split_options
@@ -56,7 +57,7 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
     brakes where the car stands at a stop line on amber or red, whatever its noisy samples say (beyond the paper;
     ``False`` is off).
     """
-    import sirl  # noqa: F401
+    import sirl.register  # noqa: F401  (the env's id)
     from sirl.experts import SparseExpert
     from sirl.wrappers import (
         TRAINING_REWARDS,
@@ -95,26 +96,25 @@ def make_model(spec: TrainSpec, env: gym.Env, tensorboard_log: str | None = None
     return registry.get(spec.method).build(env, spec.seed, spec.sigma_psi, thaw(spec.hyper), tensorboard_log)
 
 
-@locked("out")  # one writer per run directory (sirl.common.runlock)
 def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_first_episode: bool = False,
           callbacks: list[BaseCallback] | tuple = (), checkpoint_every: int | None = None,
-          resume: bool = False, config=None):  # fmt: skip
+          resume: bool = False, config=None, force: bool = False):  # fmt: skip
     """Train ``spec`` for ``spec.steps`` env steps; writes ``out/run.json``, ``out/episodes.csv``, ``out/model.zip``.
 
     ``record_first_episode``: also ``out/first_episode_actions.csv`` (executed actions and the prior, per step).
     ``callbacks``: more stable-baselines3 callbacks, run after the episode log.
     ``checkpoint_every``: a checkpoint every this many env steps in ``out/checkpoints/`` (:mod:`sirl.common.checkpoint`;
-    removed once ``model.zip`` is written). ``resume``: go on from the last complete checkpoint in ``out``, to
-    the same numbers as an uninterrupted run; a finished run is loaded, not trained again; ``ValueError`` when
-    ``out/run.json`` (written at the start) records another spec (see :func:`sirl.common.checkpoint.resume_point`).
-    Without ``resume`` a run starts over: what an earlier run left in ``out`` (``model.zip``, ``episodes.csv``,
-    checkpoints) is removed first. ``config``: the run configuration ``run.json`` records (a runner's run, with its
-    evaluation section; default ``spec``'s own, :meth:`sirl.config.RunConfig.from_spec`). Returns ``(model, rows of
-    episodes.csv)``.
+    removed once ``model.zip`` is written). ``out``: a new or empty directory, or a run directory (one holding
+    ``run.json``) with ``resume`` or ``force``; anything else is refused before anything is written
+    (:mod:`sirl.common.rundir`, as ``sirl train --out``). ``resume``: go on from the last complete checkpoint in
+    ``out``, to the same numbers as an uninterrupted run; a finished run is loaded, not trained again;
+    ``ValueError`` when ``out/run.json`` (written at the start) records another spec (see
+    :func:`sirl.common.checkpoint.resume_point`). ``force``: replace the run in ``out``: its own files
+    (``model.zip``, ``episodes.csv``, checkpoints, ``eval.csv``, ...: :func:`sirl.common.rundir.clear_run`) are
+    removed first, anything else in it stays. ``config``: the run configuration ``run.json`` records (a runner's
+    run, with its evaluation section; default ``spec``'s own, :meth:`sirl.config.RunConfig.from_spec`). Returns
+    ``(model, rows of episodes.csv)``.
     """
-    from sirl.callbacks import Checkpointer, EpisodeLog
-    from sirl.common import checkpoint
-
     if not isinstance(spec, TrainSpec):
         raise InputError(
             f"spec: bad value {spec!r}; allowed: a sirl.common.spec.TrainSpec (see sirl.common.spec.train_spec)"
@@ -122,6 +122,18 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     every = checkpoint_every
     if every is not None and not (isinstance(every, int) and not isinstance(every, bool) and every >= 1):
         raise InputError(f"checkpoint_every: bad value {every!r}; allowed: None or an integer >= 1 (env steps)")
+    check_free(out)  # a busy directory says so first
+    check_train_out(out, resume, force)  # before the lock: a refused directory gets nothing, not even a lock file
+    return _train(spec, out, progress_bar, record_first_episode, callbacks, every, resume, config, force)
+
+
+@locked("out")  # one writer per run directory (sirl.common.runlock)
+def _train(spec: TrainSpec, out: str | Path, progress_bar: bool, record_first_episode: bool, callbacks,
+           every: int | None, resume: bool, config, force: bool):  # fmt: skip
+    from sirl.callbacks import Checkpointer, EpisodeLog
+    from sirl.common import checkpoint
+
+    check_train_out(out, resume, force)  # again under the lock: another writer may have been first
     set_training_threads()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -134,10 +146,8 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     record_to = out / "first_episode_actions.csv" if record_first_episode else None
     env = make_env(seed=spec.seed, record_to=record_to, **spec.env_args())
     model = make_model(spec, env, tensorboard_log=str(out / "tb"))
-    if start is None:  # a fresh run with valid arguments: nothing an earlier run left may mix with it
-        checkpoint.clear(out)
-        for name in ("model.zip", "episodes.csv"):
-            (out / name).unlink(missing_ok=True)
+    if start is None:  # a fresh run with valid arguments: nothing an earlier run of its own left may mix with it
+        clear_run(out)
         write_json_atomic(out / "run.json", spec.to_json(config))
     log = EpisodeLog(out / "episodes.csv")
     if start is not None:  # the env and model above only checked the spec; the checkpoint's own go on
@@ -171,9 +181,6 @@ def read_spec(run_dir: str | Path) -> TrainSpec:
                          f"model.zip; {type(e).__name__}: {e})") from e  # fmt: skip
 
 
-POLICY_FILE = "policy.pt"  # a shipped run's actor weights alone (export_policy)
-
-
 def load(run_dir: str | Path, env: gym.Env | None = None):
     """``(model, spec)``: the model in ``run_dir/model.zip``, of the method its ``run.json`` names; a run of
     :func:`export_policy` (``policy.pt``, no ``model.zip``) loads as a model that drives but cannot train.
@@ -194,21 +201,34 @@ def load(run_dir: str | Path, env: gym.Env | None = None):
 def export_policy(run_dir: str | Path, out: str | Path) -> Path:
     """Write the actor weights of the run in ``run_dir`` to ``out/policy.pt``, with its ``run.json`` and
     ``episodes.csv``: a small run that :func:`load` (``sirl evaluate``, ``sirl render --run``) can drive, without
-    the critics, the optimisers or the replay buffer (SIRL route00: about 1 MB against its 12 MB model.zip)."""
+    the critics, the optimisers or the replay buffer (SIRL route00: about 1 MB against its 12 MB model.zip).
+
+    Holds ``run_dir``'s writer lock (:mod:`sirl.common.runlock`; a directory this process cannot write in is read
+    without it) while it reads. ``out``: a new or empty directory, or an earlier export of the same run (the same
+    ``run.json``); never ``run_dir`` itself nor another run's directory (:func:`sirl.common.rundir.check_export_out`).
+    """
+    import contextlib
+    import os
     import shutil
 
     import torch
 
-    model, _ = load(run_dir)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    weights = {k: v.detach().cpu().clone() for k, v in model.policy.actor.state_dict().items()}
-    tmp = out / f".{POLICY_FILE}.tmp"
-    torch.save(weights, tmp)
-    tmp.replace(out / POLICY_FILE)
-    for name in ("run.json", "episodes.csv"):
-        if (Path(run_dir) / name).exists():
-            shutil.copyfile(Path(run_dir) / name, out / name)
+    from sirl.common.rundir import check_export_out
+    from sirl.common.runlock import hold
+
+    read_spec(run_dir)  # a run directory, before any lock is taken in it
+    check_export_out(run_dir, out)
+    src, out = Path(run_dir), Path(out)
+    with hold(src) if os.access(src, os.W_OK) else contextlib.nullcontext():
+        model, _ = load(src)
+        out.mkdir(parents=True, exist_ok=True)
+        weights = {k: v.detach().cpu().clone() for k, v in model.policy.actor.state_dict().items()}
+        tmp = out / f".{POLICY_FILE}.tmp"
+        torch.save(weights, tmp)
+        tmp.replace(out / POLICY_FILE)
+        for name in ("run.json", "episodes.csv"):
+            if (src / name).exists():
+                shutil.copyfile(src / name, out / name)
     return out / POLICY_FILE
 
 

@@ -80,7 +80,7 @@ def drive(env: TownEnv, until, max_steps: int = 2000, **kw):
     return out
 
 
-RUN_ARGS = ("progress_bar", "record_first_episode", "callbacks", "checkpoint_every", "resume")
+RUN_ARGS = ("progress_bar", "record_first_episode", "callbacks", "checkpoint_every", "resume", "force")
 
 
 def train(method, route, steps, seed, out, sigma_psi=None, traffic="dense", env_config=None, **kw):

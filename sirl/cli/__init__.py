@@ -42,11 +42,13 @@ SIRL_FLAGS = (
 def train_cmd(args) -> int:
     from pathlib import Path
 
+    from sirl.common.rundir import check_train_out
+    from sirl.common.runlock import check_free
     from sirl.common.spec import train_spec
     from sirl.training import train
 
-    if Path(args.out).exists() and not Path(args.out).is_dir():
-        raise UsageError(f"argument --out: {args.out!r} is a file; allowed: a run directory")
+    check_free(args.out)  # a directory another run is writing says so first
+    check_train_out(args.out, args.resume, args.force, cli=True)  # what train() checks again, with the flags' names
     hyper = {}
     for name in SIRL_FLAGS:  # only when given: the method's defaults stay in configs/methods.yaml
         if getattr(args, name) is not None:
@@ -80,11 +82,11 @@ def train_cmd(args) -> int:
                       hyper)  # fmt: skip
     finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches
     _, rows = train(spec, args.out, progress_bar=not args.no_progress, checkpoint_every=args.checkpoint_every,
-                    resume=args.resume)  # fmt: skip
-    if finished:
-        print(f"{args.out} is already complete: model.zip and episodes.csv ({len(rows)} episodes); nothing to do")
-    else:
-        print(f"wrote {args.out}/model.zip and {args.out}/episodes.csv ({len(rows)} episodes)")
+                    resume=args.resume, force=args.force)  # fmt: skip
+    n = f"{len(rows)} episode{'s' if len(rows) != 1 else ''}"
+    what = (f"run.json, model.zip and episodes.csv ({n})" if (Path(args.out) / "episodes.csv").exists()
+            else "run.json and model.zip; no episode ended, so no episodes.csv")  # fmt: skip
+    print(f"{args.out} is already complete: {what}; nothing to do" if finished else f"wrote in {args.out}: {what}")
     return 0
 
 

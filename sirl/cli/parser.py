@@ -191,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--route", type=_route, default="route00", help=f"one of {ROUTES} or comma-separated nodes")
     t.add_argument("--steps", type=_positive_int("--steps"), required=True, help="env steps")
     t.add_argument("--seed", type=_seed, default=0, help="seed of everything in the run")
-    t.add_argument("--out", required=True, help="run directory")
+    t.add_argument("--out", required=True, help="run directory: new, empty, or a run with --resume or --force")
     t.add_argument("--sigma-psi", "--sigma-prior", dest="sigma_psi", type=_positive_float("--sigma-psi"),
                    default=None, help="the prior's std sigma_psi in normalised action units (methods that take one); "
                    "None: the method's default (SIRL 0.01, kl 0.1)")  # fmt: skip
@@ -250,6 +250,9 @@ def build_parser() -> argparse.ArgumentParser:
     every = _positive_int("--checkpoint-every")
     t.add_argument("--checkpoint-every", type=every, default=None, help="a checkpoint every N env steps")
     t.add_argument("--resume", action="store_true", help="go on from the last checkpoint in DIR (same arguments)")
+    t.add_argument("--force", action="store_true", help="replace the run in DIR (one holding run.json): its own "
+                   "files go (model.zip, episodes.csv, checkpoints, ...), anything else stays; DIR is otherwise a "
+                   "new or empty directory")  # fmt: skip
 
     e = sub.add_parser("evaluate", help="drive episodes with a trained model", formatter_class=_Help)
     e.add_argument("run_dir", help="a directory written by sirl train")

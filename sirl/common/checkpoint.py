@@ -162,8 +162,11 @@ def restore(path: str | Path, cls) -> tuple[Any, list[dict]]:
 
 
 def clear(out: str | Path) -> None:
-    """Remove all checkpoints of the run in ``out``."""
-    shutil.rmtree(checkpoint_dir(out), ignore_errors=True)
+    """Remove all checkpoints of the run in ``out`` (``checkpoints/step_*`` and ``.tmp-*``; anything else there
+    stays, and so does the directory then)."""
+    from sirl.common.rundir import RUN_DIRS, clear_dir
+
+    clear_dir(checkpoint_dir(out), RUN_DIRS["checkpoints"])
 
 
 def _normalised(spec: dict) -> dict:
@@ -219,7 +222,7 @@ def resume_point(out: str | Path, spec: dict) -> Path | str | None:
     if (out / "episodes.csv").exists():
         raise InputError(
             f"resume: {str(out)!r} has episodes.csv but no complete checkpoint (train with --checkpoint-every N); "
-            "run without --resume to start over"
+            "allowed: --force (without --resume) to start over"
         )
     print(f"sirl: no checkpoint in {str(out)!r}: starting from scratch", file=sys.stderr)
     return None

@@ -46,10 +46,7 @@ def hold(out: str | Path) -> Iterator[Path]:
         f.seek(0)
         holder = f.read().strip() or "unknown"
         f.close()
-        raise RunDirBusy(
-            f"run directory {str(out)!r} is in use by another process (pid {holder}, lock {str(path)!r}); "
-            "wait for it to finish or choose another --out"
-        ) from None
+        raise _busy(out, path, holder) from None
     f.seek(0)
     stale = f.read().strip()
     if stale and stale != str(os.getpid()):
@@ -71,6 +68,27 @@ def hold(out: str | Path) -> Iterator[Path]:
         f.seek(0)
         f.truncate()  # an unlocked, empty lock file: nothing stale to report
         f.close()
+
+
+def _busy(out: Path, path: Path, holder: str) -> RunDirBusy:
+    return RunDirBusy(f"run directory {str(out)!r} is in use by another process (pid {holder}, lock {str(path)!r}); "
+                      "wait for it to finish or choose another --out")  # fmt: skip
+
+
+def check_free(out: str | Path) -> None:
+    """Raise :class:`RunDirBusy` if another process holds the writer lock of ``out``; creates nothing (a
+    directory refused for another reason gets no lock file)."""
+    path = Path(out) / LOCK_NAME
+    try:
+        f = path.open()
+    except OSError:  # no lock file (or none readable): nobody holds it
+        return
+    with f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise _busy(Path(out), path, f.read().strip() or "unknown") from None
+        fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def locked(arg: str = "out") -> Callable:
