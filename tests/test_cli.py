@@ -9,10 +9,17 @@ import pytest
 from sirl.cli import main
 
 
+def episodes(out: str) -> list[dict]:
+    """The episodes' rows of ``--json`` output (its last line is their summary)."""
+    *rows, last = [json.loads(line) for line in out.splitlines()]
+    assert set(last) == {"summary"}, last
+    return rows
+
+
 def test_drive_json_gives_one_object_of_metrics_per_episode(capsys):
     rc = main(["drive", "--route", "route03", "--driver", "random", "--episodes", "2", "--seed", "5", "--json"])
     assert rc == 0
-    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    rows = episodes(capsys.readouterr().out)
     assert [r["seed"] for r in rows] == [5, 6]
     from sirl.envs import METRIC_KEYS
 
@@ -99,7 +106,7 @@ def test_a_trained_run_evaluates_on_its_own_route_and_renders(tmp_path, capsys):
     torch.set_num_threads(2)
     assert main(["evaluate", str(run), "--json"]) == 0
     assert torch.get_num_threads() == 1, "a saved run drives on torch's threads of training ($SIRL_TORCH_THREADS)"
-    (row,) = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    (row,) = episodes(capsys.readouterr().out)
     assert row["steps"] == 40 and row["mode"] == "fused", "the run's own 4-second episodes"
     gif = tmp_path / "run.gif"
     assert main(["render", "--run", str(run), "--seconds", "2", "--size", "120", "--out", str(gif)]) == 0
@@ -122,12 +129,13 @@ def test_evaluate_names_what_it_drove_on_and_what_differs_from_training(tmp_path
     capsys.readouterr()
     assert main(["evaluate", str(run), "--json"]) == 0
     out = capsys.readouterr()
-    (row,) = [json.loads(line) for line in out.out.splitlines()]
+    (row,) = episodes(out.out)
     assert (row["route"], row["traffic"], row["weather"], row["time_limit_s"]) == ("route03", "light", "clear", 4.0)
     assert "note" not in out.err
     assert main(["evaluate", str(run), "--json", "--route", "route00", "--env-config", '{"time_limit_s": 2}']) == 0
     out = capsys.readouterr()
-    assert json.loads(out.out)["route"] == "route00" and json.loads(out.out)["steps"] == 20
+    (row,) = episodes(out.out)
+    assert row["route"] == "route00" and row["steps"] == 20
     assert "route: 'route03' -> 'route00'" in out.err and "time_limit_s: 4 -> 2" in out.err
 
 

@@ -53,6 +53,6 @@ def test_the_shipped_models_are_small_and_drive(name, capsys):
     spec = read_spec(run)
     assert spec.route == "route00" and spec.seed == 0 and spec.method == name.split("_")[1]
     assert main(["evaluate", str(run), "--episodes", "1", "--env-config", json.dumps(SHORT), "--json"]) == 0
-    row = json.loads(capsys.readouterr().out.strip())
+    row = json.loads(capsys.readouterr().out.splitlines()[0])  # the episode; then its summary
     assert row["route"] == "route00" and row["time_limit_s"] == SHORT["time_limit_s"]
     assert row["route_completion"] > 0  # it drives off

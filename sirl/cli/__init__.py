@@ -14,6 +14,7 @@ import sys
 
 from sirl import registry
 from sirl.cli.parser import DRIVERS, ROUTES, UsageError, _device, _keys, build_parser  # noqa: F401 (the API)
+from sirl.cli.summary import print_rows
 from sirl.common import interrupts, limits
 from sirl.errors import InputError
 
@@ -98,19 +99,8 @@ def evaluate_cmd(args) -> int:
         print(f"sirl: note: evaluating {args.run_dir} unlike it was trained: {'; '.join(changed)}", file=sys.stderr)
     rows = evaluation_rows(args.run_dir, args.route, args.episodes, args.seed, args.mode, args.traffic,
                            args.env_config)  # fmt: skip
-    _print_rows(rows, args.json)
+    print_rows(rows, args.json)
     return 0
-
-
-def _print_rows(rows: list[dict], as_json: bool) -> None:
-    if as_json:
-        for row in rows:
-            print(json.dumps(row), flush=True)
-        return
-    import pandas as pd
-
-    with pd.option_context("display.width", 200, "display.max_columns", 30, "display.precision", 2):
-        print(pd.DataFrame(rows).set_index("episode").to_string())
 
 
 def _make_env(args, render_mode=None, extra=None):
@@ -142,7 +132,7 @@ def drive(args) -> int:
         rows.append({"episode": ep, "seed": args.seed + ep, "route": info["route"], "weather": info["weather"],
                      **info["metrics"]})  # fmt: skip
     env.close()
-    _print_rows(rows, args.json)
+    print_rows(rows, args.json)
     return 0
 
 

@@ -165,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("drive", help="drive episodes and print their metrics", formatter_class=_Help)
     scenario(d)
     d.add_argument("--episodes", type=_positive_int("--episodes"), default=1, help="episodes to drive")
-    d.add_argument("--json", action="store_true", help="one JSON object of metrics per episode")
+    d.add_argument("--json", action="store_true", help="one JSON object of metrics per episode, then their summary")
 
     r = sub.add_parser("render", help="drive one episode (an expert's, or a trained run's) and write it as a GIF",
                        formatter_class=_Help)  # fmt: skip
@@ -262,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--mode", choices=list(MODES), default="fused", help="fused: as trained; rl-only: the learned part")
     e.add_argument("--traffic", choices=list(TRAFFIC), default=None, help="None: the run's own")
     e.add_argument("--env-config", type=_env_config, default=None, help="JSON; None: the run's own (run.json)")
-    e.add_argument("--json", action="store_true", help="one JSON object of metrics per episode")
+    e.add_argument("--json", action="store_true", help="one JSON object of metrics per episode, then their summary")
     x = sub.add_parser("export", help="write a run's policy alone (actor weights, run.json, episodes.csv): a small "
                        "run that evaluate and render --run can drive", formatter_class=_Help)  # fmt: skip
     x.add_argument("run_dir", help="a directory written by sirl train")

@@ -18,8 +18,6 @@ def mean_ci(values, confidence: float = 0.95) -> tuple[float, float, int]:
     The half-width is ``t_{(1+confidence)/2, n-1} * s / sqrt(n)`` with ``s`` the sample standard deviation;
     NaN for n < 2.
     """
-    from scipy import stats
-
     if not 0 < confidence < 1:
         raise ValueError(f"confidence: bad value {confidence!r}; allowed: a number in (0, 1)")
     x = np.asarray(values, dtype=float)
@@ -29,6 +27,8 @@ def mean_ci(values, confidence: float = 0.95) -> tuple[float, float, int]:
         return float("nan"), float("nan"), 0
     if n < 2:
         return float(x.mean()), float("nan"), 1
+    from scipy import stats  # here: a second to import, not needed for fewer than 2 values
+
     half = stats.t.ppf((1 + confidence) / 2, n - 1) * x.std(ddof=1) / np.sqrt(n)
     return float(x.mean()), float(half), n
 
