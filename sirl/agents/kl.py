@@ -56,6 +56,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.utils import polyak_update
 
+from sirl.agents.loading import LoadsRuns
 from sirl.common.threads import set_training_threads
 from sirl.fusion import SIGMA_PSI_SPACES, action_std_to_pretanh, prior_to_pretanh
 
@@ -153,7 +154,7 @@ class PriorReplayBuffer(ReplayBuffer):
 KL_SIGMA_PSI_DEFAULT = 0.1  # the prior's std for the KL term: the widest of the paper's sigma_psi study (above)
 
 
-class KLSAC(SAC):
+class KLSAC(LoadsRuns, SAC):
     """SAC regularised toward the control prior by ``KL(pi || psi)`` in pre-tanh space (see the module docstring).
 
     :param sigma_psi: the prior's std sigma_psi (default 0.1), a number > 0.

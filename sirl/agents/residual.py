@@ -13,13 +13,14 @@ from __future__ import annotations
 import gymnasium as gym
 from stable_baselines3 import SAC
 
+from sirl.agents.loading import LoadsRuns
 from sirl.common.threads import set_training_threads
 from sirl.wrappers import ResidualActionWrapper, residual_action
 
 __all__ = ["ResidualActionWrapper", "ResidualSAC", "residual_action"]
 
 
-class ResidualSAC(SAC):
+class ResidualSAC(LoadsRuns, SAC):
     """SAC that learns a residual on top of the control prior; wraps ``env`` in :class:`ResidualActionWrapper`."""
 
     def __init__(self, policy, env, **kwargs) -> None:

@@ -75,6 +75,7 @@ from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 
+from sirl.agents.loading import LoadsRuns
 from sirl.agents.networks import squashed_sample
 from sirl.agents.sirl_policy import SIRLPolicy, polyak
 from sirl.common import precision as amp
@@ -101,7 +102,7 @@ RAW_PRIOR_DROPPED = (
 UNCERTAINTIES = ("total", "epistemic")
 
 
-class SIRL(OffPolicyAlgorithm):
+class SIRL(LoadsRuns, OffPolicyAlgorithm):
     """Sparse Imitation RL: SAC ensemble x control prior, with stable-baselines3's interface.
 
     :param sigma_psi: the prior's std sigma_psi (the paper's best: 0.01); ``None`` uses the std the prior
