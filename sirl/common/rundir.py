@@ -45,7 +45,11 @@ def repo_root() -> Path | None:
 def _protected(p: Path) -> str | None:
     """Why ``p`` (resolved) may never be a run directory, or ``None``."""
     root = repo_root()
-    named = {Path(p.anchor): "the filesystem root", Path.home().resolve(): "the home directory"}
+    named = {Path(p.anchor): "the filesystem root"}
+    try:
+        named[Path.home().resolve()] = "the home directory"
+    except (RuntimeError, KeyError):  # no $HOME and no password entry: no home directory to protect
+        pass
     if root is not None:
         named.update({root: "the repository root", root / "models": "the shipped models' directory"})
     return named.get(p)
