@@ -160,6 +160,15 @@ def test_1_a_short_run_says_only_what_it_wrote(tmp_path, capsys):
     assert "already complete" in out and "no episodes.csv" in out, out
 
 
+def test_1_what_a_killed_write_of_a_run_file_left_is_the_runs_own(tmp_path):
+    d = tmp_path / "d"
+    d.mkdir()
+    (d / ".run.json.999.tmp").write_text("{")  # a grid killed while it wrote run.json (sirl.common.atomic)
+    (d / ".lock").touch()  # the runner's own lock
+    train("sac", "route03", 30, 1, d, **KW)
+    assert not (d / ".run.json.999.tmp").exists() and (d / "model.zip").exists()
+
+
 def test_1_resume_and_an_empty_directory_still_work(run, tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     assert main(quick(tmp_path / "empty")) == 0

@@ -28,7 +28,10 @@ from sirl.errors import InputError
 POLICY_FILE = "policy.pt"  # a policy-only run's actor weights (sirl.training.export_policy)
 LOCKS = (".writer.lock", ".lock")  # sirl.common.runlock's, the runner's: not content
 RUN_FILES = ("run.json", "model.zip", "episodes.csv", "first_episode_actions.csv", "eval.csv", "result.json",
-             POLICY_FILE, ".model.tmp.zip", f".{POLICY_FILE}.tmp")  # fmt: skip
+             POLICY_FILE)  # fmt: skip
+# what a write of a run file killed midway leaves (sirl.common.atomic's temp files, the model's and the policy's)
+LEFTOVER = re.compile("|".join([*(rf"\.{re.escape(n)}\.\d+\.tmp" for n in RUN_FILES), r"\.model\.tmp\.zip",
+                                 rf"\.{re.escape(POLICY_FILE)}\.tmp"]))  # fmt: skip
 RUN_DIRS = {"checkpoints": re.compile(r"step_\d+|\.tmp-.*"), "tb": re.compile(r"\w+_\d+")}  # their own entries
 
 
@@ -61,9 +64,12 @@ def _shipped(p: Path) -> bool:
 
 
 def contents(out: str | Path) -> list[str]:
-    """The names in ``out`` (lock files left out); empty for a missing directory."""
+    """The names in ``out``, lock files and what a killed write of a run file left (:data:`LEFTOVER`) aside; empty
+    for a missing directory."""
     p = Path(out)
-    return sorted(e.name for e in p.iterdir() if e.name not in LOCKS) if p.is_dir() else []
+    if not p.is_dir():
+        return []
+    return sorted(e.name for e in p.iterdir() if e.name not in LOCKS and not LEFTOVER.fullmatch(e.name))
 
 
 def _shown(names: list[str]) -> str:
@@ -107,18 +113,20 @@ def clear_run(out: str | Path) -> None:
     out = Path(out)
     for name in RUN_FILES:
         (out / name).unlink(missing_ok=True)
+    clear_dir(out, LEFTOVER, keep=True)
     for name, own in RUN_DIRS.items():
         clear_dir(out / name, own)
 
 
-def clear_dir(d: Path, own: re.Pattern) -> None:
-    """Remove the entries of ``d`` whose names ``own`` matches, then ``d`` itself if that left it empty."""
+def clear_dir(d: Path, own: re.Pattern, keep: bool = False) -> None:
+    """Remove the entries of ``d`` whose names ``own`` matches, then ``d`` itself if that left it empty (unless
+    ``keep``)."""
     if not d.is_dir():
         return
     for entry in d.iterdir():
         if own.fullmatch(entry.name):
             shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
-    if not any(d.iterdir()):
+    if not keep and not any(d.iterdir()):
         d.rmdir()
 
 
