@@ -89,6 +89,7 @@ RUN_ARGS = (
     "eval_every",
     "eval_episodes",
     "log_every",
+    "force",
 )
 
 

@@ -91,12 +91,20 @@ def test_the_model_is_saved_through_a_fresh_temp_file_not_a_planted_link(trained
 
 
 def test_a_linked_checkpoints_folder_is_refused(tmp_path):
+    """A fresh directory holding only the link is not a run's (refused before anything), and in a run directory
+    replaced with ``force`` the link is refused too: its target keeps what it holds, even entries named like
+    checkpoints."""
     elsewhere = tmp_path / "elsewhere"
-    elsewhere.mkdir()
+    (elsewhere / "step_000000010").mkdir(parents=True)
     _plant(tmp_path / "D" / "checkpoints", elsewhere)
-    with pytest.raises(InputError, match=r"checkpoints' is a link; allowed: a directory of the run's own"):
+    with pytest.raises(InputError, match=r"checkpoints|holds no run"):
         train("sac", "route03", 30, 1, tmp_path / "D", checkpoint_every=10, **KW)
-    assert list(elsewhere.iterdir()) == [], "before: checkpoints written there, and never cleared"
+    assert [p.name for p in elsewhere.iterdir()] == ["step_000000010"], "before: checkpoints written there"
+    train("sac", "route03", 30, 1, tmp_path / "R", **KW)  # a run directory, then its checkpoints/ a link
+    _plant(tmp_path / "R" / "checkpoints", elsewhere)
+    with pytest.raises(InputError, match=r"checkpoints' is a link; allowed: a directory of the run's own"):
+        train("sac", "route03", 30, 1, tmp_path / "R", checkpoint_every=10, force=True, **KW)
+    assert [p.name for p in elsewhere.iterdir()] == ["step_000000010"], "its target is not the run's to clear"
 
 
 def test_export_writes_no_file_through_a_planted_link(trained, tmp_path):
@@ -104,12 +112,16 @@ def test_export_writes_no_file_through_a_planted_link(trained, tmp_path):
 
     out, _ = trained
     victim = _victim(tmp_path)
-    for name in (".policy.pt.tmp", "run.json", "episodes.csv"):
-        _plant(tmp_path / "E" / name, victim)
+    _plant(tmp_path / "E" / ".policy.pt.tmp", victim)  # the fixed temp name of before: a killed export's leftover
     export_policy(out, tmp_path / "E")
-    assert victim.read_bytes() == PRECIOUS, "before: the weights and run.json written into the target"
+    assert victim.read_bytes() == PRECIOUS, "before: the weights written into the target"
     assert not any((tmp_path / "E" / n).is_symlink() for n in ("policy.pt", "run.json", "episodes.csv"))
     assert (tmp_path / "E" / "run.json").read_bytes() == (out / "run.json").read_bytes()
+    for name in ("run.json", "episodes.csv"):  # a planted run.json is another run's: refused, nothing written
+        _plant(tmp_path / "F" / name, victim)
+    with pytest.raises(InputError, match="holds another run"):
+        export_policy(out, tmp_path / "F")
+    assert victim.read_bytes() == PRECIOUS
 
 
 def test_render_writes_no_gif_through_a_planted_link(tmp_path, capsys):

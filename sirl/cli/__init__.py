@@ -14,6 +14,7 @@ import sys
 
 from sirl import registry
 from sirl.cli.parser import DRIVERS, ROUTES, UsageError, _device, _keys, build_parser  # noqa: F401 (the API)
+from sirl.cli.summary import print_rows
 from sirl.common import interrupts, limits
 from sirl.common.atomic import atomic_path
 from sirl.errors import InputError
@@ -60,11 +61,13 @@ def _with_hyper_options(args, hyper: dict) -> float | None:
 def train_cmd(args) -> int:
     from pathlib import Path
 
+    from sirl.common.rundir import check_train_out
+    from sirl.common.runlock import check_free
     from sirl.common.spec import train_spec
     from sirl.training import train
 
-    if Path(args.out).exists() and not Path(args.out).is_dir():
-        raise UsageError(f"argument --out: {args.out!r} is a file; allowed: a run directory")
+    check_free(args.out)  # a directory another run is writing says so first
+    check_train_out(args.out, args.resume, args.force, cli=True)  # what train() checks again, with the flags' names
     hyper = {}
     for name in SIRL_FLAGS:  # only when given: the method's defaults stay in configs/methods.yaml
         if getattr(args, name) is not None:
@@ -102,11 +105,11 @@ def train_cmd(args) -> int:
     finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches
     _, rows = train(spec, args.out, progress_bar=not args.no_progress, checkpoint_every=args.checkpoint_every,
                     resume=args.resume, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                    log_every=args.log_every or None)  # fmt: skip
-    if finished:
-        print(f"{args.out} is already complete: model.zip and episodes.csv ({len(rows)} episodes); nothing to do")
-    else:
-        print(f"wrote {args.out}/model.zip and {args.out}/episodes.csv ({len(rows)} episodes)")
+                    log_every=args.log_every or None, force=args.force)  # fmt: skip
+    n = f"{len(rows)} episode{'s' if len(rows) != 1 else ''}"
+    what = (f"run.json, model.zip and episodes.csv ({n})" if (Path(args.out) / "episodes.csv").exists()
+            else "run.json and model.zip; no episode ended, so no episodes.csv")  # fmt: skip
+    print(f"{args.out} is already complete: {what}; nothing to do" if finished else f"wrote in {args.out}: {what}")
     return 0
 
 
@@ -118,19 +121,8 @@ def evaluate_cmd(args) -> int:
         print(f"sirl: note: evaluating {args.run_dir} unlike it was trained: {'; '.join(changed)}", file=sys.stderr)
     rows = evaluation_rows(args.run_dir, args.route, args.episodes, args.seed, args.mode, args.traffic,
                            args.env_config)  # fmt: skip
-    _print_rows(rows, args.json)
+    print_rows(rows, args.json)
     return 0
-
-
-def _print_rows(rows: list[dict], as_json: bool) -> None:
-    if as_json:
-        for row in rows:
-            print(json.dumps(row), flush=True)
-        return
-    import pandas as pd
-
-    with pd.option_context("display.width", 200, "display.max_columns", 30, "display.precision", 2):
-        print(pd.DataFrame(rows).set_index("episode").to_string())
 
 
 def _make_env(args, render_mode=None, extra=None):
@@ -162,7 +154,7 @@ def drive(args) -> int:
         rows.append({"episode": ep, "seed": args.seed + ep, "route": info["route"], "weather": info["weather"],
                      **info["metrics"]})  # fmt: skip
     env.close()
-    _print_rows(rows, args.json)
+    print_rows(rows, args.json)
     return 0
 
 

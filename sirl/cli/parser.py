@@ -168,7 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("drive", help="drive episodes and print their metrics", formatter_class=_Help)
     scenario(d)
     d.add_argument("--episodes", type=_positive_int("--episodes"), default=1, help="episodes to drive")
-    d.add_argument("--json", action="store_true", help="one JSON object of metrics per episode")
+    d.add_argument("--json", action="store_true", help="one JSON object of metrics per episode, then their summary")
 
     r = sub.add_parser("render", help="drive one episode (an expert's, or a trained run's) and write it as a GIF",
                        formatter_class=_Help)  # fmt: skip
@@ -198,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--mode", choices=list(MODES), default="fused", help="fused: as trained; rl-only: the learned part")
     e.add_argument("--traffic", choices=list(TRAFFIC), default=None, help="None: the run's own")
     e.add_argument("--env-config", type=_env_config, default=None, help="JSON; None: the run's own (run.json)")
-    e.add_argument("--json", action="store_true", help="one JSON object of metrics per episode")
+    e.add_argument("--json", action="store_true", help="one JSON object of metrics per episode, then their summary")
     x = sub.add_parser("export", help="write a run's policy alone (actor weights, run.json, episodes.csv): a small "
                        "run that evaluate and render --run can drive", formatter_class=_Help)  # fmt: skip
     x.add_argument("run_dir", help="a directory written by sirl train")
@@ -261,13 +261,16 @@ def _train_parser(sub) -> None:
                         help="SIRL: bf16 gradient steps only where the device multiplies bf16 natively")  # fmt: skip
     run = t.add_argument_group("run control", "where and how the run goes; none of these but --steps, --seed and "
                                "--device changes its numbers")  # fmt: skip
-    run.add_argument("--out", required=True, metavar="DIR", help="run directory")
+    run.add_argument("--out", required=True, metavar="DIR",
+                     help="run directory: new, empty, or a run with --resume or --force")  # fmt: skip
     run.add_argument("--steps", type=_positive_int("--steps"), required=True, metavar="N", help="env steps")
     run.add_argument("--seed", type=_seed, default=0, metavar="N", help="seed of everything in the run")
     run.add_argument("--device", metavar="DEV", help="torch device of the learners: cpu (default), cuda, cuda:N")
     run.add_argument("--checkpoint-every", type=_positive_int("--checkpoint-every"), metavar="N",
                      help="a checkpoint every N env steps")  # fmt: skip
     run.add_argument("--resume", action="store_true", help="go on from the last checkpoint in DIR (same arguments)")
+    run.add_argument("--force", action="store_true", help="replace the run in DIR (one holding run.json): its own "
+                     "files go (model.zip, episodes.csv, checkpoints, ...), anything else stays")  # fmt: skip
     run.add_argument("--eval-every", type=_positive_int("--eval-every"), metavar="N",
                      help="evaluate every N env steps on held-out seeds: DIR/eval_periodic.csv and "
                      "TensorBoard")  # fmt: skip
