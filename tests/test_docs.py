@@ -46,3 +46,13 @@ def test_a_block_runs_as_written(where, lang, code):
     cmd = [sys.executable, "-c", code] if lang == "python" else ["bash", "-euo", "pipefail", "-c", code]
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, f"{where} failed:\n{done.stdout[-2000:]}\n{done.stderr[-4000:]}"
+
+
+def test_the_readme_is_a_front_door():
+    """At most 200 lines; the two set-up commands first, then a quick path of commands that run in seconds within its
+    first 30 lines, and a Python snippet (run above, as every block)."""
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) <= 200
+    assert "make reproduce" in lines[3] and "make test" in lines[4]
+    assert any(re.match(r"sirl (drive|evaluate|render) ", line) for line in lines[:30])
+    assert any(where.startswith("README.md") for where, lang, _ in BLOCKS if lang == "python")
