@@ -287,3 +287,25 @@ def test_coverage_lists_every_run_with_what_the_archive_holds_of_it(grid, tmp_pa
     assert list(c["run"]) == [s.name() for s in [*done, never]] and list(c["archived"]) == [True, True, False]
     assert c["cpu"].iloc[0] and c["wall_s"].iloc[0] > 0 and c["cpu"].isna().iloc[2]
     assert list(c["eval_routes"]) == ["route00"] * 3
+
+
+def test_the_cell_coverage_counts_the_archived_seeds_of_each_table_cell(tmp_path):
+    """Table 2 in the smoke profile: a cell per sigma_psi run on route00 (0.1 and 0.01, and 0.01 read as a variance,
+    sqrt 0.1 = 0.316; 0.01 as a variance is the run of 0.1), 2 seeds each; one seed of one cell archived (with 3
+    training episodes) is counted there alone, and an expert's cell has no training episodes."""
+    from sirl.experiments import study
+
+    t2, t1 = (study(n, "smoke", tmp_path / "runs", tmp_path / "data") for n in ("table2", "table1"))
+    first = t2.specs[0]
+    (tmp_path / "archive" / first.name()).mkdir(parents=True)
+    (tmp_path / "archive" / first.name() / "result.json.gz").write_bytes(
+        gzip.compress(json.dumps({"training_episodes": 3}).encode())
+    )
+    cells = archive.cell_coverage({"table2": t2.specs, "table1": t1.specs}, tmp_path / "archive")
+    assert list(cells.columns) == list(archive.CELL_COLUMNS)
+    t2cells = cells[cells["table"] == "table2"].set_index("variant")
+    assert list(t2cells.index) == ["sigma_psi=0.1", "sigma_psi=0.01", "sigma_psi=0.316228"]
+    assert t2cells["n_seeds"].tolist() == [1, 0, 0] and t2cells["min_train_episodes"].iloc[0] == 3
+    assert t2cells["train_steps"].eq(120).all() and t2cells["min_train_episodes"].iloc[1:].isna().all()
+    expert = cells[(cells["table"] == "table1") & (cells["method"] == "sparse-expert")]
+    assert len(expert) == 2 and expert["train_steps"].eq(0).all() and expert["min_train_episodes"].isna().all()

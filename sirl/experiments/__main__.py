@@ -58,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{len(saved)} runs archived in {runs[0].archive}", flush=True)
         for r in runs:  # what each study has in the archive, with the CPU and wall time of each run
             write_table(archive.coverage(r.specs, r.archive), r.archive / f"COVERAGE_{r.study.name}.csv")
+        if set(args.studies) & set(archive.PAPER_TABLES):  # and each cell of the paper's tables
+            archive.main(["cells", args.profile])
     return 0
 
 

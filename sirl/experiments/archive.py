@@ -200,20 +200,65 @@ def rekey(root: str | Path) -> list[tuple[str, str]]:
     return renames
 
 
+PAPER_TABLES = ("table1", "table2", "table3", "table4", "fig5", "fig6")  # the studies of the paper's elements
+CELL_COLUMNS = ("table", "method", "variant", "route", "n_seeds", "eval_episodes", "train_steps",
+                "min_train_episodes")  # fmt: skip
+
+
+def cell_coverage(studies: dict, archive: str | Path):
+    """What the archive holds of each table cell (``data/PROFILE/coverage.csv``): one row per study of ``studies``
+    (``{name: its run specs}``) and method, variant and training route; ``n_seeds`` the seeds archived,
+    ``eval_episodes`` the episodes per run and route its configuration drives, ``train_steps`` its budget, and
+    ``min_train_episodes`` the fewest training episodes of its archived runs (empty for the experts)."""
+    import json
+
+    import pandas as pd
+
+    rows = []
+    for name, specs in studies.items():
+        for s in specs:
+            done = Path(archive) / s.name() / f"{DONE}.gz"
+            result = json.loads(_unzipped(done)) if done.is_file() else None
+            variant = dict(s.tags).get("variant") or (f"sigma_psi={s.sigma_psi:g}" if s.sigma_psi is not None else "")
+            rows.append({"table": name, "method": s.method, "variant": variant,
+                         "route": s.route, "seed": s.seed, "archived": result is not None,
+                         "eval_episodes": s.eval_episodes, "train_steps": s.steps,
+                         "train_episodes": (result or {}).get("training_episodes") if s.steps else None})  # fmt: skip
+    if not rows:
+        return pd.DataFrame(columns=list(CELL_COLUMNS))
+    runs = pd.DataFrame(rows)
+    runs["train_episodes"] = pd.to_numeric(runs["train_episodes"]).where(runs["archived"])
+    cells = runs.groupby(["table", "method", "variant", "route"], sort=False).agg(
+        n_seeds=("archived", "sum"), eval_episodes=("eval_episodes", "min"), train_steps=("train_steps", "max"),
+        min_train_episodes=("train_episodes", "min")).reset_index()  # fmt: skip
+    return cells[list(CELL_COLUMNS)]
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m sirl.experiments.archive rekey DIR...``: rename the runs of an older key scheme in each DIR.
     ``manifest DIR...``: list in each archive's manifest the files it lacks (runs archived by code older than the
-    manifest), as they are now; a listed file that changed or is missing is an error (exit 2)."""
+    manifest), as they are now; a listed file that changed or is missing is an error (exit 2). ``cells PROFILE...``:
+    write ``data/PROFILE/coverage.csv``, what the archive holds of each cell of the paper's tables and figures
+    (:func:`cell_coverage`)."""
     import argparse
     import sys
 
     ap = argparse.ArgumentParser(prog="python -m sirl.experiments.archive", description=main.__doc__)
-    ap.add_argument("command", choices=["rekey", "manifest"])
-    ap.add_argument("dirs", nargs="+", help="archives (data/PROFILE/runs) or runs caches (runs/PROFILE)")
+    ap.add_argument("command", choices=["rekey", "manifest", "cells"])
+    ap.add_argument("dirs", nargs="+", help="archives (data/PROFILE/runs) or runs caches (runs/PROFILE); cells: "
+                    "profiles")  # fmt: skip
     args = ap.parse_args(argv)
     try:
         for d in args.dirs:
-            if args.command == "rekey":
+            if args.command == "cells":
+                from sirl.experiments import study, write_table
+
+                runs = {name: study(name, d) for name in PAPER_TABLES}
+                path = next(iter(runs.values())).data / "coverage.csv"
+                write_table(cell_coverage({n: r.specs for n, r in runs.items()}, next(iter(runs.values())).archive),
+                            path)  # fmt: skip
+                print(f"{path}: what {next(iter(runs.values())).archive} holds of each cell of {list(PAPER_TABLES)}")
+            elif args.command == "rekey":
                 print(f"{d}: {len(rekey(d))} runs renamed")
             else:
                 print(f"{d}: {len(manifest.bless(d))} files listed in {manifest.SUMS}")
