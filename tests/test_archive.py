@@ -309,3 +309,13 @@ def test_the_cell_coverage_counts_the_archived_seeds_of_each_table_cell(tmp_path
     assert t2cells["train_steps"].eq(120).all() and t2cells["min_train_episodes"].iloc[1:].isna().all()
     expert = cells[(cells["table"] == "table1") & (cells["method"] == "sparse-expert")]
     assert len(expert) == 2 and expert["train_steps"].eq(0).all() and expert["min_train_episodes"].isna().all()
+
+
+def test_the_grid_command_writes_the_cell_coverage_when_it_runs_a_paper_table(tmp_path):
+    from sirl.experiments.__main__ import main
+
+    assert main(["table2", "--profile", "smoke", "--archive-only", "--runs-dir", str(tmp_path / "runs"),
+                 "--data-dir", str(tmp_path / "data")]) == 0  # fmt: skip
+    cells = pd.read_csv(tmp_path / "data" / "smoke" / "coverage.csv")
+    assert list(cells.columns) == list(archive.CELL_COLUMNS) and set(cells["table"]) == set(archive.PAPER_TABLES)
+    assert cells["n_seeds"].eq(0).all(), "nothing archived"

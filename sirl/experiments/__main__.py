@@ -59,7 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         for r in runs:  # what each study has in the archive, with the CPU and wall time of each run
             write_table(archive.coverage(r.specs, r.archive), r.archive / f"COVERAGE_{r.study.name}.csv")
         if set(args.studies) & set(archive.PAPER_TABLES):  # and each cell of the paper's tables
-            archive.main(["cells", args.profile])
+            tables = [study(name, args.profile, args.runs_dir, args.data_dir) for name in archive.PAPER_TABLES]
+            cells = archive.cell_coverage({r.study.name: r.specs for r in tables}, runs[0].archive)
+            write_table(cells, runs[0].data / "coverage.csv")
     return 0
 
 

@@ -237,28 +237,17 @@ def cell_coverage(studies: dict, archive: str | Path):
 def main(argv: list[str] | None = None) -> int:
     """``python -m sirl.experiments.archive rekey DIR...``: rename the runs of an older key scheme in each DIR.
     ``manifest DIR...``: list in each archive's manifest the files it lacks (runs archived by code older than the
-    manifest), as they are now; a listed file that changed or is missing is an error (exit 2). ``cells PROFILE...``:
-    write ``data/PROFILE/coverage.csv``, what the archive holds of each cell of the paper's tables and figures
-    (:func:`cell_coverage`)."""
+    manifest), as they are now; a listed file that changed or is missing is an error (exit 2)."""
     import argparse
     import sys
 
     ap = argparse.ArgumentParser(prog="python -m sirl.experiments.archive", description=main.__doc__)
-    ap.add_argument("command", choices=["rekey", "manifest", "cells"])
-    ap.add_argument("dirs", nargs="+", help="archives (data/PROFILE/runs) or runs caches (runs/PROFILE); cells: "
-                    "profiles")  # fmt: skip
+    ap.add_argument("command", choices=["rekey", "manifest"])
+    ap.add_argument("dirs", nargs="+", help="archives (data/PROFILE/runs) or runs caches (runs/PROFILE)")
     args = ap.parse_args(argv)
     try:
         for d in args.dirs:
-            if args.command == "cells":
-                from sirl.experiments import study, write_table
-
-                runs = {name: study(name, d) for name in PAPER_TABLES}
-                path = next(iter(runs.values())).data / "coverage.csv"
-                write_table(cell_coverage({n: r.specs for n, r in runs.items()}, next(iter(runs.values())).archive),
-                            path)  # fmt: skip
-                print(f"{path}: what {next(iter(runs.values())).archive} holds of each cell of {list(PAPER_TABLES)}")
-            elif args.command == "rekey":
+            if args.command == "rekey":
                 print(f"{d}: {len(rekey(d))} runs renamed")
             else:
                 print(f"{d}: {len(manifest.bless(d))} files listed in {manifest.SUMS}")
