@@ -106,3 +106,23 @@ def test_a_result_of_either_scheme_gives_its_spec():
 def test_a_bad_dump_names_the_bad_key(bad, names):
     with pytest.raises(InputError, match=names):
         RunConfig.from_dict(bad)
+
+
+def test_sirls_own_defaults_are_the_methods_table():
+    """``SIRL("MlpPolicy", env)`` in Python trains with what ``sirl train`` and the runner give it: the class's and its
+    policy's keyword defaults equal ``configs/methods.yaml`` (``learner_hyper`` and SIRL's own ``hyper``) wherever
+    both name a value, so a value changed in the table and not in the class (or the other way) fails here."""
+    import inspect
+
+    from sirl import registry
+    from sirl.agents.sirl import SIRL
+    from sirl.agents.sirl_policy import SIRLPolicy
+
+    want = dict(registry.get("sirl").hyper)  # learner_hyper with SIRL's own on top
+    params = [p for cls in (SIRLPolicy, SIRL) for p in inspect.signature(cls.__init__).parameters.values()]
+    defaults = {p.name: p.default for p in params if p.default is not inspect.Parameter.empty}
+    shared = sorted(set(want) & set(defaults))
+    assert {"learning_rate", "gamma", "batch_size", "learning_starts", "net_arch", "device", "n_agents"} <= set(shared)
+    assert {k: list(defaults[k]) if isinstance(defaults[k], tuple) else defaults[k] for k in shared} == {
+        k: want[k] for k in shared
+    }
