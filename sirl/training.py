@@ -168,6 +168,7 @@ def _train(spec: TrainSpec, out: str | Path, progress_bar: bool, record_first_ep
         env.close()
         model, log.rows = checkpoint.restore(start, model)  # the fresh model: what the configuration rebuilds
         env = model.get_env()
+        _own_paths(env, record_to)
         if log.rows:
             write_csv_atomic(log.path, log.rows)  # drop rows the killed run wrote after its checkpoint
         else:
@@ -242,6 +243,22 @@ def _template(spec: TrainSpec, env: gym.Env | None):
 
     small = dataclasses.replace(spec, hyper=freeze({**thaw(spec.hyper), "buffer_size": 1, "device": "cpu"}))
     return make_model(small, env if env is not None else make_env(seed=spec.seed, **spec.env_args()))
+
+
+def _own_paths(env, record_to: Path | None) -> None:
+    """Where a restored env writes is the run's own, not what its checkpoint says: a checkpoint is data from the run
+    directory, and its first-episode recorder's path could name any file. Each :class:`FirstEpisodeRecorder` in
+    ``env`` (a vectorised env's, through its wrappers) writes ``record_to``, or nothing where the run records none."""
+    from sirl.wrappers import FirstEpisodeRecorder
+
+    for e in getattr(env, "envs", [env]):
+        while e is not None:
+            if isinstance(e, FirstEpisodeRecorder):
+                if record_to is None:
+                    e.done = True
+                else:
+                    e.path = Path(record_to)
+            e = getattr(e, "env", None)
 
 
 def export_policy(run_dir: str | Path, out: str | Path) -> Path:

@@ -240,6 +240,11 @@ def test_the_rare_events_are_read_with_exact_tests():
     v = safety_ci_verdicts(pd.DataFrame([row])).iloc[0]
     assert v["shown_worse_on"] == "collisions_pedestrian"
     assert v["not_shown_at_most_on"] == "collisions_pedestrian, collisions_static, red_lights"
+    # the exact test pools the seeds' episodes; where the seeds spread (vehicles -0.01 +- 0.05 per episode), the
+    # t-CI's reach of the worse side counts too: not shown at most, though the pooled counts (5 against 40) say so
+    spread = safety_ci_verdicts(pd.DataFrame([{**row, "collisions_vehicle_ci95": 0.05}])).iloc[0]
+    assert spread["not_shown_at_most_on"] == "collisions_vehicle, collisions_pedestrian, collisions_static, red_lights"
+    assert spread["shown_worse_on"] == "collisions_pedestrian"
 
 
 def test_the_penalised_split_table_by_hand():

@@ -68,6 +68,7 @@ def test_hyper_file_is_read_and_hyper_wins_over_it(specs, tmp_path):
         (["--hyper", "gamma=1.5"], ["1.5", "gamma", "<= 1"]),
         (["--hyper", "gamma=fast"], ["'fast'", "gamma", "a number"]),
         (["--hyper", "batch_size=1.5"], ["1.5", "batch_size", "an integer"]),
+        (["--hyper", "batch_size=" + "9" * 400], ["batch_size", "an integer"]),  # past a float: out of bounds
         (["--hyper", "learning_rate=0"], ["learning_rate", "> 0"]),
         (["--hyper", "gamma"], ["'gamma'", "KEY=VALUE"]),
         (["--hyper", "gamma=0.9", "--hyper", "gamma=0.8"], ["'gamma'", "twice"]),

@@ -293,3 +293,48 @@ def test_the_env_unpickler_calls_no_class_of_the_env(via, tmp_path):
     with pytest.raises(pickle.UnpicklingError, match="Monitor"):
         safestate.load_env(tmp_path / "env.pkl")
     assert not list(tmp_path.glob("made*"))
+
+
+@pytest.mark.parametrize("record", [True, False])
+def test_a_restored_env_writes_only_the_runs_own_files(record, tmp_path):
+    """A checkpoint's ``env.pkl`` is data: its first-episode recorder, pointed at another file with rows ready to be
+    written, writes the run's own ``first_episode_actions.csv`` when the resumed run records one, and nothing when
+    it does not; the file it named is never touched."""
+    from sirl.common import safestate
+    from sirl.wrappers import FirstEpisodeRecorder
+
+    run, victim = tmp_path / "run", tmp_path / "victim.sh"
+    victim.write_text("precious\n")
+    with pytest.raises(RuntimeError):  # the first episode (20 steps) is still running at the step-10 checkpoint
+        train("sac", "route03", 30, 1, run, checkpoint_every=10, callbacks=[Crash(15)], record_first_episode=True,
+              **KW)  # fmt: skip
+    folder = checkpoint.latest(run)
+    vec = safestate.load_env(folder / "env.pkl")
+    recorders = [e for e in _wrappers(vec.envs[0]) if isinstance(e, FirstEpisodeRecorder)]
+    assert len(recorders) == 1
+    recorders[0].path, recorders[0].done = victim, False
+    recorders[0].rows = [{"echo PWNED #": 1}]
+    safestate.dump_env(vec, folder / "env.pkl")
+    resum(folder)
+    train("sac", "route03", 30, 1, run, checkpoint_every=10, resume=True, record_first_episode=record, **KW)
+    assert victim.read_text() == "precious\n", "the checkpoint's path was written"
+    assert (run / "first_episode_actions.csv").exists() == record
+
+
+def _wrappers(env):
+    while env is not None:
+        yield env
+        env = getattr(env, "env", None)
+
+
+def test_the_method_class_load_of_a_runs_model_zip_reads_it_as_the_run(tmp_path):
+    """``SIRL.load("DIR/model.zip")``, stable-baselines3's habit, on a run directory's zip: read as the run (its
+    pickled entries rebuilt from run.json), so a payload there never runs; a zip with no run.json beside it is
+    stable-baselines3's own load, the user's own file."""
+    from sirl.agents import SIRL
+
+    run, marker = tmp_path / "run", tmp_path / "MARKER"
+    train("sirl", "route03", 30, 1, run, **KW)
+    plant_in_data(run / "model.zip", "lr_schedule", marker)
+    model = SIRL.load(run / "model.zip")
+    assert not marker.exists() and isinstance(model, SIRL)

@@ -2,8 +2,9 @@
 
 ``SIRL.load(path)`` (and ``ResidualSAC.load``, ``KLSAC.load``) takes a run directory (``sirl train``'s, with
 ``model.zip``, or ``sirl export``'s, with ``policy.pt``: the shipped ``models/`` too), or the ``policy.pt`` of
-one, and gives the model :func:`sirl.training.load` gives (on the CPU; a policy-only run's drives but cannot
-train), refusing a run of another class; any other path is stable-baselines3's own ``load``.
+one, or the ``model.zip`` of a run directory (beside its ``run.json``: read without its pickles, as the run), and
+gives the model :func:`sirl.training.load` gives (on the CPU; a policy-only run's drives but cannot train),
+refusing a run of another class; any other path is stable-baselines3's own ``load``.
 """
 
 from __future__ import annotations
@@ -21,7 +22,13 @@ class LoadsRuns:
     @classmethod
     def load(cls, path, env=None, device="auto", **kwargs):
         p = Path(path) if isinstance(path, str | os.PathLike) else None
-        if p is None or not (p.is_dir() or p.name == POLICY_FILE):
+        in_run = (
+            p is not None
+            and p.name == "model.zip"
+            and (p.parent / "run.json").is_file()
+            and "custom_objects" not in kwargs
+        )  # fmt: skip  (the safe reader's own call passes them)
+        if p is None or not (p.is_dir() or p.name == POLICY_FILE or in_run):
             return super().load(path, env=env, device=device, **kwargs)
         from sirl import registry
         from sirl.training import load as load_run

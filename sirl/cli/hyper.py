@@ -112,8 +112,11 @@ def _scalar(text: str) -> Any:
 
 def _number(key: str, value: Any, default: Any, where: str) -> float | int:
     integer = isinstance(default, int) and not isinstance(default, bool) and key not in ("learning_rate", "gamma")
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    if ok and integer and not float(value).is_integer():
+    try:  # an integer too large for a float (hundreds of digits) is out of every bound
+        ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+        if ok and integer and not float(value).is_integer():
+            ok = False
+    except OverflowError:
         ok = False
     lo, hi, closed = BOUNDS.get(key, (0 if integer else -math.inf, math.inf, True))
     if ok and not ((value >= lo if closed else value > lo) and value <= hi):

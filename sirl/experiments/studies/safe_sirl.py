@@ -267,13 +267,18 @@ def _ci_verdicts(r) -> tuple[str, str]:
     event of :data:`SAFETY_KINDS` by the exact interval of its rate ratio on the same episodes (``KIND_events``,
     ``KIND_events_without``: :func:`sirl.experiments.stats.rate_ratio_ci`): shown worse where the interval lies above
     1; not shown at most where it reaches above 1, or where neither side has an event (nothing shows a rate at most
-    another's then: a t-interval of zeros, [0, 0], would read as shown). A row without the event counts: its t-CI,
-    a zero-width one read as not shown."""
+    another's then: a t-interval of zeros, [0, 0], would read as shown), or where the Student-t CI over seeds of the
+    per-seed difference reaches the worse side (the exact test pools the seeds' episodes, so it speaks of these
+    trained models; the seeds' spread is the t-CI's). A row without the event counts: its t-CI, a zero-width one
+    read as not shown."""
     worse, unsure = [], []
     for m in VERDICT_COUNTS:
         if m in SAFETY_KINDS and f"{m}_events" in r and np.isfinite(r[f"{m}_events"]):
             _, low, high = rate_ratio_ci(int(r[f"{m}_events"]), int(r[f"{m}_events_without"]))
             shown, reached = low > 1, not high <= 1  # NaN (no event either side): not shown at most
+            half = r.get(f"{m}_ci95", np.nan)
+            if np.isfinite(half) and half > 0:  # the seeds' spread too: the exact test pools their episodes
+                reached = reached or worse_side(m, r[f"{m}_diff"], half)[1] > TIE
         else:
             low, high = worse_side(m, r[f"{m}_diff"], r[f"{m}_ci95"])
             shown, reached = low > TIE, high > TIE or (m in SAFETY_KINDS and not r[f"{m}_ci95"] > 0)
