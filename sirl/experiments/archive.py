@@ -200,6 +200,14 @@ def rekey(root: str | Path) -> list[tuple[str, str]]:
     return renames
 
 
+def archived_result(archive: str | Path, spec) -> dict | None:
+    """The archived ``result.json`` of ``spec``'s run, or None where the archive does not hold it."""
+    import json
+
+    done = Path(archive) / spec.name() / f"{DONE}.gz"
+    return json.loads(_unzipped(done)) if done.is_file() else None
+
+
 PAPER_TABLES = ("table1", "table2", "table3", "table4", "fig5", "fig6")  # the studies of the paper's elements
 CELL_COLUMNS = ("table", "method", "variant", "route", "n_seeds", "eval_episodes", "train_steps",
                 "min_train_episodes")  # fmt: skip
@@ -210,15 +218,13 @@ def cell_coverage(studies: dict, archive: str | Path):
     (``{name: its run specs}``) and method, variant and training route; ``n_seeds`` the seeds archived,
     ``eval_episodes`` the episodes per run and route its configuration drives, ``train_steps`` its budget, and
     ``min_train_episodes`` the fewest training episodes of its archived runs (empty for the experts)."""
-    import json
 
     import pandas as pd
 
     rows = []
     for name, specs in studies.items():
         for s in specs:
-            done = Path(archive) / s.name() / f"{DONE}.gz"
-            result = json.loads(_unzipped(done)) if done.is_file() else None
+            result = archived_result(archive, s)
             variant = dict(s.tags).get("variant") or (f"sigma_psi={s.sigma_psi:g}" if s.sigma_psi is not None else "")
             rows.append({"table": name, "method": s.method, "variant": variant,
                          "route": s.route, "seed": s.seed, "archived": result is not None,
@@ -264,16 +270,15 @@ if __name__ == "__main__":
 def coverage(specs, archive: str | Path):
     """What of ``specs`` the archive holds: a row per run (its name, method, variant, route, seed, env steps,
     evaluation routes and episodes, whether it is archived, and where it is, the CPU and wall time it ran with)."""
-    import json
 
     import pandas as pd
 
     rows = []
     for s in specs:
-        done = Path(archive) / s.name() / f"{DONE}.gz"
-        result = json.loads(_unzipped(done)) if done.is_file() else {}
+        found = archived_result(archive, s)
+        result = found or {}
         rows.append({"run": s.name(), "method": s.method, "variant": dict(s.tags).get("variant"), "route": s.route,
                      "seed": s.seed, "steps": s.steps, "eval_routes": " ".join(s.routes),
-                     "eval_episodes": s.eval_episodes, "archived": done.is_file(), "cpu": result.get("cpu"),
+                     "eval_episodes": s.eval_episodes, "archived": found is not None, "cpu": result.get("cpu"),
                      "wall_s": result.get("wall_s")})  # fmt: skip
     return pd.DataFrame(rows)

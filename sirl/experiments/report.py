@@ -106,17 +106,12 @@ def _ci(low, high, digits: int) -> str:
     return "" if not np.isfinite(low) else f" [{_num(low, digits)}, {_num(high, digits)}]"
 
 
-def _gain(r) -> str:
-    """TR's gain over the sparse expert with its 95% CI, where there is one."""
-    return _num(r["tr_gain_pct"], 1, signed=True) + _ci(r["tr_gain_ci_low"], r["tr_gain_ci_high"], 1)
-
-
-def _own_gain(r) -> str:
-    """TR's gain over the policy's own prior with its 95% CI ('-' for an expert, or a table made before it was)."""
-    gain = r.get("own_prior_gain_pct", np.nan)
-    if not np.isfinite(gain):
-        return "-"
-    return _num(gain, 1, signed=True) + _ci(r["own_prior_gain_ci_low"], r["own_prior_gain_ci_high"], 1)
+def _gain(r, prefix: str = "tr_gain") -> str:
+    """TR's gain with its 95% CI, where there is one: over the sparse expert (``tr_gain_*``) or over the policy's own
+    prior (``own_prior_gain_*``; '-' for an expert, or a table made before it was)."""
+    nan = float("nan")
+    return _num(r.get(f"{prefix}_pct", nan), 1, signed=True) + _ci(r.get(f"{prefix}_ci_low", nan),
+                                                                   r.get(f"{prefix}_ci_high", nan), 1)  # fmt: skip
 
 
 def _policy(name: str) -> str:
@@ -151,7 +146,7 @@ def safe_sirl_block(data_dir: str | Path, name: str = "safe_sirl") -> str:
         route = f"{r['train_route']}, {r['eval_route']}"
         rows.append({"policy": _policy(r["policy"]), "route (trained, driven)": route,
                      "seeds": int(r["n_seeds"]), "TR": _num(r["tr_mean"]), "TR gain over sparse % [95% CI]": _gain(r),
-                     "over its own prior %": _own_gain(r), "P(better)": _num(r["prob_improvement"]),
+                     "over its own prior %": _gain(r, "own_prior_gain"), "P(better)": _num(r["prob_improvement"]),
                      "driving score": _num(r["driving_score"], 1),
                      "collisions": _num(r["collisions"]), "vehicles": _num(r["collisions_vehicle"]),
                      "pedestrians": _num(r["collisions_pedestrian"]), "static": _num(r["collisions_static"]),
@@ -220,7 +215,7 @@ def pooled_block(data_dir: str | Path) -> str:
     rows = []
     for _, r in table.iterrows():
         rows.append({"policy": r["policy"], "seeds": int(r["n_seeds"]), "TR gain over sparse % [95% CI]": _gain(r),
-                     "over its own prior %": _own_gain(r), "TR goal met": "yes" if r["tr_goal"] else "no",
+                     "over its own prior %": _gain(r, "own_prior_gain"), "TR goal met": "yes" if r["tr_goal"] else "no",
                      "driving score (sparse expert)": beside(r, "driving_score", 1),
                      "collisions (sparse expert)": beside(r, "collisions"),
                      "pedestrians": beside(r, "collisions_pedestrian", 3),
