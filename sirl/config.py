@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from typing import Any
 
 from sirl.common.limits import check_bounds
@@ -152,8 +152,9 @@ def plain(value: Any) -> Any:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """One run: ``seed`` and its five sections. Build one from a run spec with :meth:`from_spec`, or from its dump
-    (``run.json``'s ``config``) with :meth:`from_dict`; :meth:`to_dict` and :meth:`from_dict` round-trip."""
+    """One run: ``seed`` and its five sections. Build a checked one from plain values with
+    :func:`sirl.common.spec.run_config` (the method's defaults filled in), or from its dump (``run.json``) with
+    :meth:`from_dict`; :meth:`to_dict` and :meth:`from_dict` round-trip."""
 
     seed: int = 0
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -162,19 +163,27 @@ class RunConfig:
     agent: AgentConfig = field(default_factory=AgentConfig)
     evaluation: EvalConfig = field(default_factory=EvalConfig)
 
-    @classmethod
-    def from_spec(cls, spec) -> RunConfig:
-        """The configuration of a :class:`sirl.runner.RunSpec` (or a :class:`sirl.common.spec.TrainSpec`, whose
-        evaluation section is then the default)."""
-        town, prior, shaping = split_options(thaw(spec.env_config))
-        route = spec.route if isinstance(spec.route, str) else tuple(spec.route)
-        evaluation = EvalConfig()
-        if hasattr(spec, "eval_routes"):  # a RunSpec: no evaluation routes are the training route
-            routes = tuple(spec.eval_routes) or (spec.route,)
-            evaluation = EvalConfig(routes, spec.eval_episodes, getattr(spec, "eval_seed_base", EVAL_SEED))
-        prior = {k: tuple(v) if isinstance(v, list) else v for k, v in prior.items()}
-        return cls(spec.seed, EnvConfig(route, spec.traffic, town), PriorConfig(**prior), ShapingConfig(**shaping),
-                   AgentConfig(spec.method, spec.steps, spec.sigma_psi, thaw(spec.hyper)), evaluation)  # fmt: skip
+    def __hash__(self) -> int:  # equal configurations hash equal (5 and 5.0 alike): usable as a grid's key
+        return hash(freeze(self.to_dict()))
+
+    def env_args(self) -> dict[str, Any]:
+        """The env's config as :func:`sirl.training.make_env` takes it: ``route``, ``traffic``, the town's other
+        options and the prior's and the shaping's options that are not at their default."""
+        route = self.env.route if isinstance(self.env.route, str) else list(self.env.route)
+        changed = normalised_options(plain({**asdict(self.prior), **asdict(self.shaping)}))
+        return {"route": route, "traffic": self.env.traffic, **thaw(freeze({**self.env.options, **changed}))}
+
+    def training(self) -> RunConfig:
+        """What is trained: this configuration with the default evaluation section (two runs that differ only in
+        what they evaluate share their training)."""
+        return replace(self, evaluation=EvalConfig())
+
+    def to_json(self) -> dict[str, Any]:
+        """``run.json``: :meth:`to_dict` with the :data:`SCHEMA` version and the ``run_code_version`` it is computed
+        with (:func:`sirl.common.runcode.code_version`)."""
+        from sirl.common import runcode
+
+        return {"schema": SCHEMA, "run_code_version": runcode.code_version(), **self.to_dict()}
 
     def to_dict(self) -> dict[str, Any]:
         """Every field, every default filled in, as JSON holds it (``run.json``'s ``config``)."""
@@ -229,6 +238,17 @@ def _upgrade(d: dict, where: str) -> dict:
     if schema != SCHEMA:
         raise InputError(f"{where}.schema: bad value {schema!r}; allowed: {SCHEMA} (this version's run configuration)")
     return d
+
+
+def normalised_options(options: dict[str, Any]) -> dict[str, Any]:
+    """``options`` less the prior's and the shaping's options at their defaults: a run asked for with
+    ``interval_m: 5.0`` is the run asked for without it."""
+    out = dict(options)
+    for section in (PriorConfig, ShapingConfig):
+        for k in [k for k in out if k in section.__dataclass_fields__]:
+            if freeze(out[k]) == freeze(default(section, k)):
+                del out[k]
+    return out
 
 
 def default(section: type, name: str) -> Any:

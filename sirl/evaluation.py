@@ -112,11 +112,11 @@ def evaluation_rows(run_dir: str | Path, route=None, episodes: int = 1, seed: in
                     model=None) -> list[dict]:  # fmt: skip
     """:func:`evaluate`'s rows with :data:`CONDITIONS` after ``mode``: the route, traffic, weather and time
     limit [s] each episode was driven on (``sirl evaluate`` prints them)."""
-    from sirl.training import load, make_env, read_spec
+    from sirl.training import load, make_env, read_config
 
-    model, spec = load(run_dir) if model is None else (model, read_spec(run_dir))
-    driver = ModelDriver(model, spec.method, mode, deterministic)  # checks mode before any env is made
-    args = spec.env_args()
+    model, config = load(run_dir) if model is None else (model, read_config(run_dir))
+    driver = ModelDriver(model, config.agent.method, mode, deterministic)  # checks mode before any env is made
+    args = config.env_args()
     if env_config is not None:
         args = {"route": args["route"], "traffic": args["traffic"], **env_config}
     args.update({k: v for k, v in (("route", route), ("traffic", traffic)) if v is not None})
@@ -149,9 +149,9 @@ def differs_from_training(run_dir: str | Path, route=None, traffic: str | None =
                           env_config: dict | None = None) -> list[str]:  # fmt: skip
     """What an evaluation with these arguments changes from the run's training config (``run.json``), one
     ``key: training -> evaluation`` string each; empty when it evaluates as the run was trained."""
-    from sirl.training import read_spec
+    from sirl.training import read_config
 
-    trained = read_spec(run_dir).env_args()
+    trained = read_config(run_dir).env_args()
     asked = {**trained, **({} if env_config is None else {"route": trained["route"], "traffic": trained["traffic"],
                                                            **env_config})}  # fmt: skip
     asked.update({k: v for k, v in (("route", route), ("traffic", traffic)) if v is not None})

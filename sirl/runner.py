@@ -26,19 +26,18 @@ import shutil
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from sirl import registry
 from sirl.common import runcode, threads
-from sirl.common import spec as run_spec
 from sirl.common.atomic import atomic_path, write_json_atomic
 from sirl.common.pool import exit_with_parent, worker_pool  # noqa: F401 (the probes' pool is the runner's)
 from sirl.common.precision import cpu_model
 from sirl.common.runlock import open_lock
-from sirl.common.spec import TRAFFIC_DEFAULT, TrainSpec, freeze, thaw
-from sirl.config import EVAL_SEED, SCHEMA, RunConfig
+from sirl.common.spec import TRAFFIC_DEFAULT, run_config
+from sirl.config import EVAL_SEED, PRIOR_FIELDS, SCHEMA, RunConfig, freeze
 from sirl.errors import InputError
 
 BACKENDS = ("local", "ray")
@@ -46,46 +45,36 @@ BACKENDS = ("local", "ray")
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One run: ``method`` trained on ``route`` for ``steps`` env steps with ``seed``, then evaluated.
+    """One run of a grid: its configuration (:class:`sirl.config.RunConfig`: ``method`` trained on ``route`` for
+    ``steps`` env steps with ``seed``, then evaluated) and ``tags``, labels for tables that are not part of it.
 
-    ``eval_routes`` (default: the training route) are each driven for ``eval_episodes`` episodes with the
-    deterministic policy (for SIRL: the composite policy). The training part is :meth:`train_spec`, with
-    ``sigma_psi`` and ``hyper`` resolved (the method's defaults filled in) and ``env_config`` as in
-    :class:`sirl.common.spec.TrainSpec`; an expert has steps 0, no sigma_psi and no hyper-parameters. Build one with
-    :func:`spec`.
+    The evaluation section's routes are each driven for ``eval_episodes`` episodes with the deterministic policy
+    (for SIRL: the composite policy). An expert has steps 0, no sigma_psi and no hyper-parameters. Build one with
+    :func:`spec`; the properties read the configuration's fields.
     """
 
-    method: str
-    route: str
-    seed: int
-    steps: int = 0
-    sigma_psi: float | None = None
-    traffic: str = TRAFFIC_DEFAULT
-    eval_routes: tuple[str, ...] = ()
-    eval_episodes: int = 1
-    env_config: tuple[tuple[str, Any], ...] = ()
-    hyper: tuple[tuple[str, Any], ...] = ()
+    config: RunConfig
     tags: tuple[tuple[str, Any], ...] = field(default=(), compare=False)  # labels for tables, not in the key
-    eval_seed_base: int = EVAL_SEED  # evaluation episode i: seed eval_seed_base + 100 seed + i
 
-    @property
-    def routes(self) -> tuple[str, ...]:
-        return self.eval_routes or (self.route,)
+    method = property(lambda self: self.config.agent.method)
+    route = property(lambda self: self.config.env.route)
+    seed = property(lambda self: self.config.seed)
+    steps = property(lambda self: self.config.agent.steps)
+    sigma_psi = property(lambda self: self.config.agent.sigma_psi)
+    traffic = property(lambda self: self.config.env.traffic)
+    routes = property(lambda self: self.config.evaluation.routes or (self.route,))
+    eval_episodes = property(lambda self: self.config.evaluation.episodes)
 
     @property
     def learns(self) -> bool:
         return registry.get(self.method).learns
 
-    def train_spec(self) -> TrainSpec:
-        return TrainSpec(self.method, self.route, self.seed, self.steps, self.sigma_psi, self.traffic,
-                         self.env_config, self.hyper)  # fmt: skip
-
-    def config(self) -> RunConfig:
-        """The run's configuration (:class:`sirl.config.RunConfig`): what its key hashes and ``run.json`` holds."""
-        return RunConfig.from_spec(self)
+    def train_spec(self) -> RunConfig:
+        """What the run trains: its configuration less the evaluation section (:meth:`RunConfig.training`)."""
+        return self.config.training()
 
     def key(self) -> str:
-        return self.config().key()
+        return self.config.key()
 
     def name(self) -> str:
         """The run's directory name: readable, and unique by its key."""
@@ -93,15 +82,17 @@ class RunSpec:
         return f"{self.method}_{self.route}_s{self.seed}{sigma}_{self.key()}"
 
     def eval_seed(self) -> int:
-        return self.eval_seed_base + 100 * self.seed
+        return self.config.evaluation.seed_base + 100 * self.seed
+
+    def on_routes(self, routes: tuple[str, ...]) -> RunSpec:
+        """This run evaluated on ``routes`` instead (empty: the training route)."""
+        evaluation = replace(self.config.evaluation, routes=tuple(routes) or (self.route,))
+        return RunSpec(replace(self.config, evaluation=evaluation), self.tags)
 
     @classmethod
     def from_config(cls, c: RunConfig, tags: dict | None = None) -> RunSpec:
         """The spec of a run configuration (``result.json``'s ``config``), with ``tags``."""
-        t = TrainSpec.from_config(c)
-        e = c.evaluation
-        return cls(t.method, t.route, t.seed, t.steps, t.sigma_psi, t.traffic, tuple(e.routes), e.episodes,
-                   t.env_config, t.hyper, freeze(tags or {}), e.seed_base)  # fmt: skip
+        return cls(c, freeze(tags or {}))
 
 
 def from_result(done: dict) -> RunSpec:
@@ -136,33 +127,11 @@ def spec(method: str, route: str, seed: int, steps: int = 0, *, sigma_psi: float
          env_config: dict | None = None, hyper: dict | None = None, tags: dict | None = None,
          eval_seed_base: int = EVAL_SEED) -> RunSpec:  # fmt: skip
     """A checked :class:`RunSpec` from plain values, the method's defaults filled in
-    (:func:`sirl.common.spec.train_spec`);
-    ``ValueError`` naming a bad field."""
-    m = registry.get(method)
-    if m.learns:
-        t = run_spec.train_spec(method, route, seed, steps, sigma_psi, traffic, env_config, hyper)
-        sigma_psi, env_items, hyper_items = t.sigma_psi, t.env_config, t.hyper
-    else:
-        if steps != 0:
-            raise InputError(f"steps: bad value {steps!r}; allowed: 0 for {method} (it does not learn)")
-        run_spec.check_seed(seed)
-        m.resolve(sigma_psi, hyper)  # raises for a sigma_psi or hyper-parameters
-        clash = sorted({"route", "traffic"} & set(env_config or {}))
-        if clash:
-            raise InputError(f"env_config: bad value {clash!r}; allowed: keys other than 'route' and 'traffic'")
-        from sirl.training import PRIOR_OPTIONS
-
-        options = sorted(set(PRIOR_OPTIONS) & set(env_config or {}))
-        if options and method != registry.role("prior"):
-            raise InputError(f"env_config: bad value {options!r}; allowed: the prior's options "
-                             f"{list(PRIOR_OPTIONS)} only for {registry.role('prior')}, not {method}")  # fmt: skip
-        env_items, hyper_items = freeze(run_spec.normalised_options(env_config or {})), ()
-    if isinstance(eval_episodes, bool) or not (isinstance(eval_episodes, int) and eval_episodes >= 0):
-        raise InputError(f"eval_episodes: bad value {eval_episodes!r}; allowed: an integer >= 0")
-    if isinstance(eval_seed_base, bool) or not (isinstance(eval_seed_base, int) and 0 <= eval_seed_base < 2**31):
-        raise InputError(f"eval_seed_base: bad value {eval_seed_base!r}; allowed: an integer in [0, 2**31)")
-    return RunSpec(method, route, seed, steps, sigma_psi, traffic, tuple(eval_routes), eval_episodes, env_items,
-                   hyper_items, freeze(tags or {}), eval_seed_base)  # fmt: skip
+    (:func:`sirl.common.spec.run_config`); an :class:`~sirl.errors.InputError` naming a bad field."""
+    c = run_config(method, route, seed, steps, sigma_psi=sigma_psi, traffic=traffic, env_config=env_config,
+                   hyper=hyper, eval_routes=tuple(eval_routes), eval_episodes=eval_episodes,
+                   eval_seed_base=eval_seed_base)  # fmt: skip
+    return RunSpec(c, freeze(tags or {}))
 
 
 def is_done(s: RunSpec, root: str | Path) -> bool:
@@ -211,9 +180,8 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
             adopt_training(donor, run_dir)
             trained_in, resume = donor.name, True
         # its own run directory: a fresh start replaces what a killed try left (force)
-        model, rows = train(s.train_spec(), run_dir, record_first_episode=True, callbacks=bars,
-                        checkpoint_every=checkpoint_every, resume=resume, config=s.config(),
-                        force=not resume)  # fmt: skip
+        model, rows = train(s.config, run_dir, record_first_episode=True, callbacks=bars,
+                            checkpoint_every=checkpoint_every, resume=resume, force=not resume)  # fmt: skip
         n_train = len(rows)
         eval_rows = []
         for route in s.routes:
@@ -224,7 +192,7 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
 
     if eval_rows:
         write_csv_atomic(run_dir / "eval.csv", eval_rows)
-    result = {"schema": SCHEMA, "run_code_version": runcode.code_version(), "config": s.config().to_dict(),
+    result = {"schema": SCHEMA, "run_code_version": runcode.code_version(), "config": s.config.to_dict(),
               "tags": dict(s.tags), "key": s.key(), "name": s.name(), "training_episodes": n_train,
               "eval_episodes": len(eval_rows), "wall_s": round(time.perf_counter() - t0, 2),
               "torch_threads": threads.training_threads(), "cpu": cpu_model()}  # fmt: skip
@@ -270,15 +238,14 @@ def adopt_training(donor: str | Path, run_dir: str | Path) -> None:
 def drive_expert(s: RunSpec, first_seed: int | None = None, episodes: int | None = None) -> list[dict]:
     """The expert run ``s``'s evaluation episodes on each of its routes: ``episodes`` (default the spec's) from env
     seed ``first_seed`` on (default :meth:`RunSpec.eval_seed`: the seeds of a learning method's run with the same
-    spec seed), in the spec's traffic and env config. The env config's prior options (``flagged_interval_m``, ...:
-    :data:`sirl.training.PRIOR_OPTIONS`) go to the sparse expert, as :func:`sirl.training.make_env` gives them to a
-    learner's prior. A row per episode, as ``eval.csv``'s."""
+    spec seed), in the spec's traffic and env config. The prior's options (``flagged_interval_m``, ...: the fields of
+    :class:`sirl.config.PriorConfig` not at their default) go to the sparse expert, as :func:`sirl.training.make_env`
+    gives them to a learner's prior. A row per episode, as ``eval.csv``'s."""
     from sirl.evaluation import EpisodeSpec, expert_episode
-    from sirl.training import PRIOR_OPTIONS
 
     first = s.eval_seed() if first_seed is None else first_seed
-    config = {"traffic": s.traffic, **thaw(s.env_config)}
-    expert = {k: config.pop(k) for k in PRIOR_OPTIONS if k in config}
+    config = {k: v for k, v in s.config.env_args().items() if k != "route"}
+    expert = {k: config.pop(k) for k in PRIOR_FIELDS if k in config}
     rows = []
     for route in s.routes:
         for ep in range(s.eval_episodes if episodes is None else episodes):

@@ -1,7 +1,7 @@
 """Training the methods on the town: the glue behind ``sirl train``.
 
 Every method drives the same env with the sparse expert's prior in ``info["prior"]``; the SAC baseline just
-ignores it. A run is one :class:`sirl.common.spec.TrainSpec`: :func:`train` writes it as ``DIR/run.json`` first, then
+ignores it. A run is one :class:`sirl.config.RunConfig`: :func:`train` writes it as ``DIR/run.json`` first, then
 ``DIR/episodes.csv`` (a row per training episode: ``episode``, ``timesteps``, every metric of
 ``info["metrics"]``, and for SIRL the mean fusion weight ``w`` and ``sigma_pi``; rewritten atomically after
 each episode) and last ``DIR/model.zip``. With ``checkpoint_every`` a run killed at any moment resumes to the
@@ -26,12 +26,10 @@ from sirl.common.interrupts import deferred
 from sirl.common.runcheck import check_model
 from sirl.common.rundir import POLICY_FILE, check_train_out, clear_run
 from sirl.common.runlock import check_free, locked
-from sirl.common.spec import TRAFFIC_DEFAULT, TrainSpec
+from sirl.common.spec import TRAFFIC_DEFAULT, read_run_json
 from sirl.common.threads import set_training_threads
-from sirl.config import LOG_EVERY, PRIOR_FIELDS, PriorConfig, ShapingConfig, split_options
+from sirl.config import LOG_EVERY, PriorConfig, RunConfig, ShapingConfig, split_options
 from sirl.errors import InputError
-
-PRIOR_OPTIONS = PRIOR_FIELDS  # make_env's arguments that are the prior's (sirl.config.PriorConfig)
 
 
 def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT, seed: int = 0,
@@ -89,18 +87,19 @@ def make_env(route: str | list[str] = "route00", traffic: str = TRAFFIC_DEFAULT,
     return env
 
 
-def make_model(spec: TrainSpec, env: gym.Env, tensorboard_log: str | None = None):
-    """A fresh model of ``spec.method`` on ``env``, with the spec's sigma_psi and hyper-parameters."""
-    from sirl.common.spec import thaw
+def make_model(config: RunConfig, env: gym.Env, tensorboard_log: str | None = None):
+    """A fresh model of the configuration's method on ``env``, with its seed, sigma_psi and hyper-parameters."""
+    a = config.agent
+    return registry.get(a.method).build(env, config.seed, a.sigma_psi, dict(a.hyper), tensorboard_log)
 
-    return registry.get(spec.method).build(env, spec.seed, spec.sigma_psi, thaw(spec.hyper), tensorboard_log)
 
-
-def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_first_episode: bool = False,
+def train(config: RunConfig, out: str | Path, progress_bar: bool = False, record_first_episode: bool = False,
           callbacks: list[BaseCallback] | tuple = (), checkpoint_every: int | None = None,
-          resume: bool = False, config=None, eval_every: int | None = None, eval_episodes: int = 1,
+          resume: bool = False, eval_every: int | None = None, eval_episodes: int = 1,
           log_every: int | None = LOG_EVERY, force: bool = False):  # fmt: skip
-    """Train ``spec`` for ``spec.steps`` env steps; writes ``out/run.json``, ``out/episodes.csv``, ``out/model.zip``.
+    """Train the run ``config`` (:func:`sirl.common.spec.train_spec`, or a grid's :class:`sirl.runner.RunSpec`'s,
+    with its evaluation section) for its steps; writes ``out/run.json`` (:meth:`RunConfig.to_json`),
+    ``out/episodes.csv`` and ``out/model.zip``.
 
     ``record_first_episode``: also ``out/first_episode_actions.csv`` (executed actions and the prior, per step).
     ``callbacks``: more stable-baselines3 callbacks, run after the episode log.
@@ -109,23 +108,20 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     ``run.json``) with ``resume`` or ``force``; anything else is refused before anything is written
     (:mod:`sirl.common.rundir`, as ``sirl train --out``). ``resume``: go on from the last complete checkpoint in
     ``out``, to the same numbers as an uninterrupted run; a finished run is loaded, not trained again;
-    ``ValueError`` when ``out/run.json`` (written at the start) records another spec (see
+    ``ValueError`` when ``out/run.json`` (written at the start) records another run (see
     :func:`sirl.common.checkpoint.resume_point`). ``force``: replace the run in ``out``: its own files
     (``model.zip``, ``episodes.csv``, checkpoints, ``eval.csv``, ...: :func:`sirl.common.rundir.clear_run`) are
-    removed first, anything else in it stays. ``config``: the run configuration ``run.json`` records (a runner's
-    run, with its evaluation section; default ``spec``'s own, :meth:`sirl.config.RunConfig.from_spec`). Returns
-    ``(model, rows of episodes.csv)``.
+    removed first, anything else in it stays. Returns ``(model, rows of episodes.csv)``.
 
-    Run control beside the spec (none changes the run's numbers, none is part of its key): ``eval_every``: every
+    Run control beside the run (none changes the run's numbers, none is part of its key): ``eval_every``: every
     this many env steps, ``eval_episodes`` episodes of the deterministic policy on seeds of their own
     (:class:`sirl.callbacks.PeriodicEval`), in ``out/eval_periodic.csv`` and TensorBoard; ``log_every``: the
     training scalars written to TensorBoard every this many env steps (:class:`sirl.callbacks.ScalarLog`; None:
     at episode ends only).
     """
-    if not isinstance(spec, TrainSpec):
-        raise InputError(
-            f"spec: bad value {spec!r}; allowed: a sirl.common.spec.TrainSpec (see sirl.common.spec.train_spec)"
-        )
+    if not isinstance(config, RunConfig) or not registry.get(config.agent.method).learns or config.agent.steps < 1:
+        raise InputError(f"config: bad value {config!r}; allowed: a learning method's sirl.config.RunConfig "
+                         "(see sirl.common.spec.train_spec)")  # fmt: skip
     cadences = {"checkpoint_every": checkpoint_every, "eval_every": eval_every, "log_every": log_every}
     for name, every in {**cadences, "eval_episodes": eval_episodes}.items():
         if (every is not None or name == "eval_episodes") and not (
@@ -136,13 +132,13 @@ def train(spec: TrainSpec, out: str | Path, progress_bar: bool = False, record_f
     every = checkpoint_every
     check_free(out)  # a busy directory says so first
     check_train_out(out, resume, force)  # before the lock: a refused directory gets nothing, not even a lock file
-    return _train(spec, out, progress_bar, record_first_episode, callbacks, every, resume, config, force,
+    return _train(config, out, progress_bar, record_first_episode, callbacks, every, resume, force,
                   eval_every, eval_episodes, log_every)  # fmt: skip
 
 
 @locked("out")  # one writer per run directory (sirl.common.runlock)
-def _train(spec: TrainSpec, out: str | Path, progress_bar: bool, record_first_episode: bool, callbacks,
-           every: int | None, resume: bool, config, force: bool, eval_every: int | None, eval_episodes: int,
+def _train(config: RunConfig, out: str | Path, progress_bar: bool, record_first_episode: bool, callbacks,
+           every: int | None, resume: bool, force: bool, eval_every: int | None, eval_episodes: int,
            log_every: int | None):  # fmt: skip
     from sirl.callbacks import Checkpointer, EpisodeLog
     from sirl.common import checkpoint
@@ -151,18 +147,18 @@ def _train(spec: TrainSpec, out: str | Path, progress_bar: bool, record_first_ep
     set_training_threads()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    start = checkpoint.resume_point(out, spec.to_json(config)) if resume else None
+    start = checkpoint.resume_point(out, config.to_json()) if resume else None
     if start == "complete":
         import pandas as pd
 
         episodes = out / "episodes.csv"
         return load(out)[0], pd.read_csv(episodes).to_dict("records") if episodes.exists() else []
     record_to = out / "first_episode_actions.csv" if record_first_episode else None
-    env = make_env(seed=spec.seed, record_to=record_to, **spec.env_args())
-    model = make_model(spec, env, tensorboard_log=str(out / "tb"))
+    env = make_env(seed=config.seed, record_to=record_to, **config.env_args())
+    model = make_model(config, env, tensorboard_log=str(out / "tb"))
     if start is None:  # a fresh run with valid arguments: nothing an earlier run of its own left may mix with it
         clear_run(out)
-        write_json_atomic(out / "run.json", spec.to_json(config))
+        write_json_atomic(out / "run.json", config.to_json())
     log = EpisodeLog(out / "episodes.csv")
     if start is not None:  # the env and model above only checked the spec; the checkpoint's own go on
         env.close()
@@ -174,10 +170,11 @@ def _train(spec: TrainSpec, out: str | Path, progress_bar: bool, record_first_ep
         else:
             log.path.unlink(missing_ok=True)
     saver = [Checkpointer(out, every, log)] if every else []
-    saver += _run_control(spec, out, eval_every, eval_episodes, log_every)
-    if model.num_timesteps < spec.steps:
-        model.learn(spec.steps - model.num_timesteps, callback=[log, *saver, *callbacks], progress_bar=progress_bar,
-                    tb_log_name=spec.method, reset_num_timesteps=start is None)  # fmt: skip
+    saver += _run_control(config, out, eval_every, eval_episodes, log_every)
+    steps = config.agent.steps
+    if model.num_timesteps < steps:
+        model.learn(steps - model.num_timesteps, callback=[log, *saver, *callbacks], progress_bar=progress_bar,
+                    tb_log_name=config.agent.method, reset_num_timesteps=start is None)  # fmt: skip
     with deferred(), atomic_path(out / "model.zip", ".zip") as tmp:  # Ctrl-C waits for the save to finish
         model.save(tmp)
     checkpoint.clear(out)
@@ -185,64 +182,65 @@ def _train(spec: TrainSpec, out: str | Path, progress_bar: bool, record_first_ep
     return model, log.rows
 
 
-def _run_control(spec: TrainSpec, out: Path, eval_every: int | None, episodes: int, log_every: int | None) -> list:
+def _run_control(config: RunConfig, out: Path, eval_every: int | None, episodes: int, log_every: int | None) -> list:
     """The callbacks of :func:`train`'s run control: the training scalars' cadence, the periodic evaluation."""
     from sirl.callbacks import PeriodicEval, ScalarLog, periodic_seeds
 
     found = [ScalarLog(log_every)] if log_every else []
     if eval_every:
-        seed = periodic_seeds(spec.seed, 1)[0]
+        seed = periodic_seeds(config.seed, 1)[0]
         found.append(PeriodicEval(out / "eval_periodic.csv", eval_every, episodes,
-                                  lambda: make_env(seed=seed, **spec.env_args()), spec.method, spec.seed))  # fmt: skip
+                                  lambda: make_env(seed=seed, **config.env_args()), config.agent.method,
+                                  config.seed))  # fmt: skip
     return found
 
 
-def read_spec(run_dir: str | Path) -> TrainSpec:
-    """The spec of the run in ``run_dir`` (its ``run.json``); ``ValueError`` when it is missing or unreadable."""
+def read_config(run_dir: str | Path) -> RunConfig:
+    """The configuration of the run in ``run_dir`` (its ``run.json``: :func:`sirl.common.spec.read_run_json`);
+    ``ValueError`` when it is missing or unreadable."""
     path = Path(run_dir) / "run.json"
     try:
-        return TrainSpec.from_json(json.loads(path.read_text()))
+        return read_run_json(json.loads(path.read_text()))
     except (OSError, ValueError, TypeError) as e:
         raise InputError(f"run directory {str(run_dir)!r}: no readable run.json (a run of sirl train has run.json and "
                          f"model.zip; {type(e).__name__}: {e})") from e  # fmt: skip
 
 
 def load(run_dir: str | Path, env: gym.Env | None = None):
-    """``(model, spec)``: the model in ``run_dir/model.zip``, of the method its ``run.json`` names; a run of
+    """``(model, config)``: the model in ``run_dir/model.zip``, of the method its ``run.json`` names; a run of
     :func:`export_policy` (``policy.pt``, no ``model.zip``) loads as a model that drives but cannot train.
     Sets torch's threads as training does (:func:`sirl.common.threads.set_training_threads`): a saved run's small
     networks drive fastest on one thread too, and beside a busy core far faster (``bench/deploy_threads.py``)."""
     set_training_threads()
-    spec = read_spec(run_dir)
+    config = read_config(run_dir)
     if not (Path(run_dir) / "model.zip").exists() and (Path(run_dir) / POLICY_FILE).exists():
-        return _load_policy(Path(run_dir), spec, env), spec
+        return _load_policy(Path(run_dir), config, env), config
     from sirl.common import safezip
 
-    cls = registry.get(spec.method).cls()
+    cls = registry.get(config.agent.method).cls()
     path = Path(run_dir) / "model.zip"
-    check_model(path, spec.method)  # a zip of another class loads silently otherwise
+    check_model(path, config.agent.method)  # a zip of another class loads silently otherwise
     try:
         keys = safezip.serialized_keys(path)
     except ValueError as e:  # missing, truncated or foreign zip: "not a readable run"
         raise InputError(f"run directory {str(run_dir)!r}: no readable model.zip ({e})") from e
-    values = safezip.rebuilt(_template(spec, env)) if keys else {}  # its pickles, rebuilt from run.json
+    values = safezip.rebuilt(_template(config, env)) if keys else {}  # its pickles, rebuilt from run.json
     try:
-        return safezip.load(cls, path, values, env=env, device="cpu"), spec
+        return safezip.load(cls, path, values, env=env, device="cpu"), config
     except InputError:
         raise
     except Exception as e:  # a zip whose parts do not load: "not a readable run"
         raise InputError(f"run directory {str(run_dir)!r}: no readable model.zip ({safezip.describe(e)})") from e
 
 
-def _template(spec: TrainSpec, env: gym.Env | None):
-    """A model of ``spec`` made afresh (a one-transition replay buffer, on the CPU): what the run's configuration
+def _template(config: RunConfig, env: gym.Env | None):
+    """A model of ``config`` made afresh (a one-transition replay buffer, on the CPU): what the run's configuration
     alone determines."""
-    import dataclasses
+    from dataclasses import replace
 
-    from sirl.common.spec import freeze, thaw
-
-    small = dataclasses.replace(spec, hyper=freeze({**thaw(spec.hyper), "buffer_size": 1, "device": "cpu"}))
-    return make_model(small, env if env is not None else make_env(seed=spec.seed, **spec.env_args()))
+    hyper = {**config.agent.hyper, "buffer_size": 1, "device": "cpu"}
+    small = replace(config, agent=replace(config.agent, hyper=hyper))
+    return make_model(small, env if env is not None else make_env(seed=config.seed, **config.env_args()))
 
 
 def _own_paths(env, record_to: Path | None) -> None:
@@ -278,7 +276,7 @@ def export_policy(run_dir: str | Path, out: str | Path) -> Path:
     from sirl.common.rundir import check_export_out
     from sirl.common.runlock import hold
 
-    read_spec(run_dir)  # a run directory, before any lock is taken in it
+    read_config(run_dir)  # a run directory, before any lock is taken in it
     check_export_out(run_dir, out)
     src, out = Path(run_dir), Path(out)
     with hold(src) if os.access(src, os.W_OK) else contextlib.nullcontext():
@@ -293,17 +291,17 @@ def export_policy(run_dir: str | Path, out: str | Path) -> Path:
     return out / POLICY_FILE
 
 
-def _load_policy(run_dir: Path, spec: TrainSpec, env: gym.Env | None):
-    """A model of ``spec`` whose actor holds ``run_dir/policy.pt``; its critics are untrained, so ``learn`` is
+def _load_policy(run_dir: Path, config: RunConfig, env: gym.Env | None):
+    """A model of ``config`` whose actor holds ``run_dir/policy.pt``; its critics are untrained, so ``learn`` is
     refused."""
     import torch
 
-    model = _template(spec, env)
+    model = _template(config, env)
     try:
         weights = torch.load(run_dir / POLICY_FILE, map_location="cpu", weights_only=True)
         model.policy.actor.load_state_dict(weights)
     except Exception as e:  # truncated file, another method's or another network's weights
-        raise InputError(f"run directory {str(run_dir)!r}: {POLICY_FILE} does not fit {spec.method!r} "
+        raise InputError(f"run directory {str(run_dir)!r}: {POLICY_FILE} does not fit {config.agent.method!r} "
                          f"({type(e).__name__}: {e})") from e  # fmt: skip
 
     def no_training(*args, **kwargs):

@@ -235,7 +235,7 @@ def test_residual_executes_clipped_prior_plus_residual():
 
 @pytest.mark.parametrize("method", ["sirl", "sac", "residual", "kl"])
 def test_train_writes_episodes_csv_and_model_and_evaluate_reads_them(method, tmp_path):
-    from sirl.common.spec import TrainSpec, train_spec
+    from sirl.common.spec import read_run_json, train_spec
     from sirl.evaluation import evaluate
     from sirl.training import train
 
@@ -244,7 +244,7 @@ def test_train_writes_episodes_csv_and_model_and_evaluate_reads_them(method, tmp
     spec = train_spec(method, "route03", 0, 130, traffic="none", env_config=env_config, hyper=hyper)
     _, rows = train(spec, tmp_path)
     assert (tmp_path / "model.zip").exists()
-    assert TrainSpec.from_json(json.loads((tmp_path / "run.json").read_text())) == spec, "run.json is the spec"
+    assert read_run_json(json.loads((tmp_path / "run.json").read_text())) == spec, "run.json is the configuration"
     with (tmp_path / "episodes.csv").open() as f:
         table = list(csv.DictReader(f))
     assert len(table) == len(rows) == 2  # 60 steps per episode

@@ -226,9 +226,9 @@ def _old_scheme(run_dir, archived: bool) -> None:
     done = json.loads(raw)
     s = from_result(done)
     flat = {"method": s.method, "route": s.route, "seed": s.seed, "steps": s.steps, "sigma_psi": s.sigma_psi,
-            "traffic": s.traffic, "eval_routes": list(s.eval_routes), "eval_episodes": s.eval_episodes,
-            "env_config": [[k, v] for k, v in s.env_config], "hyper": [[k, list(v) if isinstance(v, tuple) else v]
-                                                                   for k, v in s.hyper]}  # fmt: skip
+            "traffic": s.traffic, "eval_routes": list(s.routes), "eval_episodes": s.eval_episodes,
+            "env_config": [[k, v] for k, v in s.config.env_args().items() if k not in ("route", "traffic")],
+            "hyper": sorted([k, v] for k, v in s.config.agent.hyper.items())}  # fmt: skip
     key = runcode.key_of(flat)
     old = {k: v for k, v in done.items() if k not in ("config", "schema", "run_code_version", "tags")}
     old.update(spec={**flat, "tags": []}, key=key, name=f"{s.name().rsplit('_', 1)[0]}_{key}")

@@ -18,7 +18,7 @@ def _sirl(**env_config) -> RunSpec:
 
 def test_the_dump_loads_back_to_an_equal_configuration_and_spec():
     s = _sirl(stop_line_hold=True, lane_reward=0.1, time_limit_s=60)
-    c = s.config()
+    c = s.config
     d = json.loads(json.dumps(c.to_dict()))
     assert RunConfig.from_dict(d) == c
     assert RunSpec.from_config(RunConfig.from_dict(d)) == s
@@ -30,7 +30,7 @@ def test_the_dump_loads_back_to_an_equal_configuration_and_spec():
 def test_the_prior_options_are_prior_fields_not_env_keys():
     town, prior, shaping = split_options({"interval_m": 2.0, "pose_features": True, "obstacles": 3})
     assert (town, prior, shaping) == ({"obstacles": 3}, {"interval_m": 2.0}, {"pose_features": True})
-    assert _sirl(interval_m=2.0).config().prior.interval_m == 2.0
+    assert _sirl(interval_m=2.0).config.prior.interval_m == 2.0
 
 
 def test_a_default_is_set_in_one_place():
@@ -57,7 +57,7 @@ def test_a_run_asked_for_with_a_default_spelled_out_is_the_same_run():
 
 
 def test_the_key_follows_the_configuration_not_its_layout():
-    base = _sirl().config()
+    base = _sirl().config
     assert base.key() == RunConfig.from_dict(json.loads(json.dumps(base.to_dict()))).key()
     changed = replace(base, prior=replace(base.prior, interval_m=4.0))
     assert changed.key() != base.key(), "a changed value (a changed default too) is another run"
@@ -70,7 +70,7 @@ def test_the_key_follows_the_configuration_not_its_layout():
 
 def test_the_evaluation_seeds_are_part_of_the_configuration():
     s = spec("sparse-expert", "route00", 3, eval_episodes=20, eval_seed_base=50_000)
-    assert s.eval_seed() == 50_300 and s.config().evaluation.seed_base == 50_000
+    assert s.eval_seed() == 50_300 and s.config.evaluation.seed_base == 50_000
     assert s.name() != spec("sparse-expert", "route00", 3, eval_episodes=20).name()
     assert spec("sparse-expert", "route00", 3).eval_seed() == EVAL_SEED + 300
     with pytest.raises(InputError, match="eval_seed_base"):
@@ -85,11 +85,11 @@ def test_no_evaluation_routes_are_the_training_route():
 
 def test_a_result_of_either_scheme_gives_its_spec():
     s = _sirl(flagged_interval_m=1.0)
-    new = {"config": s.config().to_dict(), "tags": {"variant": "x"}}
+    new = {"config": s.config.to_dict(), "tags": {"variant": "x"}}
     assert from_result(new) == s and dict(from_result(new).tags) == {"variant": "x"}
     old = {"spec": {"method": "sirl", "route": "route00", "seed": 0, "steps": 30_000, "sigma_psi": 0.01,
                     "traffic": "dense", "eval_routes": ["route00", "test"], "eval_episodes": 20,
-                    "env_config": [["flagged_interval_m", 1.0]], "hyper": [[k, v] for k, v in s.hyper],
+                    "env_config": [["flagged_interval_m", 1.0]], "hyper": sorted(s.config.agent.hyper.items()),
                     "tags": [["variant", "x"]]}}  # fmt: skip
     assert from_result(old) == s
 

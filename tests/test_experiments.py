@@ -4,6 +4,7 @@ the README's generated blocks."""
 from __future__ import annotations
 
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -56,9 +57,9 @@ def test_variants_merge_hyper_and_evaluate_the_expert_on_the_same_episodes():
     sirl = [x for x in specs if x.method == "sirl"]
     assert len(sirl) == 4 * 3 and {x.steps for x in sirl} == {p.long_steps} and {x.eval_episodes for x in specs} == {20}
     wide = [x for x in sirl if dict(x.tags)["variant"] == "same, sigma_psi 0.05"]
-    assert {x.sigma_psi for x in wide} == {0.05} and dict(wide[0].hyper)["fusion_space"] == "action"
+    assert {x.sigma_psi for x in wide} == {0.05} and wide[0].config.agent.hyper["fusion_space"] == "action"
     paper = [x for x in sirl if dict(x.tags)["variant"] == "sirl (paper: pre-tanh fusion)"]
-    assert {x.sigma_psi for x in paper} == {0.01} and "fusion_space" not in dict(paper[0].hyper)
+    assert {x.sigma_psi for x in paper} == {0.01} and "fusion_space" not in paper[0].config.agent.hyper
     experts = [x for x in specs if x.method == "sparse-expert"]
     assert [x.eval_seed() for x in experts] == [x.eval_seed() for x in paper], "the same evaluation episodes"
     ablation = set(X.study_specs(X.load_study("ablation_route00", "quick")))
@@ -68,7 +69,7 @@ def test_variants_merge_hyper_and_evaluate_the_expert_on_the_same_episodes():
     assert smoke.param("eval_episodes") == 1 and smoke.profile.long_steps == 120, "the study's smoke overrides"
     te_study = X.load_study("beyond_target_entropy", "smoke")
     te = X.study_specs(te_study)
-    assert sorted({dict(x.hyper)["target_entropy"] for x in te if x.method == "sirl"}) == [-10.0, -6.0, -2.0]
+    assert sorted({x.config.agent.hyper["target_entropy"] for x in te if x.method == "sirl"}) == [-10.0, -6.0, -2.0]
     assert te_study.profile.steps == 60 < X.profile("smoke").steps, "the study's own smoke budget"
     assert {x.steps for x in te if x.method == "sirl"} == {2 * te_study.profile.steps}, "twice the profile's steps"
     assert {dict(x.tags)["target_entropy"] for x in te if x.method == "sirl"} == {-2.0, -6.0, -10.0}
@@ -458,8 +459,8 @@ def test_a_variant_can_set_env_config_and_a_bad_one_is_named(tmp_path):
     gap = [s for s in specs if dict(s.tags).get("variant") == "(c) sparse prior in gap mode"]
     paper = [s for s in specs if dict(s.tags).get("variant") == "paper"]
     pairs = zip(gap, paper[: len(gap)], strict=True)  # a screen: the gap mode at the first seed alone
-    assert gap and all(dict(s.env_config) == {**dict(p.env_config), "mode": "gap"} for s, p in pairs)
-    assert all("mode" not in dict(s.env_config) for s in specs if s not in gap), "only the gap variant"
+    assert gap and all(s.config.prior == replace(p.config.prior, mode="gap") for s, p in pairs)
+    assert all(s.config.prior.mode == "hold" for s in specs if s not in gap), "only the gap variant"
     assert gap[0].train_spec().env_args()["mode"] == "gap", "make_env's mode, not a hyper-parameter"
     configs = _copy_configs(tmp_path)
     path = configs / "studies" / "ablation_route00.yaml"

@@ -259,11 +259,11 @@ def test_4_sirl_load_gives_a_shipped_model_ready_to_drive(path):
 
     model = sirl.load(MODELS / path)
     reference, spec = load((MODELS / path) if (MODELS / path).is_dir() else (MODELS / path).parent)
-    assert type(model).__name__ == {"sirl": "SIRL", "sac": "SAC"}[spec.method] and model.policy_only
+    assert type(model).__name__ == {"sirl": "SIRL", "sac": "SAC"}[spec.agent.method] and model.policy_only
     obs = np.zeros(model.observation_space.shape, dtype=np.float32)
     a, b = model.policy.actor.state_dict(), reference.policy.actor.state_dict()
     assert all(np.array_equal(a[k].numpy(), b[k].numpy()) for k in a)
-    mode = {"mode": "rl-only"} if spec.method == "sirl" else {}  # no prior here: the ensemble alone
+    mode = {"mode": "rl-only"} if spec.agent.method == "sirl" else {}  # no prior here: the ensemble alone
     assert model.predict(obs, deterministic=True, **mode)[0].shape == (2,)
 
 

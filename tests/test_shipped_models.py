@@ -11,7 +11,7 @@ from sirl.cli import main
 from sirl.common.spec import train_spec
 from sirl.errors import InputError
 from sirl.evaluation import evaluation_rows
-from sirl.training import POLICY_FILE, export_policy, load, read_spec, train
+from sirl.training import POLICY_FILE, export_policy, load, read_config, train
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 SHIPPED = ("route00_sirl_s0", "route00_sac_s0")
@@ -24,7 +24,7 @@ def test_an_exported_policy_drives_as_the_full_model(tmp_path, method):
     train(spec, tmp_path / "full")
     export_policy(tmp_path / "full", tmp_path / "small")
     assert sorted(p.name for p in (tmp_path / "small").iterdir()) == ["episodes.csv", POLICY_FILE, "run.json"]
-    assert read_spec(tmp_path / "small") == spec
+    assert read_config(tmp_path / "small") == spec
     full = evaluation_rows(tmp_path / "full", episodes=2, seed=1000)
     small = evaluation_rows(tmp_path / "small", episodes=2, seed=1000)
     assert small == full  # the same actions, so the same episodes
@@ -50,8 +50,8 @@ def test_the_shipped_models_are_small_and_drive(name, capsys):
     run = MODELS / name
     assert (run / POLICY_FILE).stat().st_size < 1.5e6
     assert not (run / "model.zip").exists()
-    spec = read_spec(run)
-    assert spec.route == "route00" and spec.seed == 0 and spec.method == name.split("_")[1]
+    config = read_config(run)
+    assert config.env.route == "route00" and config.seed == 0 and config.agent.method == name.split("_")[1]
     assert main(["evaluate", str(run), "--episodes", "1", "--env-config", json.dumps(SHORT), "--json"]) == 0
     row = json.loads(capsys.readouterr().out.splitlines()[0])  # the episode; then its summary
     assert row["route"] == "route00" and row["time_limit_s"] == SHORT["time_limit_s"]

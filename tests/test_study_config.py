@@ -41,8 +41,9 @@ def test_a_variant_extends_another_and_a_group_names_its_seeds(tmp_path):
         by.setdefault(dict(s.tags)["variant"], []).append(s)
     assert [s.seed for s in by["base"]] == [0, 1, 2] and [s.seed for s in by["base + hold + sigma"]] == [1]
     child = by["base + hold + sigma"][0]
-    assert dict(child.env_config) == {"lane_reward": 0.1, "stop_line_hold": True}, "env configs merge key by key"
-    assert dict(child.hyper)["bc_weight"] == 0.2 and child.sigma_psi == 0.1, "the child's own values win"
+    c = child.config
+    assert (c.shaping.lane_reward, c.prior.stop_line_hold, c.env.options) == (0.1, True, {}), "env configs merge"
+    assert c.agent.hyper["bc_weight"] == 0.2 and child.sigma_psi == 0.1, "the child's own values win"
     spelled = _specs(tmp_path / "b", STUDY.replace('{extends: "base", env_config: {stop_line_hold: true}}',
                                                    "{bc_weight: 0.4, env_config: {lane_reward: 0.1, "
                                                    "stop_line_hold: true}}"))  # fmt: skip

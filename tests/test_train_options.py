@@ -18,7 +18,7 @@ import json
 import pytest
 
 from sirl.cli import main
-from sirl.config import EVAL_SEED, RunConfig
+from sirl.config import EVAL_SEED
 from tests.helpers import Crash, train
 from tests.test_reliability import assert_same_run, train_args, train_kwargs
 
@@ -42,8 +42,8 @@ def test_hyper_values_are_recorded_and_keyed_only_where_they_differ(specs, tmp_p
     assert main([*ARGS, "--out", str(tmp_path / "c"), "--hyper", "gamma=0.98", "--hyper", "batch-size=64",
                  "--hyper", "net_arch=64,64", "--hyper", "sigma_psi=0.05"]) == 0  # fmt: skip
     default, same, changed = specs
-    assert same == default and RunConfig.from_spec(same).key() == RunConfig.from_spec(default).key()
-    assert RunConfig.from_spec(changed).key() != RunConfig.from_spec(default).key()
+    assert same == default and same.key() == default.key()
+    assert changed.key() != default.key()
     agent = changed.to_json()["agent"]
     assert agent["sigma_psi"] == 0.05 and agent["hyper"]["gamma"] == 0.98
     assert agent["hyper"]["batch_size"] == 64 and isinstance(agent["hyper"]["batch_size"], int)
@@ -56,9 +56,9 @@ def test_hyper_file_is_read_and_hyper_wins_over_it(specs, tmp_path):
     assert main([*ARGS, "--hyper-file", str(f), "--hyper", "gamma=0.9"]) == 0
     (file_in_section := tmp_path / "agent.yaml").write_text("agent:\n  batch_size: 32\n")
     assert main([*ARGS, "--method", "sac", "--hyper-file", str(file_in_section)]) == 0
-    hyper = dict(specs[0].hyper)
+    hyper = specs[0].agent.hyper
     assert hyper["learning_rate"] == 3e-4 and hyper["gamma"] == 0.9 and hyper["tau"] == 0.01
-    assert hyper["net_arch"] == (64, 64) and dict(specs[1].hyper)["batch_size"] == 32
+    assert hyper["net_arch"] == [64, 64] and specs[1].agent.hyper["batch_size"] == 32
 
 
 @pytest.mark.parametrize(

@@ -93,10 +93,10 @@ RUN_JSON_CASES = [
 def test_a_run_json_value_above_its_bound_is_refused_before_anything_is_built(tmp_path, capsys, section, key, value,
                                                                                message):  # fmt: skip
     """Before: ``net_arch [100000, 100000]`` had ``sirl evaluate`` allocate 40 GB."""
-    from sirl.common.spec import TrainSpec, train_spec
-    from sirl.training import read_spec
+    from sirl.common.spec import train_spec
+    from sirl.training import read_config
 
-    d = TrainSpec.to_json(train_spec("sirl", "route03", 0, 30, traffic="none"))
+    d = train_spec("sirl", "route03", 0, 30, traffic="none").to_json()
     if isinstance(d[section].get(key), dict):
         d[section][key] = {**d[section][key], **value}
     else:
@@ -104,7 +104,7 @@ def test_a_run_json_value_above_its_bound_is_refused_before_anything_is_built(tm
     (tmp_path / "D").mkdir()
     (tmp_path / "D" / "run.json").write_text(json.dumps(d))
     with pytest.raises(InputError, match=re.escape(message)):
-        read_spec(tmp_path / "D")
+        read_config(tmp_path / "D")
     assert main(["evaluate", str(tmp_path / "D"), "--episodes", "1"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err and "run.json" in err, err

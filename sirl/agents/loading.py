@@ -32,10 +32,10 @@ class LoadsRuns:
             return super().load(path, env=env, device=device, **kwargs)
         from sirl import registry
         from sirl.training import load as load_run
-        from sirl.training import read_spec
+        from sirl.training import read_config
 
         run_dir = p if p.is_dir() else p.parent
-        method = read_spec(run_dir).method
+        method = read_config(run_dir).agent.method
         theirs = registry.get(method).cls()
         if not issubclass(theirs, cls):
             raise InputError(f"path: {str(path)!r} holds a run of method {method!r} ({theirs.__name__}); allowed: "

@@ -84,26 +84,26 @@ def train_cmd(args) -> int:
         if not registry.get(args.method).takes_sigma_psi:
             raise UsageError(f"argument --sigma-psi-space: {args.method!r} takes no prior std; allowed: sirl or kl")
         hyper["sigma_psi_space"] = args.sigma_psi_space
-    env_config = dict(args.env_config or {})
+    env_config = dict(args.env_config or {})  # train_spec splits it: town, prior and shaping sections
     if args.training_reward is not None:
-        env_config["training_reward"] = args.training_reward  # a make_env argument, beside the env's config
+        env_config["training_reward"] = args.training_reward  # the shaping's
     if args.lane_reward is not None:
-        env_config["lane_reward"] = args.lane_reward  # a make_env argument too
+        env_config["lane_reward"] = args.lane_reward  # the shaping's
     if args.pose_features:
-        env_config["pose_features"] = True  # a make_env argument too
+        env_config["pose_features"] = True  # the shaping's
     if args.flagged_interval_m is not None:
-        env_config["flagged_interval_m"] = args.flagged_interval_m  # a make_env argument: the prior's
+        env_config["flagged_interval_m"] = args.flagged_interval_m  # the prior's
     if args.requery_on_light_change:
-        env_config["requery_on_light_change"] = True  # the same
+        env_config["requery_on_light_change"] = True  # the prior's
     if args.stop_line_hold:
-        env_config["stop_line_hold"] = True  # the same
+        env_config["stop_line_hold"] = True  # the prior's
     if args.eval_every is None and args.eval_episodes != 1:
         raise UsageError("argument --eval-episodes: only with --eval-every N")
     sigma_psi = _with_hyper_options(args, hyper)
-    spec = train_spec(args.method, args.route, args.seed, args.steps, sigma_psi, args.traffic, env_config,
-                      hyper)  # fmt: skip
+    config = train_spec(args.method, args.route, args.seed, args.steps, sigma_psi, args.traffic, env_config,
+                        hyper)  # fmt: skip
     finished = args.resume and (Path(args.out) / "model.zip").exists()  # train() checks run.json matches
-    _, rows = train(spec, args.out, progress_bar=not args.no_progress, checkpoint_every=args.checkpoint_every,
+    _, rows = train(config, args.out, progress_bar=not args.no_progress, checkpoint_every=args.checkpoint_every,
                     resume=args.resume, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                     log_every=args.log_every or None, force=args.force)  # fmt: skip
     n = f"{len(rows)} episode{'s' if len(rows) != 1 else ''}"
@@ -164,10 +164,10 @@ def _run_env_and_driver(args, extra: dict):
     from sirl.episode import ModelDriver
     from sirl.training import load, make_env
 
-    model, spec = load(args.run)
-    env_args = {**spec.env_args(), **extra, **({} if args.route is None else {"route": args.route})}
+    model, config = load(args.run)
+    env_args = {**config.env_args(), **extra, **({} if args.route is None else {"route": args.route})}
     env = make_env(seed=args.seed, render_mode="rgb_array", **env_args)
-    return env, ModelDriver(model, spec.method, args.run_mode)
+    return env, ModelDriver(model, config.agent.method, args.run_mode)
 
 
 def render(args) -> int:

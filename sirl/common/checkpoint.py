@@ -205,12 +205,12 @@ def clear(out: str | Path) -> None:
 def _normalised(spec: dict) -> dict:
     """A ``run.json`` (this schema's, or the flat spec of older runs) as flat ``section.field`` keys, less the
     evaluation section (a run trains the same whatever it is evaluated on)."""
-    from sirl.common.spec import TrainSpec
+    from sirl.common.spec import read_run_json
     from sirl.config import SECTIONS
 
     d = json.loads(json.dumps(spec))  # tuples -> lists, as run.json holds them
     if "schema" not in d:
-        d = TrainSpec.from_json(d).to_json()
+        d = read_run_json(d).to_json()
     flat = {k: d[k] for k in ("schema", "run_code_version", "seed") if k in d}
     for section in SECTIONS:
         if section != "evaluation" and isinstance(d.get(section), dict):

@@ -1,25 +1,41 @@
-"""What one training run is: :class:`TrainSpec`, the object that travels from the command line or a study to
-:func:`sirl.training.train`. ``run.json`` is its run configuration (:class:`sirl.config.RunConfig`) dumped with
-the schema version and the version of the run code (:mod:`sirl.common.runcode`), and loads back to an equal spec.
+"""Building a run configuration (:class:`sirl.config.RunConfig`) from plain values, and reading ``run.json``.
 
-A spec holds resolved values: the method's default sigma_psi and hyper-parameters (``configs/methods.yaml``,
-through :mod:`sirl.registry`) are filled in when it is made, so ``run.json`` says everything the run used, and
-a run asked for with ``sigma_psi=None`` is the same run as one asked for with the default's value.
+:func:`run_config` is where the command line, the studies and the Python API meet: it checks every value, fills
+in the method's defaults (sigma_psi and hyper-parameters from ``configs/methods.yaml``, through
+:mod:`sirl.registry`) and splits a flat ``env_config`` into the town's, the prior's and the shaping's sections,
+so ``run.json`` says everything the run used, and a run asked for with ``sigma_psi=None`` (or ``interval_m: 5.0``)
+is the same run as one asked for with the default's value. :func:`train_spec` is the same for a learning method's
+training (the default evaluation section). ``run.json`` is :meth:`RunConfig.to_json`; :func:`read_run_json` loads
+it back to an equal configuration.
 """
 
 from __future__ import annotations
 
 import inspect
 import math
-from dataclasses import asdict, dataclass
 from typing import Any
 
 from sirl import registry
 from sirl.common.limits import check_bounds
-from sirl.config import SCHEMA, SECTIONS, TRAFFIC_DEFAULT, Pairs, RunConfig, default, freeze, plain, thaw
+from sirl.config import (
+    EVAL_SEED,
+    PRIOR_FIELDS,
+    SECTIONS,
+    TRAFFIC_DEFAULT,
+    AgentConfig,
+    EnvConfig,
+    EvalConfig,
+    PriorConfig,
+    RunConfig,
+    ShapingConfig,
+    freeze,
+    normalised_options,
+    split_options,
+    thaw,  # fmt: skip
+)
 from sirl.errors import InputError
 
-__all__ = ["TRAFFIC_DEFAULT", "Pairs", "TrainSpec", "freeze", "thaw", "train_spec"]
+__all__ = ["TRAFFIC_DEFAULT", "read_run_json", "run_config", "train_spec"]
 
 
 def _hyper_keys(cls: type) -> set[str] | None:
@@ -35,97 +51,83 @@ def _hyper_keys(cls: type) -> set[str] | None:
     return None
 
 
-@dataclass(frozen=True)
-class TrainSpec:
-    """One training run: ``method`` on ``route`` for ``steps`` env steps with ``seed``.
-
-    ``sigma_psi``: the prior's std (methods that take one; resolved to the method's default).
-    ``env_config``: env config keys beside ``route`` and ``traffic``; ``hyper``: the method's keyword arguments,
-    resolved (``configs/methods.yaml`` with the run's overrides on top). Both as sorted ``(key, value)`` pairs,
-    so that a spec is hashable; build one with :func:`train_spec`.
-    """
-
-    method: str
-    route: str | tuple[str, ...]
-    seed: int
-    steps: int
-    sigma_psi: float | None = None
-    traffic: str = TRAFFIC_DEFAULT
-    env_config: tuple[tuple[str, Any], ...] = ()
-    hyper: tuple[tuple[str, Any], ...] = ()
-
-    def env_args(self) -> dict[str, Any]:
-        """The env's config as :func:`sirl.training.make_env` takes it: ``route``, ``traffic`` and ``env_config``."""
-        route = self.route if isinstance(self.route, str) else list(self.route)
-        return {"route": route, "traffic": self.traffic, **thaw(self.env_config)}
-
-    def to_json(self, config: RunConfig | None = None) -> dict[str, Any]:
-        """``run.json``: the run configuration (``config``, default this spec's: :meth:`RunConfig.from_spec`) with
-        every default filled in, its ``schema`` version and the ``run_code_version`` it is computed with."""
-        from sirl.common import runcode
-
-        config = RunConfig.from_spec(self) if config is None else config
-        return {"schema": SCHEMA, "run_code_version": runcode.code_version(), **config.to_dict()}
-
-    @classmethod
-    def from_json(cls, d: dict[str, Any]) -> TrainSpec:
-        """The spec a ``run.json`` holds (as written by :meth:`to_json`; or the flat spec written before the run
-        configuration had sections)."""
-        if isinstance(d, dict) and "schema" in d:
-            d = {k: v for k, v in d.items() if k != "run_code_version"}
-            return cls.from_config(RunConfig.from_dict(d, "run.json"))
-        fields = {"method", "route", "seed", "steps", "sigma_psi", "traffic", "env_config", "hyper"}
-        if not isinstance(d, dict) or set(d) != fields:
-            got = sorted(d) if isinstance(d, dict) else type(d).__name__
-            raise InputError(f"run.json: bad value {got!r}; allowed: an object with the keys "
-                             f"{['schema', 'run_code_version', 'seed', *SECTIONS]}")  # fmt: skip
-        check_bounds("run.json", d)
-        return cls(**{**d, "route": freeze(d["route"]), "env_config": freeze(normalised_options(d["env_config"])),
-                      "hyper": freeze(d["hyper"])})  # fmt: skip
-
-    @classmethod
-    def from_config(cls, c: RunConfig) -> TrainSpec:
-        """The training part of a run configuration (its evaluation section is the runner's)."""
-        changed = normalised_options(plain({**asdict(c.prior), **asdict(c.shaping)}))  # those not at their default
-        options = {**c.env.options, **changed}
-        return cls(c.agent.method, freeze(c.env.route), c.seed, c.agent.steps, c.agent.sigma_psi, c.env.traffic,
-                   freeze(options), freeze(c.agent.hyper))  # fmt: skip
-
-
-def normalised_options(env_config: dict[str, Any]) -> dict[str, Any]:
-    """``env_config`` less the prior's and the shaping's options at their defaults: a run asked for with
-    ``interval_m: 5.0`` is the run asked for without it."""
-    from sirl.config import PriorConfig, ShapingConfig
-
-    out = dict(env_config)
-    for section in (PriorConfig, ShapingConfig):
-        for k in [k for k in out if k in section.__dataclass_fields__]:
-            if freeze(out[k]) == freeze(default(section, k)):
-                del out[k]
-    return out
+def run_config(method: str, route, seed: int, steps: int = 0, *, sigma_psi: float | None = None,
+               traffic: str = TRAFFIC_DEFAULT, env_config: dict | None = None, hyper: dict | None = None,
+               eval_routes: tuple[str, ...] | None = None, eval_episodes: int = 1,
+               eval_seed_base: int = EVAL_SEED) -> RunConfig:  # fmt: skip
+    """A checked :class:`RunConfig`: ``method`` (a learner, or an expert with ``steps`` 0) on ``route`` with
+    ``seed``; ``env_config``: any other town key and the prior's and the shaping's options, flat; the method's
+    defaults filled in. ``eval_routes`` None: the default evaluation section (a training run's); else evaluation
+    on those routes (empty: the training route), ``eval_episodes`` each, from seed ``eval_seed_base + 100 seed``.
+    An :class:`~sirl.errors.InputError` names the first bad value and what is allowed."""
+    m = registry.get(method)
+    check_seed(seed)
+    clash = sorted({"route", "traffic"} & set(env_config or {}))
+    if clash:
+        raise InputError(f"env_config: bad value {clash!r}; allowed: env config keys other than 'route' and 'traffic'")
+    if m.learns:
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+            raise InputError(f"steps: bad value {steps!r}; allowed: an integer >= 1 (env steps)")
+        check_sigma_psi(sigma_psi)
+        sigma_psi, hyper = m.resolve(sigma_psi, hyper)
+        allowed = _hyper_keys(m.cls())
+        unknown = sorted(set(hyper) - {"net_arch"} - (allowed or set(hyper)))
+        if unknown:
+            raise InputError(f"hyper: unknown keys {unknown} for {method}; allowed: {sorted(allowed | {'net_arch'})}")
+    else:
+        if steps != 0:
+            raise InputError(f"steps: bad value {steps!r}; allowed: 0 for {method} (it does not learn)")
+        m.resolve(sigma_psi, hyper)  # raises for a sigma_psi or hyper-parameters
+        options = sorted(set(PRIOR_FIELDS) & set(env_config or {}))
+        if options and method != registry.role("prior"):
+            raise InputError(f"env_config: bad value {options!r}; allowed: the prior's options "
+                             f"{list(PRIOR_FIELDS)} only for {registry.role('prior')}, not {method}")  # fmt: skip
+        hyper = {}
+    evaluation = EvalConfig()
+    if eval_routes is not None:
+        if isinstance(eval_episodes, bool) or not (isinstance(eval_episodes, int) and eval_episodes >= 0):
+            raise InputError(f"eval_episodes: bad value {eval_episodes!r}; allowed: an integer >= 0")
+        if isinstance(eval_seed_base, bool) or not (isinstance(eval_seed_base, int) and 0 <= eval_seed_base < 2**31):
+            raise InputError(f"eval_seed_base: bad value {eval_seed_base!r}; allowed: an integer in [0, 2**31)")
+        evaluation = EvalConfig(tuple(eval_routes) or (route,), eval_episodes, eval_seed_base)
+    return _config(method, route, seed, steps, sigma_psi, traffic, env_config or {}, hyper, evaluation)
 
 
 def train_spec(method: str, route, seed: int, steps: int, sigma_psi: float | None = None,
                traffic: str = TRAFFIC_DEFAULT, env_config: dict | None = None,
-               hyper: dict | None = None) -> TrainSpec:  # fmt: skip
-    """A checked :class:`TrainSpec` with the method's defaults filled in; ``ValueError`` naming a bad field."""
-    m = registry.get(method)
-    if not m.learns:
+               hyper: dict | None = None) -> RunConfig:  # fmt: skip
+    """A learning method's training run (:func:`run_config` with the default evaluation section), as
+    :func:`sirl.training.train` takes it."""
+    if not registry.get(method).learns:
         raise InputError(f"method: bad value {method!r}; allowed: a learning method {list(registry.learners())}")
-    check_seed(seed)
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise InputError(f"steps: bad value {steps!r}; allowed: an integer >= 1 (env steps)")
-    check_sigma_psi(sigma_psi)
-    sigma_psi, hyper = m.resolve(sigma_psi, hyper)
-    allowed = _hyper_keys(m.cls())
-    unknown = sorted(set(hyper) - {"net_arch"} - (allowed or set(hyper)))
-    if unknown:
-        raise InputError(f"hyper: unknown keys {unknown} for {method}; allowed: {sorted(allowed | {'net_arch'})}")
-    clash = sorted({"route", "traffic"} & set(env_config or {}))
-    if clash:
-        raise InputError(f"env_config: bad value {clash!r}; allowed: env config keys other than 'route' and 'traffic'")
-    options = freeze(normalised_options(env_config or {}))
-    return TrainSpec(method, freeze(route), seed, steps, sigma_psi, traffic, options, freeze(hyper))
+    return run_config(method, route, seed, steps, sigma_psi=sigma_psi, traffic=traffic, env_config=env_config,
+                      hyper=hyper)  # fmt: skip
+
+
+def _config(method: str, route, seed: int, steps: int, sigma_psi, traffic: str, env_config: dict, hyper: dict,
+            evaluation: EvalConfig) -> RunConfig:  # fmt: skip
+    """The configuration of resolved flat values: ``env_config`` split into its sections (:func:`split_options`),
+    values normalised as a dump reads back (lists in dicts, tuples in fields)."""
+    town, prior, shaping = split_options(thaw(freeze(normalised_options(env_config))))
+    prior = {k: tuple(v) if isinstance(v, list) else v for k, v in prior.items()}
+    route = route if isinstance(route, str) else tuple(route)
+    return RunConfig(seed, EnvConfig(route, traffic, town), PriorConfig(**prior), ShapingConfig(**shaping),
+                     AgentConfig(method, steps, sigma_psi, thaw(freeze(hyper))), evaluation)  # fmt: skip
+
+
+def read_run_json(d: Any) -> RunConfig:
+    """The configuration a ``run.json`` holds (:meth:`RunConfig.to_json`; or the flat spec written before the run
+    configuration had sections); an :class:`~sirl.errors.InputError` naming what is wrong."""
+    if isinstance(d, dict) and "schema" in d:
+        return RunConfig.from_dict({k: v for k, v in d.items() if k != "run_code_version"}, "run.json")
+    fields = {"method", "route", "seed", "steps", "sigma_psi", "traffic", "env_config", "hyper"}
+    if not isinstance(d, dict) or set(d) != fields:
+        got = sorted(d) if isinstance(d, dict) else type(d).__name__
+        raise InputError(f"run.json: bad value {got!r}; allowed: an object with the keys "
+                         f"{['schema', 'run_code_version', 'seed', *SECTIONS]}")  # fmt: skip
+    check_bounds("run.json", d)
+    return _config(d["method"], d["route"], d["seed"], d["steps"], d["sigma_psi"], d["traffic"],
+                   dict(d["env_config"]), dict(d["hyper"]), EvalConfig())  # fmt: skip
 
 
 def check_seed(seed) -> None:

@@ -181,7 +181,7 @@ def rekey(root: str | Path) -> list[tuple[str, str]]:
         target = run.with_name(s.name())
         if target.exists():
             raise InputError(f"rekey: {run.name} would be renamed {target.name}, which {str(root)!r} already holds")
-        new = {"schema": 1, "run_code_version": runcode.code_version(), "config": s.config().to_dict(),
+        new = {"schema": 1, "run_code_version": runcode.code_version(), "config": s.config.to_dict(),
                "tags": dict(s.tags), **{k: v for k, v in done.items() if k not in ("spec", "tags")},
                "key": s.key(), "name": s.name()}  # fmt: skip
         blob = json.dumps(new, indent=2).encode()

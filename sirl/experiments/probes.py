@@ -3,7 +3,6 @@ models and drives the env)."""
 
 from __future__ import annotations
 
-from dataclasses import replace
 from functools import partial
 
 import numpy as np
@@ -123,7 +122,7 @@ def _drive_fresh(offset: int, episodes: int, s, run_dir):
 
     first = s.eval_seed() + offset
     if not s.learns:
-        return drive_expert(replace(s, eval_routes=()), first, episodes)
+        return drive_expert(s.on_routes(()), first, episodes)
     return [{"eval_route": s.route, **r} for r in evaluate(run_dir, s.route, episodes, first)]
 
 
@@ -201,29 +200,27 @@ def penalised_where_runs(
 
 
 def _drive_penalised_where(episodes: int, keys: tuple[str, ...], s, run_dir):
-    from sirl.common.spec import thaw
-
     seeds = range(s.eval_seed(), s.eval_seed() + min(episodes, s.eval_episodes))
     if s.learns:
         rows = penalised_where(seeds, run_dir=run_dir, keys=keys)
     else:
-        env_args = {"route": s.route, "traffic": s.traffic, **thaw(s.env_config)}
-        rows = penalised_where(seeds, env_args=env_args, keys=keys)
+        rows = penalised_where(seeds, env_args=s.config.env_args(), keys=keys)
     return [{"eval_route": s.route, **r} for r in rows.to_dict("records")]
 
 
 def composite_driver(run_dir):
-    """``(driver, spec)``: the trained run in ``run_dir`` deployed as evaluated (its composite policy,
-    deterministic), and its spec; ``ValueError`` for a run of a method without a composite policy."""
+    """``(driver, config)``: the trained run in ``run_dir`` deployed as evaluated (its composite policy,
+    deterministic), and its configuration; ``ValueError`` for a run of a method without a composite policy."""
     from pathlib import Path
 
     from sirl.episode import ModelDriver
     from sirl.training import load
 
-    model, spec = load(Path(run_dir))
-    if registry.get(spec.method).acts != "composite":
-        raise ValueError(f"run_dir: bad value {str(run_dir)!r} ({spec.method}); allowed: a run of a composite method")
-    return ModelDriver(model, spec.method, "fused", deterministic=True), spec
+    model, config = load(Path(run_dir))
+    method = config.agent.method
+    if registry.get(method).acts != "composite":
+        raise ValueError(f"run_dir: bad value {str(run_dir)!r} ({method}); allowed: a run of a composite method")
+    return ModelDriver(model, method, "fused", deterministic=True), config
 
 
 def _probe_driver(run_dir, env_args: dict | None, route: str | None = None):
@@ -237,8 +234,8 @@ def _probe_driver(run_dir, env_args: dict | None, route: str | None = None):
         if route is not None:
             raise ValueError(f"route: bad value {route!r} without a run_dir; allowed: None (give env_args)")
         return PriorDriver(), {"route": "route00"} if env_args is None else env_args, None
-    driver, spec = composite_driver(run_dir)
-    return driver, {**spec.env_args(), **({} if route is None else {"route": route})}, driver.fusion_weight
+    driver, config = composite_driver(run_dir)
+    return driver, {**config.env_args(), **({} if route is None else {"route": route})}, driver.fusion_weight
 
 
 def collision_context(run_dir, seeds, kind: str = "static", before_s: float = 4.0, env_args: dict | None = None,
