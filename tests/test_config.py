@@ -126,3 +126,36 @@ def test_sirls_own_defaults_are_the_methods_table():
     assert {k: list(defaults[k]) if isinstance(defaults[k], tuple) else defaults[k] for k in shared} == {
         k: want[k] for k in shared
     }
+
+
+def test_equal_configurations_hash_equal_and_a_default_given_is_the_default():
+    given, left_out = _sirl(interval_m=5, stop_line_hold=False), _sirl()  # 5 (an int) is the default 5.0
+    assert given.config == left_out.config and hash(given.config) == hash(left_out.config)
+    assert len({given, left_out, _sirl(interval_m=2.0)}) == 2 and given.name() == left_out.name()
+
+
+def test_env_args_are_the_town_and_the_options_off_their_default():
+    from sirl.common.spec import run_config
+
+    c = run_config("sparse-expert", ["a", "b"], 0, env_config={"obstacles": 2, "interval_m": 5.0, "mode": "gap",
+                                                               "flagged_interval_m": 1.0})  # fmt: skip
+    assert c.env_args() == {"route": ["a", "b"], "traffic": "dense", "flagged_interval_m": 1.0, "mode": "gap",
+                            "obstacles": 2}  # fmt: skip
+    assert c.prior.flagged_keys == ("swerve", "pedestrian") and "flagged_keys" not in c.env_args()
+
+
+def test_two_runs_that_differ_in_what_they_evaluate_train_the_same():
+    a, b = _sirl(), spec("sirl", "route00", 0, 30_000, eval_routes=("test",), eval_episodes=5)
+    assert a.key() != b.key() and a.train_spec() == b.train_spec() and a.train_spec().evaluation == type(
+        a.config.evaluation)()
+
+
+@pytest.mark.parametrize("bad", ["not a config", "expert"])
+def test_train_takes_a_learners_configuration_and_names_what_it_got(bad, tmp_path):
+    from sirl.common.spec import run_config
+    from sirl.training import train
+
+    value = run_config("dense-expert", "route00", 0) if bad == "expert" else bad
+    with pytest.raises(InputError, match=r"config: bad value .*allowed: a learning method's sirl.config.RunConfig"):
+        train(value, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
