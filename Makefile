@@ -12,7 +12,7 @@ export PYGAME_HIDE_SUPPORT_PROMPT := 1
 # exists, every process recompiles torch (about 10 s a command). It is unset here too, for modules compiled later.
 unexport PYTHONDONTWRITEBYTECODE
 
-.PHONY: setup test test-all lint format bench experts-table models quickstart reproduce readme lock clean lab tables \
+.PHONY: setup test test-all lint format bench experts-table models quickstart reproduce readme lock clean lab tables verify \
 	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6 \
 	beyond-target-entropy beyond-fusion-space ablation safe-sirl safe-sirl-confirm beyond-grid
 
@@ -153,6 +153,14 @@ reproduce: setup
 	@start=$$(date +%s); \
 	$(MAKE) --no-print-directory reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 quickstart \
 		|| exit 1; echo "make reproduce (PROFILE=$(PROFILE)) took $$(( $$(date +%s) - start )) s"
+
+# The reproduction's check: a few of Table 1's runs (RUNS, default one SIRL and one SAC run: sirl:route00:0
+# sac:route00:0) recomputed from scratch on this machine into runs/verify/PROFILE/, each number (TR, RC,
+# collisions, red lights, driving score per evaluation route) printed beside the archived seeds' spread (a 95%
+# interval for a new seed); exit 1 where one lies outside it, 2 where the archive lacks the cell's seeds.
+verify: setup
+	$(BIN)/python -m sirl.experiments.verify table1 --profile $(PROFILE) $(if $(RUNS),--runs $(RUNS)) \
+		--out runs/verify/$(PROFILE)/verify.csv
 
 # JupyterLab on the notebooks, .py and .ipynb kept in sync by jupytext (notebooks/jupytext.toml pairs them).
 lab: setup

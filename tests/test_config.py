@@ -146,8 +146,8 @@ def test_env_args_are_the_town_and_the_options_off_their_default():
 
 def test_two_runs_that_differ_in_what_they_evaluate_train_the_same():
     a, b = _sirl(), spec("sirl", "route00", 0, 30_000, eval_routes=("test",), eval_episodes=5)
-    assert a.key() != b.key() and a.train_spec() == b.train_spec() and a.train_spec().evaluation == type(
-        a.config.evaluation)()
+    assert a.key() != b.key() and a.train_spec() == b.train_spec()
+    assert a.train_spec().evaluation == type(a.config.evaluation)()
 
 
 @pytest.mark.parametrize("bad", ["not a config", "expert"])

@@ -1,0 +1,77 @@
+"""The verification of a reproduction (:mod:`sirl.experiments.verify`): recomputed runs against the archived seeds."""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+import pytest
+
+from sirl.errors import InputError
+from sirl.experiments import archive
+from sirl.experiments import verify as V
+from sirl.runner import run_grid, spec
+
+SHORT = {"time_limit_s": 6.0}  # 60-step episodes
+SMALL = {"learning_starts": 50, "net_arch": [32, 32], "n_agents": 2}
+
+
+def test_the_prediction_interval_is_the_hand_derived_one():
+    lo, hi = V.prediction_interval([1.0, 2.0, 3.0])  # mean 2, sd 1, t(0.975, 2) = 4.302653, sqrt(4/3)
+    half = 4.302652729911275 * math.sqrt(4 / 3)
+    assert lo == pytest.approx(2 - half) and hi == pytest.approx(2 + half)
+    assert all(math.isnan(x) for x in V.prediction_interval([5.0]))
+    assert V.prediction_interval([4.0, 4.0]) == (4.0, 4.0)
+
+
+def _runs(values, seeds=None):
+    seeds = seeds or list(range(len(values)))
+    return pd.DataFrame({"run": [f"r{s}" for s in seeds], "train_seed": seeds, "eval_route": "route00",
+                         **{m: values for m in V.METRICS}})  # fmt: skip
+
+
+def test_compare_flags_a_learner_outside_the_interval_and_an_expert_unlike_its_own_seed():
+    theirs = _runs([10.0, 11.0, 12.0])
+    inside, outside = _runs([11.5], [0]), _runs([40.0], [0])
+    assert V.compare(inside, theirs, deterministic=False).within.all()
+    assert not V.compare(outside, theirs, deterministic=False).within.any()
+    t = V.compare(_runs([10.0], [0]), theirs, deterministic=True)
+    assert t.within.all() and (t.same_seed_archived == 10.0).all() and (t.n_seeds == 3).all()
+    assert not V.compare(_runs([11.0], [0]), theirs, deterministic=True).within.any(), "an expert must be equal"
+
+
+@pytest.mark.parametrize("bad", ["sirl:route00", "nope:route00:0", "sirl:route00:x"])
+def test_a_bad_pick_is_named(bad):
+    with pytest.raises(InputError, match=f"--runs: bad value '{bad}'"):
+        V.parse_pick(bad)
+
+
+@pytest.fixture(scope="module")
+def archived(tmp_path_factory):
+    """Two seeds of a small SIRL cell and of the sparse expert, finished and archived."""
+    root = tmp_path_factory.mktemp("verify")
+    specs = [spec(m, "route03", seed, 130 if m == "sirl" else 0, env_config=SHORT, traffic="light",
+                  hyper=SMALL if m == "sirl" else None, eval_episodes=2) for m in ("sirl", "sparse-expert")
+             for seed in (0, 1)]  # fmt: skip
+    run_grid(specs, root / "runs", workers=1, progress=False)
+    archive.save(specs, root / "runs", root / "archive")
+    return root, specs
+
+
+def test_a_recomputed_run_on_this_machine_lies_within_and_equals_its_archived_seed(archived, tmp_path):
+    root, specs = archived
+    table = V.verify(specs, [("sirl", "route03", 0), ("sparse-expert", "route03", 1)], root / "archive", tmp_path)
+    assert set(table.method) == {"sirl", "sparse-expert"} and len(table) == 2 * len(V.METRICS)
+    assert table.within.all() and (table.n_seeds == 2).all()
+    assert (table.recomputed == table.same_seed_archived).all(), "same seed, same machine: the same numbers"
+    lines = V.lines(table)
+    assert len(lines) == len(table) and all(line.startswith("within ") for line in lines)
+    assert "total_reward" in lines[0] and "95% interval for a new seed" in lines[0]
+
+
+def test_a_cell_with_one_archived_seed_is_refused_naming_it(archived, tmp_path):
+    root, specs = archived
+    extra = spec("sirl", "route03", 2, 130, env_config=SHORT, traffic="light", hyper=SMALL, eval_episodes=2)
+    with pytest.raises(InputError, match=r"2 of its cell's 3 seeds are archived .*, not its own"):
+        V.verify([*specs, extra], [("sirl", "route03", 2)], root / "archive", tmp_path)
+    assert not list(tmp_path.iterdir()), "nothing recomputed for a check that cannot be made"
