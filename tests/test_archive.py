@@ -319,3 +319,32 @@ def test_the_grid_command_writes_the_cell_coverage_when_it_runs_a_paper_table(tm
     cells = pd.read_csv(tmp_path / "data" / "smoke" / "coverage.csv")
     assert list(cells.columns) == list(archive.CELL_COLUMNS) and set(cells["table"]) == set(archive.PAPER_TABLES)
     assert cells["n_seeds"].eq(0).all(), "nothing archived"
+
+
+def test_the_runs_a_study_keeps_the_weights_of_drive_once_restored(grid, tmp_path):
+    from sirl.evaluation import evaluation_rows
+
+    root, done, _ = grid
+    cache = tmp_path / "cache"
+    for s in done:
+        shutil.copytree(root / s.name(), cache / s.name())
+    learner, expert = done
+    assert archive.save(done, cache, tmp_path / "archive", {learner.name(), expert.name()}) == [s.name() for s in done]
+    kept = tmp_path / "archive" / learner.name() / "policy.pt.gz"
+    assert kept.is_file() and f"{learner.name()}/policy.pt.gz" in manifest.read(tmp_path / "archive")
+    assert not (tmp_path / "archive" / expert.name() / "policy.pt.gz").exists(), "an expert has no weights"
+    assert archive.restore(done, tmp_path / "restored", tmp_path / "archive") == [s.name() for s in done]
+    run = tmp_path / "restored" / learner.name()
+    assert (run / "policy.pt").is_file() and not (run / "model.zip").exists()
+    assert evaluation_rows(run, episodes=1, seed=5) == evaluation_rows(cache / learner.name(), episodes=1, seed=5)
+
+
+def test_a_study_keeps_weights_of_its_profiles_routes_only(tmp_path):
+    from sirl.experiments import config
+
+    shutil.copytree(config.CONFIGS, tmp_path / "configs")
+    path = tmp_path / "configs" / "studies" / "table1.yaml"
+    assert config.load_study("table1", "smoke", tmp_path / "configs").weights == ("route00",)
+    path.write_text(path.read_text().replace("weights: first", "weights: [route09]"))
+    with pytest.raises(InputError, match=r"table1.yaml: weights: bad value \['route09'\]; allowed: 'first' or a list"):
+        config.load_study("table1", "smoke", tmp_path / "configs")

@@ -6,4 +6,5 @@ runs:
     routes: train
     budget: steps
     eval_routes: train+generalise
+weights: first  # the archive keeps the actor weights of the route00 runs (Table 4, new evaluations)
 profiles: {}

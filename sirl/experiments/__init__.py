@@ -151,12 +151,16 @@ class StudyRun:
 
         return archive.restore(self.specs, self.runs, self.archive)
 
+    def weighted(self) -> set[str]:
+        """The runs whose actor weights the archive keeps: the learners on the study's ``weights`` routes."""
+        return {s.name() for s in self.specs if s.learns and s.route in self.study.weights}
+
     def archive_runs(self) -> list[str]:
-        """Keep the finished runs' results in :attr:`archive` (:func:`sirl.experiments.archive.save`); returns the
-        names archived now."""
+        """Keep the finished runs' results in :attr:`archive` (:func:`sirl.experiments.archive.save`, with the actor
+        weights of :meth:`weighted`); returns the names archived now."""
         from sirl.experiments import archive
 
-        return archive.save(self.specs, self.runs, self.archive)
+        return archive.save(self.specs, self.runs, self.archive, self.weighted())
 
     def run(self, backend: str = "local", workers: int | None = None, address: str | None = None,
             progress: bool | None = None) -> StudyRun:  # fmt: skip

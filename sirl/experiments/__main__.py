@@ -42,7 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         runs = [study(name, args.profile, args.runs_dir, args.data_dir) for name in args.studies]
         specs = seed_major(list(dict.fromkeys(s for r in runs for s in r.specs)))
-        early = archive.save(specs, runs[0].runs, runs[0].archive)
+        weights = set().union(*(r.weighted() for r in runs))  # the actor weights each study keeps
+        early = archive.save(specs, runs[0].runs, runs[0].archive, weights)
         restored = archive.restore(specs, runs[0].runs, runs[0].archive)
     except InputError as e:
         print(f"python -m sirl.experiments: error: {e}", file=sys.stderr)
@@ -54,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
             run_grid(specs, runs[0].runs, workers=args.workers, progress=False,
                      checkpoint_every=runs[0].profile.checkpoint_every)  # fmt: skip
     finally:
-        saved = early + archive.save(specs, runs[0].runs, runs[0].archive)
+        saved = early + archive.save(specs, runs[0].runs, runs[0].archive, weights)
         print(f"{len(saved)} runs archived in {runs[0].archive}", flush=True)
         for r in runs:  # what each study has in the archive, with the CPU and wall time of each run
             write_table(archive.coverage(r.specs, r.archive), r.archive / f"COVERAGE_{r.study.name}.csv")

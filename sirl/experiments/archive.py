@@ -36,6 +36,7 @@ FILES = (
     "eval_rl_only_*.csv",
     "penalised_where_*.csv",
     "eval_fresh_*.csv",
+    "policy.pt",  # the actor weights, of the runs a study keeps them of (its ``weights``: :func:`save`)
     "result.json",
 )
 DONE = "result.json"
@@ -73,16 +74,20 @@ def _listed(archive: Path, src: Path, dst: Path) -> list[str]:
     return out
 
 
-def save(specs, runs: str | Path, archive: str | Path) -> list[str]:
+def save(specs, runs: str | Path, archive: str | Path, weights: set[str] | frozenset = frozenset()) -> list[str]:
     """Copy each finished run of ``specs`` in ``runs`` to ``archive/NAME/`` (every file of :data:`FILES` it has,
     as ``FILE.gz``), listing each file in the archive's manifest (:mod:`sirl.experiments.manifest`). Of a run
     already archived, only the files the archive lacks are added (the ensemble-alone episodes driven after the run
-    was archived); the archived ones are left as they are. Returns the names of the runs archived or added to now."""
+    was archived); the archived ones are left as they are. The runs named in ``weights`` keep their actor weights
+    too (``policy.pt``, :func:`sirl.training.export_policy`, where the run's model is there), so that a restored
+    run drives (``sirl evaluate``) without retraining. Returns the names of the runs archived or added to now."""
     runs, archive, saved = Path(runs), Path(archive), []
     for s in specs:
         src, dst = runs / s.name(), archive / s.name()
         if not (src / DONE).is_file():
             continue
+        if s.name() in weights:
+            _export_weights(src)
         if (dst / f"{DONE}.gz").is_file():
             new = [f for f in _files(src) if not (dst / f"{f.name}.gz").is_file()]
             for f in new:
@@ -104,6 +109,19 @@ def save(specs, runs: str | Path, archive: str | Path) -> list[str]:
         manifest.update(archive, dst.name, sorted(f.name for f in dst.iterdir()), fresh=True)
         saved.append(s.name())
     return saved
+
+
+def _export_weights(run: Path) -> None:
+    """``run/policy.pt``, the actor weights of its ``model.zip`` (nothing where it has none, or has them already)."""
+    from sirl.common.atomic import atomic_path
+    from sirl.training import POLICY_FILE, export_policy
+
+    if (run / POLICY_FILE).is_file() or not (run / "model.zip").is_file():
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        export_policy(run, tmp)
+        with atomic_path(run / POLICY_FILE) as out:
+            shutil.copyfile(Path(tmp) / POLICY_FILE, out)
 
 
 def _unzipped(path: Path) -> bytes:

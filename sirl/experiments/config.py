@@ -24,7 +24,7 @@ from sirl.registry import CONFIGS
 PROFILE_KEYS = ("seeds", "steps", "long_steps", "routes", "eval_episodes", "generalise_from", "env_config", "hyper",
                 "checkpoint_every", "caveat")  # fmt: skip
 DEFAULT_PROFILE = "quick"  # the profile of make's targets, python -m sirl.experiments and the notebooks' parameter
-STUDY_KEYS = ("description", "notebook", "parameters", "runs", "profiles")
+STUDY_KEYS = ("description", "notebook", "parameters", "runs", "profiles", "weights")
 
 
 def _read(path: Path) -> Any:
@@ -149,6 +149,7 @@ class Study:
     parameters: dict[str, Any]
     runs: tuple[dict, ...]  # the run groups, as in the file (validated)
     path: Path
+    weights: tuple[str, ...] = ()  # the training routes whose learners' actor weights the archive keeps
 
     def param(self, key: str) -> Any:
         if key not in self.parameters:
@@ -193,4 +194,9 @@ def load_study(name: str, profile_name: str, configs: Path = CONFIGS) -> Study:
             _fail(f"{path.name}: runs[{i}]", extra, f"a mapping with keys among {list(allowed)}")
         if "from" not in g and not g.get("methods"):
             _fail(f"{path.name}: runs[{i}].methods", g.get("methods"), "a non-empty list of methods")
-    return Study(name, p, raw["description"], raw["notebook"], params, tuple(groups), path)
+    weights = raw.get("weights", [])
+    weights = list(p.routes[:1]) if weights == "first" else weights
+    if not isinstance(weights, list) or not set(weights) <= set(p.routes):
+        allowed = f"'first' or a list of the profile's routes {list(p.routes)}"
+        _fail(f"{path.name}: weights", raw.get("weights"), allowed)
+    return Study(name, p, raw["description"], raw["notebook"], params, tuple(groups), path, tuple(weights))
