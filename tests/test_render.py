@@ -198,3 +198,33 @@ def test_legend_gives_way_to_the_readout_in_a_small_frame():
     env.config["render_legend"] = False
     bare = env.render()[corner]
     assert np.array_equal(both, bare) and not np.array_equal(legend_only, bare)
+
+
+def test_side_by_side_puts_two_episodes_under_their_labels_and_holds_the_shorter_ones_last_frame():
+    from sirl.envs.render import side_by_side
+
+    red, blue = np.zeros((40, 30, 3), np.uint8), np.zeros((40, 30, 3), np.uint8)
+    red[..., 0], blue[..., 2] = 200, 200
+    out = side_by_side([red, red, red], [blue], ("left", "right"))
+    assert len(out) == 3 and out[0].shape[1] == 30 + 4 + 30 and out[0].shape[0] > 40, "a label bar above each"
+    assert (out[2][-1, 34:] == blue[-1]).all() and (out[2][-1, :30] == red[-1]).all()
+    bar = out[0][: out[0].shape[0] - 40, :30]
+    assert len(np.unique(bar.reshape(-1, 3), axis=0)) > 1, "the label is written on its bar"
+    with pytest.raises(ValueError, match="frames: bad value 0 and 1 frames"):
+        side_by_side([], [blue], ("a", "b"))
+
+
+def test_render_beside_drives_the_same_episode_with_the_other_driver(tmp_path, capsys):
+    import imageio.v2 as imageio
+
+    from sirl.cli import main
+
+    out = tmp_path / "two.gif"
+    args = ["render", "--route", "route03", "--traffic", "none", "--seconds", "2", "--size", "120"]
+    assert main([*args, "--driver", "dense-expert", "--beside", "sparse-expert", "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "dense-expert metrics" in said and "sparse-expert metrics" in said
+    frames = imageio.mimread(out)
+    assert frames[0].shape[1] == 2 * 120 + 4
+    assert main([*args, "--beside", "nobody", "--out", str(tmp_path / "x.gif")]) == 2
+    assert "--beside: invalid driver 'nobody'" in capsys.readouterr().err and not (tmp_path / "x.gif").exists()

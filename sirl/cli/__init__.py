@@ -134,14 +134,16 @@ def _make_env(args, render_mode=None, extra=None):
     return gym.make("sirl/Town-v0", config=config, render_mode=render_mode)
 
 
-def _driver_of(args):
-    """The driver ``--driver`` names (:mod:`sirl.episode`)."""
+def _driver_of(args, name: str | None = None):
+    """The driver ``name`` (default ``--driver``) names (:mod:`sirl.episode`), the sparse expert with the
+    ``--interval-m``, ``--mode`` and ``--n-samples`` given."""
     from sirl.episode import ExpertDriver, RandomDriver
 
-    if args.driver == "random":
+    name = args.driver if name is None else name
+    if name == "random":
         return RandomDriver()
     sparse = {"interval_m": args.interval_m, "mode": args.mode, "n_samples": args.n_samples}
-    return ExpertDriver(args.driver, **(sparse if args.driver == registry.role("prior") else {}))
+    return ExpertDriver(name, **(sparse if name == registry.role("prior") else {}))
 
 
 def drive(args) -> int:
@@ -170,21 +172,11 @@ def _run_env_and_driver(args, extra: dict):
     return env, ModelDriver(model, config.agent.method, args.run_mode)
 
 
-def render(args) -> int:
-    from pathlib import Path
-
-    import imageio.v2 as imageio
-
+def _episode_frames(env, driver, args) -> tuple[list, dict]:
+    """The frames of one episode of ``driver`` on ``env`` (seed ``--seed``, at most ``--seconds``, every
+    ``--every``-th step), SIRL's fusion weight on the readout; the env is closed after. Returns (frames, info)."""
     from sirl.episode import run_episode
 
-    if not args.out.lower().endswith(".gif"):
-        raise UsageError(f"argument --out: expected a .gif file, got {args.out!r}")
-    extra = {"render_view": args.view, "screen_width": args.size, "screen_height": args.size, "render_zoom": args.zoom}
-    if args.run is not None:
-        env, driver = _run_env_and_driver(args, extra)
-    else:
-        args.route = "route00" if args.route is None else args.route
-        env, driver = _make_env(args, "rgb_array", extra), _driver_of(args)
     frames = []
     weight = getattr(driver, "fusion_weight", None)  # SIRL's w on the readout
 
@@ -197,11 +189,41 @@ def render(args) -> int:
     steps = args.seconds * env.unwrapped.config["policy_frequency"]
     info = run_episode(env, driver, args.seed, on_step=frame, max_steps=steps).info
     env.close()
+    return frames, info
+
+
+def render(args) -> int:
+    from pathlib import Path
+
+    import gymnasium as gym
+    import imageio.v2 as imageio
+
+    if not args.out.lower().endswith(".gif"):
+        raise UsageError(f"argument --out: expected a .gif file, got {args.out!r}")
+    extra = {"render_view": args.view, "screen_width": args.size, "screen_height": args.size, "render_zoom": args.zoom}
+    if args.run is not None:
+        env, driver = _run_env_and_driver(args, extra)
+        label = Path(args.run).name
+    else:
+        args.route = "route00" if args.route is None else args.route
+        env, driver = _make_env(args, "rgb_array", extra), _driver_of(args)
+        label = args.driver
+    town = dict(env.unwrapped.config)  # the beside driver's town: the same, driven from the same seed
+    frames, info = _episode_frames(env, driver, args)
+    summary = f"metrics {json.dumps(info['metrics'])}"
+    if args.beside is not None:
+        from sirl.envs.render import side_by_side
+
+        beside = gym.make("sirl/Town-v0", config=town, render_mode="rgb_array")
+        other, other_info = _episode_frames(beside, _driver_of(args, args.beside), args)
+        frames = side_by_side(frames, other, (label, args.beside))
+        summary = (f"{label} metrics {json.dumps(info['metrics'])}; {args.beside} metrics "
+                   f"{json.dumps(other_info['metrics'])}")  # fmt: skip
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     # atomic: a half-written GIF is never left under the final name, and a failed write leaves no temp file
     with atomic_path(args.out, ".gif") as tmp:
         imageio.mimsave(tmp, frames, duration=1000 * args.every / args.fps, loop=0)
-    print(f"wrote {args.out}: {len(frames)} frames, metrics {json.dumps(info['metrics'])}")
+    print(f"wrote {args.out}: {len(frames)} frames, {summary}")
     return 0
 
 

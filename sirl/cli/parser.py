@@ -181,6 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="a directory written by sirl train: its model drives (on its own route unless --route)",
     )
     r.add_argument("--run-mode", choices=list(MODES), default="fused", help="with --run: how the model is deployed")
+    r.add_argument("--beside", type=_driver, default=None, metavar="DRIVER",
+                   help=f"also this driver ({list(DRIVERS)}) on the same episode, side by side")  # fmt: skip
     r.add_argument("--out", required=True, help="output file, .gif")
     r.add_argument("--seconds", type=_positive_int("--seconds"), default=30, help="at most this many seconds")
     r.add_argument("--view", choices=["ego", "town"], default="ego", help="follow the ego, or the whole town")

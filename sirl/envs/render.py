@@ -328,3 +328,25 @@ class TownRenderer:
     def close(self) -> None:
         if self.human:
             pygame.display.quit()
+
+
+def side_by_side(left: list[np.ndarray], right: list[np.ndarray], labels: tuple[str, str]) -> list[np.ndarray]:
+    """Two episodes' frames (RGB arrays of one height) as one, each under a label bar; the shorter episode holds
+    its last frame while the other goes on."""
+    if not left or not right:
+        raise ValueError(f"frames: bad value {len(left)} and {len(right)} frames; allowed: at least one each")
+    if not pygame.font.get_init():
+        pygame.font.init()
+    height = left[0].shape[0]
+    font = pygame.font.Font(None, max(14, height // 20))
+    bars = []
+    for label, frames in zip(labels, (left, right), strict=True):
+        bar = pygame.Surface((frames[0].shape[1], font.get_height() + 8))
+        bar.fill(PANEL_COLOR[:3])
+        bar.blit(font.render(label, True, TEXT_COLOR), (6, 4))
+        bars.append(np.transpose(pygame.surfarray.array3d(bar), (1, 0, 2)))
+    out = []
+    for k in range(max(len(left), len(right))):
+        panes = [np.vstack([bar, f[min(k, len(f) - 1)]]) for bar, f in zip(bars, (left, right), strict=True)]
+        out.append(np.hstack([panes[0], np.zeros((panes[0].shape[0], 4, 3), np.uint8), panes[1]]))
+    return out
