@@ -110,3 +110,40 @@ def test_the_rate_ratio_is_exact_symmetric_and_read_as_a_verdict():
     assert stats.rate_verdict(0, 20) == "safer" and stats.rate_verdict(20, 0) == "worse"
     assert stats.rate_verdict(0, 1) == "not distinguishable", "one red light against none: not told apart"
     assert stats.rate_verdict(0, 0) == "no event" and np.isnan(stats.rate_ratio_ci(0, 0)[0])
+
+
+def test_paired_safety_counts_events_exactly_and_states_the_bounds_of_zeros():
+    ref = _units(collisions_pedestrian=[0.0, 0.1, 0.0, 0.1], driving_score=[60.0, 60, 60, 60])
+    ours = _units(collisions_pedestrian=[0.5, 0.0, 0.6, 0.0], driving_score=[60.0, 60, 60, 60])  # t-CI spans 0
+    assert stats.paired_safety(ours, ref)["verdict"] == "inconclusive"
+    events = {k: (0, 0) for k in stats.SAFETY_KINDS} | {"collisions_pedestrian": (11, 2), "episodes": 40}
+    out = stats.paired_safety(ours, ref, events=events)
+    assert out["verdict"] == "less safe", "11 against 2 on the same 40 episodes: the exact interval lies above 1"
+    assert "pedestrians 11/2 (ratio 5.5 [" in out["text"] and "red lights 0/0 (each at most 0.092 per episode)" in out[
+        "text"]  # fmt: skip
+    calm = stats.paired_safety(ref, ref, events={k: (0, 0) for k in stats.SAFETY_KINDS} | {"episodes": 40})
+    assert calm["verdict"] == "no less safe" and "vehicles 0/0 (each at most" in calm["text"]
+
+
+def test_figure5s_claim_is_read_route_by_route_against_the_experts_level():
+    from sirl.experiments.claims import _by_second_episode
+
+    def episodes(level):
+        return pd.DataFrame([{"method": "sparse-expert", "train_route": r, "eval_route": r, "train_seed": s,
+                              "total_reward": level} for r in ("route00", "route01") for s in range(3)])  # fmt: skip
+
+    def curves(second, later):
+        rows = []
+        for r in ("route00", "route01"):
+            for s in range(3):
+                rows += [{"method": "sirl", "train_route": r, "train_seed": s, "episode": e,
+                          "total_reward": {0: 0.0, 1: second + s}.get(e, later + s)} for e in range(4)]  # fmt: skip
+        return pd.DataFrame(rows)
+
+    text, v = _by_second_episode(curves(second=12.0, later=15.0), episodes(10.0), "sirl")
+    assert v == "agrees" and "route00 2nd 3.0 ± 2.5 (agrees), later 6.0 ± 2.5 (agrees)" in text
+    assert _by_second_episode(curves(second=2.0, later=15.0), episodes(10.0), "sirl")[1] == "disagrees"
+    assert _by_second_episode(curves(second=9.0, later=15.0), episodes(10.0), "sirl")[1] == "inconclusive"
+    one = curves(12.0, 15.0)
+    text, v = _by_second_episode(one[one.episode == 0], episodes(10.0), "sirl")
+    assert v == "inconclusive" and "route00: 0 seeds with a second training episode" in text

@@ -183,15 +183,18 @@ def probability_of_improvement(x, y, reps: int = 2000, confidence: float = 0.95,
     )
 
 
-def paired_safety(ours, ref, confidence: float = 0.95) -> dict:
+def paired_safety(ours, ref, confidence: float = 0.95, events: dict | None = None) -> dict:
     """Whether ``ours`` is no less safe than ``ref`` on the same episodes: two per-seed tables (index: seed, one
     row per training seed, each the mean over that seed's paired evaluation episodes) with the columns
-    :data:`SAFETY_KINDS` and ``driving_score``.
+    :data:`SAFETY_KINDS` and ``driving_score``; ``events``: each kind's event counts over all the paired episodes,
+    ``{kind: (ours, ref)}``, and ``"episodes"``: their number.
 
-    Per kind (and for the driving score) the paired difference ours - ref over seeds, its mean and Student-t CI.
-    The verdict: ``"less safe"`` where some kind's CI lies wholly above 0 or the driving score's wholly below;
-    ``"no less safe"`` where every kind's mean difference is <= 0 and the driving score's >= 0 (within
-    :data:`TIE`);
+    Per kind (and for the driving score) the paired difference ours - ref over seeds, its mean and Student-t CI;
+    per kind with ``events``, the exact interval of the rate ratio (:func:`rate_ratio_ci`). The verdict:
+    ``"less safe"`` where some kind is shown worse (its t-CI wholly above 0, or its exact interval wholly above 1)
+    or the driving score's t-CI lies wholly below 0; ``"no less safe"`` where no kind's mean is worse and the
+    driving score's is not lower (within :data:`TIE`): a reading of the point estimates, which for a kind with no
+    event on either side says nothing beyond the per-episode bound the text gives (:func:`poisson_upper`);
     ``"inconclusive"`` otherwise. Returns ``{"verdict", "text", "diff": {kind: (mean, half)}}``.
     """
     ours, ref = ours.sort_index(), ref.sort_index()
@@ -206,10 +209,30 @@ def paired_safety(ours, ref, confidence: float = 0.95) -> dict:
             less = True
         if worse_side(kind, mean, 0.0)[0] > TIE:
             worse_mean = True
+        if events is not None and kind in events and rate_verdict(*events[kind], confidence) == "worse":
+            less = True
     verdict_ = "less safe" if less else "no less safe" if not worse_mean else "inconclusive"
     names = {**SAFETY_LABELS, "driving_score": "DS"}
     parts = [f"{names[k]} {ours[k].mean():.2f}/{ref[k].mean():.2f}" for k in (*SAFETY_KINDS, "driving_score")]
-    return {"verdict": verdict_, "text": ", ".join(parts), "diff": diff}
+    out = {"verdict": verdict_, "text": ", ".join(parts), "diff": diff}
+    if events is not None:
+        out["text"] += (
+            "; events in "
+            + f"{events['episodes']} episodes each: "
+            + ", ".join(
+                _events_text(names[k], *events[k], events["episodes"], confidence) for k in SAFETY_KINDS if k in events
+            )
+        )
+    return out
+
+
+def _events_text(name: str, ours: int, ref: int, episodes: int, confidence: float) -> str:
+    """One kind's counts with their exact reading: the rate ratio's interval, or each side's upper bound per
+    episode where neither side has an event."""
+    ratio, low, high = rate_ratio_ci(ours, ref, confidence)
+    if math.isnan(ratio):
+        return f"{name} 0/0 (each at most {poisson_upper(0, episodes, confidence):.2g} per episode)"
+    return f"{name} {ours}/{ref} (ratio {ratio:.2g} [{low:.2g}, {high:.2g}])"
 
 
 def clopper_pearson(events: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
