@@ -7,6 +7,9 @@ the dense and the sparse expert on every named route over many seeds, plus the d
 random routes, with every episode's metrics, the per-step deviation distribution and each collision
 explained. Results are cached one JSON file per episode (written atomically), so an interrupted run
 resumes where it stopped and a rerun only computes what is missing.
+
+:func:`cached` is that cache, and the probes' (:mod:`sirl.experiments.probes`, one CSV per run): the project's one
+cache of evaluations, computed in its one process pool (:func:`sirl.common.pool.worker_pool`).
 """
 
 from __future__ import annotations
@@ -14,7 +17,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -22,11 +28,12 @@ import numpy as np
 
 from sirl import registry
 from sirl.common import runcode
-from sirl.common.atomic import atomic_path, write_json_atomic
+from sirl.common.atomic import atomic_path, write_csv_atomic, write_json_atomic
 from sirl.common.pool import worker_pool
 from sirl.config import PriorConfig
 from sirl.episode import ExpertDriver, ModelDriver
 from sirl.episode import run_episode as drive_episode
+from sirl.errors import InputError
 
 LAT_BINS = np.round(np.arange(0.0, 5.05, 0.05), 2)  # [m] |lateral deviation| histogram edges
 HEAD_BINS = np.round(np.arange(0.0, 0.505, 0.005), 3)  # [rad] |heading error| histogram edges
@@ -174,29 +181,71 @@ def explain_collision(c: dict) -> str:
     return f"ego drove into {who} ({c['where']}, the other at {c['other_speed']:.1f} m/s)"
 
 
-def _cached(spec: EpisodeSpec, cache: Path) -> dict[str, Any]:
-    path = cache / f"{spec.key()}.json"
-    if path.exists():
-        return json.loads(path.read_text())
-    result = expert_episode(spec)
-    write_json_atomic(path, result)
-    return result
+def cached(jobs: Sequence[tuple[str | Path, Callable[[], Any]]], workers: int | None = None, progress: bool = False,
+           desc: str = "jobs") -> list[Path]:  # fmt: skip
+    """The project's one cache of evaluations: each job is ``(path, compute)``, a result file and the picklable
+    function (a module-level function or a ``functools.partial`` of one) that computes it: a JSON object (a
+    ``.json`` file, :func:`~sirl.common.atomic.write_json_atomic`) or a list of rows (a ``.csv`` file,
+    :func:`~sirl.common.atomic.write_csv_atomic`). A file that exists is kept as it is; the missing ones are
+    computed in the one process pool (:func:`sirl.common.pool.worker_pool`, one torch thread per process), or in
+    this process where ``workers`` is 1 or one job is missing, each written atomically as soon as its job ends,
+    so an interrupted call keeps what finished. A job that fails is raised (the first in ``jobs``' order) once
+    the others are done and written. Returns every job's path, in ``jobs``' order.
+
+    ``workers``: None (one per core) or an integer >= 1. ``progress``: a tqdm bar (``desc``) over the jobs
+    computed."""
+    from concurrent.futures import as_completed
+
+    from tqdm import tqdm
+
+    if workers is not None and (isinstance(workers, bool) or not (isinstance(workers, int) and workers >= 1)):
+        raise InputError(f"workers: bad value {workers!r}; allowed: None (one per core) or an integer >= 1")
+    paths = [Path(path) for path, _ in jobs]
+    for path in paths:
+        if path.suffix not in _WRITERS:
+            raise InputError(f"cache file: bad value {str(path)!r}; allowed: a name ending in .json or .csv")
+    todo = [(path, compute) for path, (_, compute) in zip(paths, jobs, strict=True) if not path.exists()]
+    workers = min(workers or os.cpu_count() or 1, max(len(todo), 1))
+    failed: dict[Path, BaseException] = {}
+    with tqdm(total=len(todo), disable=not progress, desc=desc) as bar:
+        if workers == 1:
+            for path, compute in todo:
+                try:
+                    _WRITERS[path.suffix](path, compute())
+                except Exception as e:  # raised once the others are written
+                    failed[path] = e
+                bar.update()
+        else:
+            with worker_pool(workers) as pool:
+                running = {pool.submit(_one_thread, compute): path for path, compute in todo}
+                for job in as_completed(running):
+                    if job.exception() is not None:
+                        failed[running[job]] = job.exception()
+                    else:
+                        _WRITERS[running[job].suffix](running[job], job.result())
+                    bar.update()
+    if failed:
+        raise next(failed[path] for path, _ in todo if path in failed)
+    return paths
+
+
+_WRITERS = {".json": write_json_atomic, ".csv": write_csv_atomic}
+
+
+def _one_thread(compute: Callable[[], Any]) -> Any:
+    """``compute()`` in a pool's process, on one torch thread (the pool's processes share the cores)."""
+    import torch
+
+    torch.set_num_threads(1)
+    return compute()
 
 
 def expert_episodes(specs: list[EpisodeSpec], cache: Path, workers: int | None = None, progress: bool = True) -> list:
-    """Drive (or load from ``cache``) every expert episode, ``workers`` processes at a time (default: one per core),
-    in the runner's pool (:func:`sirl.common.pool.worker_pool`)."""
-    from tqdm import tqdm
-
-    workers = workers or os.cpu_count() or 1
-    results: list[dict | None] = [None] * len(specs)
-    with worker_pool(workers) as pool:
-        futures = {pool.submit(_cached, s, cache): i for i, s in enumerate(specs)}
-        from concurrent.futures import as_completed
-
-        for f in tqdm(as_completed(futures), total=len(futures), disable=not progress, desc="episodes"):
-            results[futures[f]] = f.result()
-    return results
+    """Drive (or load from ``cache``: one JSON file per episode, named by :meth:`EpisodeSpec.key`) every expert
+    episode, ``workers`` processes at a time (default: one per core), by :func:`cached`. Each episode's record as
+    its file holds it, so a table made from episodes driven now is the one made from the cache later."""
+    jobs = [(Path(cache) / f"{s.key()}.json", partial(expert_episode, s)) for s in specs]
+    return [json.loads(path.read_text()) for path in cached(jobs, workers, progress, desc="episodes")]
 
 
 def expert_specs(seeds: int, random_routes: int, traffic: str = "dense",
@@ -277,7 +326,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.seeds < 1 or args.random_routes < 0:
         p.error(f"--seeds must be >= 1 and --random-routes >= 0, got {args.seeds} and {args.random_routes}")
-    return experts_main(args)
+    try:
+        return experts_main(args)
+    except InputError as e:  # a bad value (--workers 0): one line, exit 2
+        print(f"python -m sirl.evaluation: error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

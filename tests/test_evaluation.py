@@ -33,13 +33,107 @@ def test_expert_episode_record(driver):
         assert r["distance_queries"] >= 1
 
 
-def test_cache_is_used_and_keys_differ(tmp_path, monkeypatch):
-    spec = ev.EpisodeSpec("dense-expert", "route01", 0, SHORT)
-    first = ev._cached(spec, tmp_path)
+def test_expert_episodes_are_driven_once_then_read_from_the_cache(tmp_path, monkeypatch):
+    """Two expert episodes into a fresh cache (one JSON file each, named by the spec's key), then again: the second
+    call drives nothing (a drive would fail) and returns the same records."""
+    specs = [ev.EpisodeSpec("dense-expert", "route01", seed, SHORT) for seed in (0, 1)]
+    first = ev.expert_episodes(specs, tmp_path, workers=1, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{s.key()}.json" for s in specs)
+    assert [r["seed"] for r in first] == [0, 1] and first[0] == json.loads(json.dumps(ev.expert_episode(specs[0])))
     monkeypatch.setattr(ev, "expert_episode", lambda s: (_ for _ in ()).throw(AssertionError("not cached")))
-    assert ev._cached(spec, tmp_path) == json.loads(json.dumps(first))
-    assert spec.key() != ev.EpisodeSpec("dense-expert", "route01", 1, SHORT).key()
-    assert not list(tmp_path.glob(".*.tmp")), "no temp files left behind"
+    assert ev.expert_episodes(specs, tmp_path, progress=False) == first
+    assert specs[0].key() != specs[1].key()
+    assert not list(tmp_path.glob(".*")), "no temp files left behind"
+
+
+def _count(log, value):
+    """A job for the cache (module level, so it pickles): appends a line to ``log`` (its calls, in any process) and
+    returns ``value`` (a row list for a CSV, a dict for a JSON file), or raises where ``value`` is an exception."""
+    with open(log, "a") as f:
+        f.write("call\n")
+    if isinstance(value, Exception):
+        raise value
+    return value
+
+
+def _calls(log) -> int:
+    return len(log.read_text().splitlines()) if log.exists() else 0
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_cached_computes_a_job_once_then_reads_its_file(tmp_path, workers):
+    from functools import partial
+
+    log = tmp_path / "calls"
+    rows, record = [{"seed": 0, "total_reward": 1.5}, {"seed": 1, "total_reward": 2.0}], {"a": [1, 2], "b": "x"}
+    jobs = [(tmp_path / "c" / "rows.csv", partial(_count, log, rows)), (tmp_path / "c" / "one.json",
+                                                                       partial(_count, log, record))]  # fmt: skip
+    assert ev.cached(jobs, workers) == [path for path, _ in jobs]
+    assert _calls(log) == 2
+    assert (tmp_path / "c" / "rows.csv").read_text().splitlines() == ["seed,total_reward", "0,1.5", "1,2.0"]
+    assert json.loads((tmp_path / "c" / "one.json").read_text()) == record
+    before = {path: path.read_bytes() for path, _ in jobs}
+    assert ev.cached(jobs, workers) == [path for path, _ in jobs]
+    assert _calls(log) == 2, "the second call reads both files and computes nothing"
+    assert {path: path.read_bytes() for path, _ in jobs} == before
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_cached_raises_a_failed_job_once_the_others_are_written(tmp_path, workers):
+    from functools import partial
+
+    log = tmp_path / "calls"
+    jobs = [(tmp_path / "a.json", partial(_count, log, {"a": 1})),
+            (tmp_path / "b.json", partial(_count, log, RuntimeError("no episode for b"))),
+            (tmp_path / "c.json", partial(_count, log, RuntimeError("no episode for c"))),
+            (tmp_path / "d.csv", partial(_count, log, [{"d": 4}]))]  # fmt: skip
+    with pytest.raises(RuntimeError, match="no episode for b"):  # the first failure in the jobs' order
+        ev.cached(jobs, workers)
+    assert _calls(log) == 4, "every job ran"
+    assert [p.name for p in sorted(tmp_path.glob("[a-d].*"))] == ["a.json", "d.csv"], "the finished jobs are kept"
+    assert not list(tmp_path.glob(".*")), "no temp files left behind"
+
+
+def test_cached_refuses_a_bad_worker_count_or_file_type(tmp_path):
+    from functools import partial
+
+    from sirl.errors import InputError
+
+    jobs = [(tmp_path / "a.json", partial(_count, tmp_path / "calls", {"a": 1}))]
+    for workers in (0, -1, True, 2.0, "2"):
+        with pytest.raises(
+            InputError, match=rf"^workers: bad value {workers!r}; allowed: None \(one per core\) or an "
+        ):
+            ev.cached(jobs, workers)
+        with pytest.raises(InputError, match=rf"^workers: bad value {workers!r}; "):
+            ev.expert_episodes([], tmp_path, workers=workers, progress=False)
+    with pytest.raises(InputError, match=r"^cache file: bad value '.*a\.txt'; allowed: a name ending in \.json or "):
+        ev.cached([(tmp_path / "a.txt", jobs[0][1])])
+    assert _calls(tmp_path / "calls") == 0 and not list(tmp_path.iterdir()), "nothing computed or written"
+
+
+def test_expert_episodes_in_worker_processes_are_those_of_one(tmp_path):
+    """The same episodes, driven in two spawned processes or in this one: the same files, byte for byte."""
+    specs = [ev.EpisodeSpec(driver, "route01", 0, SHORT, {"n_samples": 2} if driver == "sparse-expert" else {})
+             for driver in ("dense-expert", "sparse-expert")]  # fmt: skip
+    one = ev.expert_episodes(specs, tmp_path / "one", workers=1, progress=False)
+    two = ev.expert_episodes(specs, tmp_path / "two", workers=2, progress=False)
+    assert two == one
+    for s in specs:
+        assert (tmp_path / "two" / f"{s.key()}.json").read_bytes() == (
+            tmp_path / "one" / f"{s.key()}.json"
+        ).read_bytes()
+
+
+def test_the_experts_command_refuses_a_bad_worker_count_in_one_line(tmp_path, capsys):
+    argv = ["experts", "--seeds", "1", "--random-routes", "0", "--out", str(tmp_path / "out")]
+    assert ev.main([*argv, "--workers", "0", "--figure", str(tmp_path / "out" / "f.png")]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err
+        == "python -m sirl.evaluation: error: workers: bad value 0; allowed: None (one per core) or an integer >= 1\n"
+    )
+    assert not (tmp_path / "out").exists(), "nothing driven or written"
 
 
 def test_summary_and_table():

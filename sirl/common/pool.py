@@ -1,6 +1,7 @@
 """The local backend's process pool: spawned workers that end themselves once the process that started them is gone,
 so that a grid killed by a signal leaves no run training on (the runs resume from their checkpoints, their locks
-free). The runner's grids and the probes' drives share it."""
+free). The runner's grids and the evaluations' cache (:func:`sirl.evaluation.cached`: the experts table, the
+probes) share it."""
 
 from __future__ import annotations
 

@@ -135,53 +135,23 @@ def _check_episodes(episodes) -> None:
 def _cached_per_run(specs, runs, file: str, drive, workers: int | None = 1):
     """The CSV ``file`` of each run of ``specs`` (:func:`sirl.runner.run_table`), computed by ``drive(spec,
     run_dir)`` (its rows) where a finished run lacks it: a learning run only where its model is there (a run
-    restored from the archive keeps the files computed before, :data:`sirl.experiments.archive.FILES`).
-
-    ``workers``: an integer >= 1 or None (one per core, as :func:`sirl.runner.run_grid`); above 1, the runs to
-    compute are driven in that many spawned processes (:func:`sirl.runner.worker_pool`, one torch thread each), so
-    ``drive`` must pickle (a module-level function or a ``functools.partial`` of one). Each run's file is written
-    as soon as it is driven, so an interrupted call keeps what it finished; a failed run's error is raised once
-    the others are done."""
-    import os
-    from concurrent.futures import as_completed
+    restored from the archive keeps the files computed before, :data:`sirl.experiments.archive.FILES`). The runs
+    to compute go through the project's one cache and pool (:func:`sirl.evaluation.cached`: ``workers`` processes,
+    None for one per core, so ``drive`` must pickle; each run's file written as soon as it is driven; a failed
+    run's error raised once the others are done)."""
     from pathlib import Path
 
-    from sirl.common.atomic import write_csv_atomic
-    from sirl.runner import run_table, worker_pool
+    from sirl.evaluation import cached
+    from sirl.runner import run_table
 
-    if workers is not None and (isinstance(workers, bool) or not (isinstance(workers, int) and workers >= 1)):
-        raise ValueError(f"workers: bad value {workers!r}; allowed: None (one per core) or an integer >= 1")
-    workers = workers or os.cpu_count() or 1
-    todo = []
+    jobs = []
     for s in specs:
         run_dir = Path(runs) / s.name()
-        if (run_dir / file).exists():
-            continue
-        if (run_dir / "result.json").exists() and not (s.learns and not (run_dir / "model.zip").exists()):
-            todo.append((s, run_dir))  # else neither cached nor computable
-    if workers == 1 or len(todo) < 2:
-        for s, run_dir in todo:
-            write_csv_atomic(run_dir / file, drive(s, run_dir))
-    else:
-        failed = []
-        with worker_pool(min(workers, len(todo))) as pool:
-            jobs = {pool.submit(_drive_one_thread, drive, s, run_dir): run_dir for s, run_dir in todo}
-            for job in as_completed(jobs):
-                if job.exception() is not None:
-                    failed.append(job.exception())
-                else:
-                    write_csv_atomic(jobs[job] / file, job.result())
-        if failed:
-            raise failed[0]
+        computable = (run_dir / "result.json").exists() and not (s.learns and not (run_dir / "model.zip").exists())
+        if (run_dir / file).exists() or computable:  # else neither cached nor computable
+            jobs.append((run_dir / file, partial(drive, s, run_dir)))
+    cached(jobs, workers)
     return run_table([s for s in specs if (Path(runs) / s.name() / file).exists()], runs, file)
-
-
-def _drive_one_thread(drive, s, run_dir):
-    """``drive(s, run_dir)`` in a pool's process, on one torch thread (the pool's processes share the cores)."""
-    import torch
-
-    torch.set_num_threads(1)
-    return drive(s, run_dir)
 
 
 def penalised_where_runs(
