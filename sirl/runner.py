@@ -33,7 +33,7 @@ from typing import Any
 from sirl import registry
 from sirl.common import runcode, threads
 from sirl.common.atomic import atomic_path, write_json_atomic
-from sirl.common.pool import exit_with_parent, worker_pool  # noqa: F401 (the probes' pool is the runner's)
+from sirl.common.pool import exit_with_parent, worker_pool  # noqa: F401 (tests import them from here)
 from sirl.common.precision import cpu_model
 from sirl.common.runlock import open_lock
 from sirl.common.spec import TRAFFIC_DEFAULT, run_config
