@@ -37,3 +37,33 @@ def pytest_runtest_protocol(item, nextitem):
     if path:
         with open(path, "a") as f:
             f.write(f"{_cpu_seconds() - start:.2f}\t{item.nodeid}\n")
+
+
+class Runs:
+    """The run directories of :func:`runs`, each trained the first time a test asks for it (``runs / NAME``)."""
+
+    def __init__(self, root) -> None:
+        self.root, self.made = root, set()
+
+    def __truediv__(self, name: str):
+        from sirl.cli import main
+        from tests.helpers import QUICK_KW, Crash, quick_run, train
+
+        out = self.root / name
+        if name not in self.made:
+            if name == "crashed":
+                with pytest.raises(RuntimeError):
+                    train("sac", "route03", 30, 1, out, checkpoint_every=10, callbacks=[Crash(25)], **QUICK_KW)
+            else:
+                assert main(quick_run(out, *{"sac": ["sac"], "sirl": ["sirl", "--n-agents", "2"]}[name])) == 0
+            self.made.add(name)
+        return out
+
+
+@pytest.fixture(scope="session")
+def runs(tmp_path_factory):
+    """Small runs shared by the tests that read them (copy one to change it: ``tests.helpers.copy_run``), the quick
+    run of ``tests.helpers.quick_run``: ``runs / "sac"`` and ``runs / "sirl"`` (2 agents) finished, ``runs /
+    "crashed"`` a SAC run interrupted after its checkpoint of step 20. Each is trained once per pytest process, and
+    only where a test asks for it."""
+    return Runs(tmp_path_factory.mktemp("runs"))

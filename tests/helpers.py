@@ -113,3 +113,77 @@ class Crash(BaseCallback):
         if self.num_timesteps >= self.at:
             raise RuntimeError(f"crash at step {self.num_timesteps}")
         return True
+
+
+# -- small runs for the tests of run directories, checkpoints and resuming --------------------------------------
+ENV = {"time_limit_s": 8.0}  # 80 steps per episode at most: several episodes per run
+STEPS = 400  # env steps of a :func:`train_args` run (learning starts at step 100)
+
+
+def train_args(out, method: str, seed: int = 0, steps: int = STEPS, *extra: str) -> list[str]:
+    """``sirl train`` arguments of a small run (light traffic, short episodes, 32x32 networks)."""
+    import json
+
+    return ["train", "--method", method, "--route", "route03", "--steps", str(steps), "--seed", str(seed),
+            "--out", str(out), "--traffic", "light", "--env-config", json.dumps(ENV), "--net-arch", "32,32",
+            "--no-progress", *(["--n-agents", "2"] if method == "sirl" else []), *extra]  # fmt: skip
+
+
+def train_kwargs(method: str) -> dict:
+    """The same run as :func:`train_args`, for :func:`sirl.training.train`."""
+    kw = {"traffic": "light", "env_config": dict(ENV), "net_arch": [32, 32]}
+    return {**kw, "n_agents": 2} if method == "sirl" else kw
+
+
+def assert_same_run(a, b) -> None:
+    """Byte-equal ``episodes.csv`` and exactly equal network parameters (every tensor of the policy)."""
+    import filecmp
+
+    import torch
+
+    from sirl.training import load
+
+    assert filecmp.cmp(a / "episodes.csv", b / "episodes.csv", shallow=False), "episodes.csv differ"
+    sa, sb = load(a)[0].policy.state_dict(), load(b)[0].policy.state_dict()
+    assert sa.keys() == sb.keys()
+    for k in sa:
+        assert torch.equal(sa[k], sb[k]), f"policy parameter {k} differs"
+
+
+# The quick run: 30 steps of SAC on route03 without traffic, 2-second episodes, 16x16 networks (tests/conftest.py's
+# ``runs`` holds finished ones). QUICK_ARGS and QUICK_KW are its arguments on the command line and for :func:`train`.
+QUICK_ARGS = ["--route", "route03", "--steps", "30", "--seed", "1", "--traffic", "none", "--env-config",
+              '{"time_limit_s": 2}', "--net-arch", "16,16", "--no-progress"]  # fmt: skip
+QUICK_KW = {"traffic": "none", "env_config": {"time_limit_s": 2}, "net_arch": [16, 16]}
+QUICK_DIR = ["--method", "sac", *QUICK_ARGS, "--out", "{dir}"]  # the quick SAC run into "{dir}"
+
+
+def quick_run(out, method: str = "sac", *extra: str) -> list[str]:
+    """``sirl train`` of a 30-step run of ``method`` into ``out``, ``extra`` options appended (later ones win)."""
+    return ["train", "--method", method, *QUICK_ARGS, "--out", str(out), *extra]
+
+
+def quick_args(*changes: str, resume: bool = False) -> list[str]:
+    """``train`` with :data:`QUICK_DIR` arguments, ``changes`` (option, value, ...) replacing or adding options."""
+    args = list(QUICK_DIR)
+    for opt, value in zip(changes[::2], changes[1::2], strict=True):
+        if opt in args:
+            args[args.index(opt) + 1] = value
+        else:
+            args += [opt, value]
+    return ["train", *args, *(["--resume"] if resume else [])]
+
+
+def copy_run(runs, name: str, to):
+    """A copy at ``to`` of the run ``name`` of tests/conftest.py's ``runs`` (to change it)."""
+    import shutil
+
+    shutil.copytree(runs / name, to)
+    return to
+
+
+def one_line(capsys) -> str:
+    """What the command wrote to stderr: exactly one line, no traceback."""
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    return err

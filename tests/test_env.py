@@ -13,6 +13,7 @@ from sirl.envs import METRIC_KEYS, NAMED_ROUTES, TownEnv
 from sirl.envs.dynamics import RED
 from sirl.envs.geometry import to_local
 from sirl.envs.traffic import NPC_LENGTH, Pedestrians
+from sirl.errors import InputError
 
 ROUTES = [*NAMED_ROUTES, "random"]
 
@@ -505,3 +506,58 @@ def test_without_the_path_check_the_turning_npc_hits_the_ego(monkeypatch):
     env = make_env(0, traffic="light", pedestrians=False, obstacles=False, red_light_runners=False,
                    termination_deviation_m=1e4)  # fmt: skip
     assert _npc_turning_towards_a_standing_ego(env) >= 1
+
+
+# -- the Python API's bad input and misuse -----------------------------------------------------------------------
+@pytest.mark.parametrize("config", [[1, 2], "route03", ("route", "route03"), 3])
+def test_a_config_that_is_not_a_dict_is_a_value_error_naming_config(config):
+    with pytest.raises(ValueError, match="config"):
+        gym.make("sirl/Town-v0", config=config)
+
+
+@pytest.mark.parametrize("key", ["traffic", "weather", "render_view"])
+def test_an_unhashable_name_is_a_value_error_naming_the_key(key):
+    with pytest.raises(ValueError, match=key):
+        gym.make("sirl/Town-v0", config={key: ["light"]})
+
+
+def test_stepping_after_terminated_raises_instead_of_paying_the_bonus_again():
+    env = gym.make("sirl/Town-v0", config={"route": "route03", "traffic": "none", "termination_deviation_m": 0.5})
+    env.reset(seed=0)
+    for _ in range(300):
+        _, _, terminated, truncated, info = env.step(np.array([1.0, 1.0]))
+        if terminated or truncated:
+            break
+    assert terminated, "drove off the route"
+    total = info["metrics"]["total_reward"]
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.array([0.0, 0.0]))
+    assert env.unwrapped.m["total_reward"] == total
+    env.reset(seed=1)
+    env.step(np.array([0.0, 0.5]))  # a new episode steps again
+
+
+def test_a_bad_config_in_reset_options_leaves_the_previous_config_installed():
+    env = gym.make("sirl/Town-v0", config={"route": "route03", "traffic": "none"})
+    env.reset(seed=0)
+    for bad in ({"route": ["A1", "ZZ9"]}, {"fog": 1}, {"obstacles": 10**20}, [1, 2]):
+        with pytest.raises(ValueError):
+            env.reset(seed=0, options={"config": bad})
+        assert env.unwrapped.config["route"] == "route03"
+        _, info = env.reset(seed=0)  # works again
+        assert info["route"] == "route03"
+
+
+@pytest.mark.parametrize(
+    "action",
+    [np.array([0.1 + 1j, 0.2]), np.array([True, False]), np.zeros((2, 1)), "go", [0.1], [[0.1, 0.2]]],
+    ids=["complex", "bool", "(2, 1)", "text", "one number", "(1, 2)"],
+)
+def test_the_env_refuses_an_action_that_is_not_two_real_numbers(action):
+    env = gym.make("sirl/Town-v0", config={"route": "route00", "traffic": "none"})
+    env.reset(seed=0)
+    with pytest.raises(InputError, match=r"action: bad value .*allowed: 2 real numbers, shape \(2,\)"):
+        env.unwrapped.step(action)
+    obs, *_ = env.unwrapped.step(np.array([0.0, 0.5], dtype=np.float32))  # float32, as a policy gives it
+    assert obs.shape == env.observation_space.shape
+    env.close()

@@ -498,3 +498,24 @@ def test_the_grids_of_studies_run_once_each_and_seed_major(tmp_path, capsys, mon
         (a.runs / x.name() / "result.json").write_text("{}")
     assert main(["ablation_route00", "safe_sirl", "--profile", "smoke", "--runs-dir", dirs[0]]) == 0
     assert capsys.readouterr().out.startswith(f"{len(union)} runs of ablation_route00, safe_sirl (smoke)")
+
+
+# -- the grids' entry point on bad input ------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("argv", "names"),
+    [
+        (["no_such_study"], ["study", "no_such_study", "allowed"]),
+        (["table1", "--profile", "nope"], ["profile", "nope", "allowed"]),
+        (["table1", "--workers", "0"], ["--workers", "0", "allowed"]),
+    ],
+)
+def test_the_grids_entry_point_names_a_bad_study_profile_or_worker_count(argv, names, capsys):
+    from sirl.experiments.__main__ import main as grids
+
+    try:
+        rc = grids(argv)
+    except SystemExit as e:  # argparse's own exit for a bad --workers
+        rc = e.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and "Traceback" not in "\n".join(err)
+    assert all(n in err[-1] for n in names), err

@@ -1,13 +1,15 @@
 """Rendering: frame shape, readout, legend, zoom, visible pedestrians, the ego's ring, and no effect on the episode."""
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pygame
 import pytest
-from helpers import QUIET, pursuit_action
+from helpers import QUIET, one_line, pursuit_action
 from highway_env.road.graphics import WorldSurface
 
+from sirl.cli import main
 from sirl.envs import TownEnv
 from sirl.envs.render import (
     EGO_COLOR,
@@ -198,3 +200,30 @@ def test_legend_gives_way_to_the_readout_in_a_small_frame():
     env.config["render_legend"] = False
     bare = env.render()[corner]
     assert np.array_equal(both, bare) and not np.array_equal(legend_only, bare)
+
+
+# -- --out checked before rendering, no temporary GIF left ---------------------------------------------------------
+def test_render_onto_a_directory_fails_before_rendering(tmp_path, monkeypatch, capsys):
+    import sirl.cli
+
+    def no_env(*a, **k):
+        raise AssertionError("rendered before checking --out")
+
+    monkeypatch.setattr(sirl.cli, "_make_env", no_env)
+    (tmp_path / "X.gif").mkdir()
+    assert main(["render", "--route", "route03", "--out", str(tmp_path / "X.gif")]) == 2
+    assert "--out" in one_line(capsys)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["X.gif"], "no X.tmp.gif"
+
+
+def test_a_failed_render_leaves_no_temporary_gif(tmp_path, monkeypatch, capsys):
+    import imageio.v2 as imageio
+
+    def broken(path, *a, **k):
+        Path(path).write_bytes(b"GIF89a half")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(imageio, "mimsave", broken)
+    args = ["render", "--route", "route03", "--traffic", "none", "--seconds", "1", "--size", "64"]
+    assert main([*args, "--out", str(tmp_path / "X.gif")]) == 1
+    assert list(tmp_path.iterdir()) == []

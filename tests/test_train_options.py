@@ -19,8 +19,7 @@ import pytest
 
 from sirl.cli import main
 from sirl.config import EVAL_SEED, RunConfig
-from tests.helpers import Crash, train
-from tests.test_reliability import assert_same_run, train_args, train_kwargs
+from tests.helpers import Crash, assert_same_run, train, train_args, train_kwargs
 
 ARGS = ["train", "--out", "unused", "--steps", "10"]
 

@@ -42,16 +42,6 @@ class Payload:
         return exec, (f"open({str(self.marker)!r}, 'w').write('ran')",)
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """A finished quick run and one interrupted after its checkpoint of step 20 (copy them to change them)."""
-    root = tmp_path_factory.mktemp("trust")
-    assert main(["train", *QUICK, "--out", str(root / "done")]) == 0
-    with pytest.raises(RuntimeError):
-        train("sac", "route03", 30, 1, root / "crashed", checkpoint_every=10, callbacks=[Crash(25)], **KW)
-    return root
-
-
 def one_line(capsys) -> str:
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) <= 1 and "Traceback" not in err, err
@@ -99,20 +89,20 @@ def test_a_pickle_in_model_zip_is_never_loaded(key, command, runs, tmp_path, cap
     """The entry is rebuilt from run.json instead: the command succeeds, as with the clean zip, and the payload
     never runs."""
     run, marker = tmp_path / "run", tmp_path / "MARKER"
-    shutil.copytree(runs / "done", run)
+    shutil.copytree(runs / "sac", run)
     plant_in_data(run / "model.zip", key, marker)
     assert COMMANDS[command](run, tmp_path) == 0
     assert not marker.exists(), f"the pickled {key} of model.zip ran ({command})"
     if command == "evaluate":  # the same rows as the clean run
         crafted = capsys.readouterr().out
-        assert main(["evaluate", str(runs / "done"), "--json"]) == 0
+        assert main(["evaluate", str(runs / "sac"), "--json"]) == 0
         assert capsys.readouterr().out == crafted
 
 
 @pytest.mark.parametrize("command", ["evaluate", "load"])
 def test_a_pickled_entry_that_cannot_be_rebuilt_is_refused_naming_it(command, runs, tmp_path, capsys):
     run, marker = tmp_path / "run", tmp_path / "MARKER"
-    shutil.copytree(runs / "done", run)
+    shutil.copytree(runs / "sac", run)
     plant_in_data(run / "model.zip", "surprise", marker)
     if command == "load":
         with pytest.raises(ValueError, match="'surprise'"):
@@ -127,7 +117,7 @@ def test_a_pickled_entry_that_cannot_be_rebuilt_is_refused_naming_it(command, ru
 def test_a_pickle_among_the_tensors_of_model_zip_is_refused(runs, tmp_path, capsys):
     """SB3 reads the zip's ``.pth`` files with ``torch.load(weights_only=True)``: a payload there is refused."""
     run, marker = tmp_path / "run", tmp_path / "MARKER"
-    shutil.copytree(runs / "done", run)
+    shutil.copytree(runs / "sac", run)
     buf = io.BytesIO()
     torch.save({"x": Payload(marker)}, buf)
     rewrite_zip(run / "model.zip", lambda name, data: buf.getvalue() if name == "pytorch_variables.pth" else data)
@@ -139,8 +129,8 @@ def test_a_pickle_among_the_tensors_of_model_zip_is_refused(runs, tmp_path, caps
 def test_a_model_read_without_its_pickles_acts_as_sb3s_own_load(runs):
     from stable_baselines3 import SAC
 
-    ours, _ = load(runs / "done")
-    theirs = SAC.load(runs / "done" / "model.zip", device="cpu")
+    ours, _ = load(runs / "sac")
+    theirs = SAC.load(runs / "sac" / "model.zip", device="cpu")
     obs = np.random.default_rng(0).uniform(-1, 1, (20, *ours.observation_space.shape)).astype(np.float32)
     assert np.array_equal(ours.predict(obs, deterministic=True)[0], theirs.predict(obs, deterministic=True)[0])
     assert ours.observation_space == theirs.observation_space and ours.action_space == theirs.action_space

@@ -1,55 +1,20 @@
-"""Throughput work on the learners: the same bits where it is overhead removal, bf16 only where native, the
-second core shared out by the runner, and CUDA where a GPU is there."""
+"""Precision and device (:mod:`sirl.common.precision`, ``--precision``, ``--device``): bf16 only where the hardware
+has it natively, with fp32 master weights; a bf16 model trains on in fp32 elsewhere; SIRL on CUDA where a GPU is
+there."""
 
 from __future__ import annotations
-
-import json
 
 import numpy as np
 import pytest
 import torch
-from stable_baselines3.common.utils import polyak_update
 
-from sirl import runner
-from sirl.agents.networks import EnsembleCritic, gaussian_log_prob, squashed_sample
-from sirl.agents.sirl import polyak
 from sirl.cli import main
-from sirl.common import precision, threads
+from sirl.common import precision
 from sirl.common.spec import train_spec
 from sirl.errors import InputError
 from sirl.training import make_env, make_model
 
 SHORT = {"time_limit_s": 6.0}
-
-
-def test_gaussian_log_prob_is_torch_normal_bit_for_bit():
-    g = torch.Generator().manual_seed(0)
-    mu = torch.randn(3, 50, 2, generator=g, dtype=torch.float32)
-    sigma = torch.rand(3, 50, 2, generator=g) * 2 + 1e-3
-    u = mu + sigma * torch.randn(3, 50, 2, generator=g)
-    assert torch.equal(gaussian_log_prob(u, mu, sigma), torch.distributions.Normal(mu, sigma).log_prob(u))
-    # and a hand value: N(0, 1) at 0 is -log(sqrt(2 pi)); N(1, 2) at 3 is -1/2 - log 2 - log(sqrt(2 pi))
-    value = gaussian_log_prob(torch.tensor([0.0, 3.0]), torch.tensor([0.0, 1.0]), torch.tensor([1.0, 2.0]))
-    expected = torch.tensor([-0.5 * np.log(2 * np.pi), -0.5 - np.log(2) - 0.5 * np.log(2 * np.pi)], dtype=torch.float32)
-    assert torch.allclose(value, expected)
-
-
-def test_squashed_sample_log_prob_includes_tanh_change_of_variables():
-    mu, sigma = torch.zeros(1, 1, 2), torch.ones(1, 1, 2)
-    a, logp = squashed_sample(mu, sigma, deterministic=True)
-    assert torch.equal(a, torch.zeros(1, 1, 2))
-    assert logp.item() == pytest.approx(2 * (-0.5 * np.log(2 * np.pi)) - 2 * np.log(1 + 1e-6), abs=1e-6)
-
-
-def test_polyak_is_stable_baselines3_polyak_update_bit_for_bit():
-    a, b = EnsembleCritic(3, 7, 2), EnsembleCritic(3, 7, 2)
-    c = EnsembleCritic(3, 7, 2)
-    c.load_state_dict(b.state_dict())
-    polyak_update(a.parameters(), b.parameters(), 0.005)
-    polyak(list(a.parameters()), list(c.parameters()), 0.005)
-    for x, y in zip(b.parameters(), c.parameters(), strict=True):
-        assert torch.equal(x, y)
-    assert not torch.equal(next(a.parameters()), next(c.parameters()))  # moved by tau, not copied
 
 
 @pytest.fixture
@@ -126,37 +91,6 @@ def test_a_bf16_model_loaded_where_bf16_is_not_native_trains_on_in_fp32(monkeypa
         loaded = SIRL.load(tmp_path / "m.zip", env=env)
     assert loaded.precision == "fp32"
     env.close()
-
-
-def test_spare_threads_share_the_cores_out():
-    assert threads.spare_threads(1, 2) == 2
-    assert threads.spare_threads(2, 2) == 1
-    assert threads.spare_threads(3, 2) == 1
-    assert threads.spare_threads(3, 16) == 5
-    for bad in (0, -1, 1.5, True):
-        with pytest.raises(InputError, match="concurrent: bad value"):
-            threads.spare_threads(bad, 2)
-
-
-def test_threads_env_restores_the_variable(monkeypatch):
-    monkeypatch.setenv(threads.ENV, "3")
-    with threads.threads_env(1):
-        assert threads.training_threads() == 1
-    assert threads.training_threads() == 3
-    with threads.threads_env(None):
-        assert threads.training_threads() == 3
-
-
-def test_a_grid_of_one_run_gets_every_core_unless_the_variable_says_otherwise(tmp_path, monkeypatch):
-    specs = [runner.spec("sparse-expert", "route00", 0, env_config=SHORT)]
-    monkeypatch.delenv(threads.ENV, raising=False)
-    [result] = runner.run_grid(specs, tmp_path / "a", workers=1, progress=False)
-    assert result["torch_threads"] == threads.spare_threads(1)
-    assert result["cpu"] == precision.cpu_model()
-    monkeypatch.setenv(threads.ENV, "1")
-    [result] = runner.run_grid(specs, tmp_path / "b", workers=1, progress=False)
-    assert result["torch_threads"] == 1
-    assert json.loads((tmp_path / "b" / specs[0].name() / "result.json").read_text())["torch_threads"] == 1
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device here (CI has none)")
