@@ -187,3 +187,18 @@ def one_line(capsys) -> str:
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
     return err
+
+
+def tree(d) -> dict[str, bytes]:
+    """Every file under ``d`` (lock files aside) with its bytes."""
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file() and
+            p.name != ".writer.lock"}  # fmt: skip
+
+
+def thesis(d):
+    """A directory that is no run but has the names of a run's files in it."""
+    (d / "checkpoints" / "thesis").mkdir(parents=True)
+    (d / "checkpoints" / "thesis" / "chapter1.tex").write_text("\\chapter{One}")
+    (d / "model.zip").write_bytes(b"my own zip")
+    (d / "episodes.csv").write_text("mine\n")
+    return d

@@ -1,4 +1,5 @@
-"""The package's shape: no import cycle among its modules, no module over :data:`MAX_LINES` lines.
+"""The package's shape: no import cycle among its modules, no module over :data:`MAX_LINES` lines, and ``import sirl``
+and ``import sirl.cli`` light (no torch, no statistics until they are needed).
 
 The import graph is read from the source with :mod:`ast`, every ``import`` statement counted wherever it stands
 (at module level or inside a function: a function-level import is a cycle put off, not removed), except those
@@ -10,6 +11,8 @@ resolved the same way).
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "sirl"
@@ -133,3 +136,17 @@ def test_no_module_is_too_long():
     long = {name: n for name, path in modules().items() if (n := len(path.read_text().splitlines())) > MAX_LINES}
     new = {name: n for name, n in long.items() if name not in ALLOWED_LONG}
     assert not new, f"modules over {MAX_LINES} lines (split them): {new}"
+
+
+# -- what importing sirl and sirl.cli pulls in -----------------------------------------------------------------
+def test_the_command_line_imports_no_statistics_before_it_needs_them():
+    heavy = "('scipy.stats', 'sirl.experiments', 'torch')"
+    code = f"import sys, sirl.cli; print(sorted(m for m in {heavy} if m in sys.modules))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]", done.stdout
+
+
+def test_import_sirl_stays_light():
+    code = "import sys, sirl; sirl.load; print(sorted(m for m in ('torch', 'sirl.training') if m in sys.modules))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]", done.stdout
