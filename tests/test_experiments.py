@@ -250,6 +250,13 @@ def _write_tables(d: Path, sirl_tr: float, sirl_rc: float, sigma_tr: dict[float,
              "sigma_psi": x, "total_reward": v + 0.01 * s, "route_completion": 100.0}
             for x, v in sigma_tr.items() for s in (0, 1)]  # fmt: skip
     X.write_table(X.table2(pd.DataFrame(rows), tuple(sigma_tr)), d / "table2_sigma_study.csv")
+    curves = [{"method": "sirl", "train_route": "route00", "train_seed": s, "episode": e, "timesteps": 100 * (e + 1),
+               "total_reward": 0.0 if e == 0 else sirl_tr + 0.2 * s, "route_completion": sirl_rc}
+              for s in (0, 1) for e in range(3)]  # fmt: skip
+    X.write_table(pd.DataFrame(curves), d / "fig5_training_curves.csv")
+
+
+FIG5 = "SIRL at the sparse expert's level by its 2nd training episode, above it after"
 
 
 def test_claims_verdicts_follow_the_numbers(tmp_path):
@@ -258,12 +265,14 @@ def test_claims_verdicts_follow_the_numbers(tmp_path):
     assert v == {"SIRL's TR beats the sparse expert's": "agrees", "SIRL completes every route": "agrees",
                  "SAC, Residual RL and KL-SAC fail at the same budget": "agrees",
                  "A safe first training episode": "agrees", "An interior optimum of sigma_psi": "agrees",
-                 "Generalisation to the unseen test route": "agrees"}  # fmt: skip
+                 "Generalisation to the unseen test route": "agrees",
+                 FIG5: "agrees"}  # fmt: skip
     _write_tables(tmp_path, 8.0, 50.0, {0.1: 12.0, 0.01: 10.0, 0.001: 10.0})
     v = {c["claim"].split(" (")[0]: c["verdict"] for c in claims(tmp_path)}
     assert v["SIRL's TR beats the sparse expert's"] == "disagrees"
     assert v["SIRL completes every route"] == v["A safe first training episode"] == "disagrees"
     assert v["An interior optimum of sigma_psi"] == "disagrees"
+    assert v[FIG5] == "disagrees"
     assert "|" in markdown_table(claims(tmp_path)).splitlines()[2]
 
 

@@ -160,7 +160,7 @@ def claims(data_dir) -> list[dict[str, str]]:
     text, v = _by_second_episode(curves, episodes, ours)
     v, note = _placebo(v, w_default, f"sigma_psi {default:g}")
     add(
-        "SIRL reaches the sparse expert's level by its second training episode, and passes it after (Figure 5)",
+        "SIRL at the sparse expert's level by its 2nd training episode, above it after (Figure 5)",
         "at the expert's level by the 2nd iteration, above it after",
         text + note,
         v,
