@@ -27,7 +27,14 @@ def test_the_prediction_interval_is_the_hand_derived_one():
 def _runs(values, seeds=None):
     seeds = seeds or list(range(len(values)))
     return pd.DataFrame({"run": [f"r{s}" for s in seeds], "train_seed": seeds, "eval_route": "route00",
-                         **{m: values for m in V.METRICS}})  # fmt: skip
+                         "episodes": 20, **{m: values for m in V.METRICS}})  # fmt: skip
+
+
+def test_the_exact_rate_test_against_hand_derived_cases():
+    assert V.same_rate(0, 20, 0, 60), "no event on either side: nothing tells them apart"
+    assert not V.same_rate(5, 20, 0, 60), "5 of 5 events on a quarter of the episodes: 0.025 ** (1 / 5) = 0.48 > 0.25"
+    assert V.same_rate(1, 20, 3, 60), "1 of 4 on a quarter of the episodes"
+    assert V.same_rate(1, 20, 0, 60), "one event against none in 60 episodes cannot be told apart"
 
 
 def test_compare_flags_a_learner_outside_the_interval_and_an_expert_unlike_its_own_seed():
@@ -35,6 +42,10 @@ def test_compare_flags_a_learner_outside_the_interval_and_an_expert_unlike_its_o
     inside, outside = _runs([11.5], [0]), _runs([40.0], [0])
     assert V.compare(inside, theirs, deterministic=False).within.all()
     assert not V.compare(outside, theirs, deterministic=False).within.any()
+    zeros = _runs([0.0, 0.0, 0.0])
+    t = V.compare(_runs([0.05], [0]), zeros, deterministic=False).set_index("metric")
+    assert t.loc["red_lights", "within"] and t.loc["red_lights", "test"] == "exact rate", "not a t-interval of zeros"
+    assert not t.loc["total_reward", "within"], "a TR of 0.05 against three 0.0: outside the interval [0, 0]"
     t = V.compare(_runs([10.0], [0]), theirs, deterministic=True)
     assert t.within.all() and (t.same_seed_archived == 10.0).all() and (t.n_seeds == 3).all()
     assert not V.compare(_runs([11.0], [0]), theirs, deterministic=True).within.any(), "an expert must be equal"

@@ -20,6 +20,7 @@ from sirl import registry
 from sirl.errors import InputError
 
 METRICS = ("total_reward", "route_completion", "collisions", "red_lights", "driving_score")  # per-run means
+COUNTS = ("collisions", "red_lights")  # rare events: an exact test of their rate, not a t-interval of zeros
 DEFAULT_RUNS = ("sirl:route00:0", "sac:route00:0")  # Table 1's verification subset: one SIRL and one SAC run
 LEVEL = 0.95
 
@@ -37,6 +38,19 @@ def prediction_interval(values, level: float = LEVEL) -> tuple[float, float]:
     sd = math.sqrt(sum((x - mean) ** 2 for x in xs) / (n - 1))
     half = float(stats.t.ppf(0.5 + level / 2, n - 1)) * sd * math.sqrt(1 + 1 / n)
     return mean - half, mean + half
+
+
+def same_rate(events: int, episodes: int, ref_events: int, ref_episodes: int, level: float = LEVEL) -> bool:
+    """Whether ``events`` in ``episodes`` could come at the rate of ``ref_events`` in ``ref_episodes``: the exact
+    conditional test (given all the events, this side's share is binomial with p = episodes / all episodes; its
+    Clopper-Pearson interval must hold that p). True where neither side has an event."""
+    from sirl.experiments.stats import clopper_pearson
+
+    n = events + ref_events
+    if n == 0:
+        return True
+    low, high = clopper_pearson(events, n, level)
+    return low <= episodes / (episodes + ref_episodes) <= high
 
 
 def parse_pick(text: str) -> tuple[str, str, int]:
@@ -69,15 +83,18 @@ def picked(specs: list, picks: list[tuple[str, str, int]]) -> list:
 
 
 def per_run(evals):
-    """The per-run means of :data:`METRICS` on each evaluation route: one row per (``run``, ``eval_route``)."""
-    return evals.groupby(["run", "train_seed", "eval_route"], sort=True)[list(METRICS)].mean().reset_index()
+    """The per-run means of :data:`METRICS` on each evaluation route, and the ``episodes`` they average: one row per
+    (``run``, ``eval_route``)."""
+    g = evals.groupby(["run", "train_seed", "eval_route"], sort=True)
+    return g[list(METRICS)].mean().join(g.size().rename("episodes")).reset_index()
 
 
 def compare(mine, theirs, deterministic: bool, level: float = LEVEL):
     """One row per evaluation route and metric: the recomputed run's mean (``mine``: :func:`per_run` of one run)
     against the archived seeds' (``theirs``: :func:`per_run` of its cell): their ``n_seeds``, mean, range and
-    prediction interval, the archived run of the same seed, and ``within``. ``deterministic`` (an expert):
-    within means equal to the archived run of the same seed."""
+    prediction interval, the archived run of the same seed, and ``within`` (for :data:`COUNTS`: :func:`same_rate`
+    of the events, not the interval). ``deterministic`` (an expert): within means equal to the archived run of
+    the same seed."""
     import pandas as pd
 
     rows = []
@@ -89,12 +106,19 @@ def compare(mine, theirs, deterministic: bool, level: float = LEVEL):
             lo, hi = prediction_interval(values, level)
             own = float(same[metric].iloc[0]) if len(same) else math.nan
             got = float(m[metric])
-            ok = math.isclose(got, own, rel_tol=1e-9, abs_tol=1e-9) if deterministic else lo <= got <= hi
+            if deterministic:
+                ok = math.isclose(got, own, rel_tol=1e-9, abs_tol=1e-9)
+            elif metric in COUNTS:
+                ref = round(float((cell[metric] * cell["episodes"]).sum()))
+                ok = same_rate(round(got * m.episodes), int(m.episodes), ref, int(cell["episodes"].sum()), level)
+            else:
+                ok = lo <= got <= hi
             rows.append({"eval_route": m.eval_route, "metric": metric, "recomputed": got, "n_seeds": len(values),
                          "archived_mean": sum(values) / len(values) if values else math.nan,
                          "archived_min": min(values, default=math.nan),
                          "archived_max": max(values, default=math.nan), "interval_low": lo, "interval_high": hi,
-                         "same_seed_archived": own, "within": bool(ok)})  # fmt: skip
+                         "same_seed_archived": own, "test": "exact rate" if metric in COUNTS else "interval",
+                         "within": bool(ok)})  # fmt: skip
     return pd.DataFrame(rows)
 
 
@@ -139,8 +163,8 @@ def lines(table) -> list[str]:
     for _, r in table.iterrows():
         what = f"{r.method}{' ' + r.variant if r.variant else ''} {r.route} seed {r.seed} on {r.eval_route}"
         spread = (f"archived {r.n_seeds} seeds: mean {r.archived_mean:.4g}, range [{r.archived_min:.4g}, "
-                  f"{r.archived_max:.4g}], 95% interval for a new seed "
-                  f"[{r.interval_low:.4g}, {r.interval_high:.4g}]")  # fmt: skip
+                  f"{r.archived_max:.4g}], " + ("the exact test of its rate" if r.test == "exact rate" else
+                  f"95% interval for a new seed [{r.interval_low:.4g}, {r.interval_high:.4g}]"))  # fmt: skip
         out.append(f"{'within ' if r.within else 'OUTSIDE'} {what}: {r.metric} {r.recomputed:.4g} ({spread}; the "
                    f"archived seed {r.seed}: {r.same_seed_archived:.4g})")  # fmt: skip
     return out
