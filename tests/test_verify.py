@@ -46,6 +46,10 @@ def test_compare_flags_a_learner_outside_the_interval_and_an_expert_unlike_its_o
     t = V.compare(_runs([0.05], [0]), zeros, deterministic=False).set_index("metric")
     assert t.loc["red_lights", "within"] and t.loc["red_lights", "test"] == "exact rate", "not a t-interval of zeros"
     assert not t.loc["total_reward", "within"], "a TR of 0.05 against three 0.0: outside the interval [0, 0]"
+    spread = V.compare(_runs([13.0], [0]), _runs([2.0, 13.0, 8.0]), deterministic=False).set_index("metric")
+    assert spread.loc["collisions", "within"] and spread.loc["collisions", "test"] == "interval", (
+        "seeds that spread are judged by the interval: a pooled Poisson test would call seed 0 itself outside"
+    )
     t = V.compare(_runs([10.0], [0]), theirs, deterministic=True)
     assert t.within.all() and (t.same_seed_archived == 10.0).all() and (t.n_seeds == 3).all()
     assert not V.compare(_runs([11.0], [0]), theirs, deterministic=True).within.any(), "an expert must be equal"

@@ -92,9 +92,9 @@ def per_run(evals):
 def compare(mine, theirs, deterministic: bool, level: float = LEVEL):
     """One row per evaluation route and metric: the recomputed run's mean (``mine``: :func:`per_run` of one run)
     against the archived seeds' (``theirs``: :func:`per_run` of its cell): their ``n_seeds``, mean, range and
-    prediction interval, the archived run of the same seed, and ``within`` (for :data:`COUNTS`: :func:`same_rate`
-    of the events, not the interval). ``deterministic`` (an expert): within means equal to the archived run of
-    the same seed."""
+    prediction interval, the archived run of the same seed, the ``test`` and ``within`` (for :data:`COUNTS` whose
+    seeds do not spread: :func:`same_rate` of the events instead of the interval). ``deterministic`` (an expert):
+    within means equal to the archived run of the same seed."""
     import pandas as pd
 
     rows = []
@@ -106,9 +106,10 @@ def compare(mine, theirs, deterministic: bool, level: float = LEVEL):
             lo, hi = prediction_interval(values, level)
             own = float(same[metric].iloc[0]) if len(same) else math.nan
             got = float(m[metric])
+            test = "exact rate" if metric in COUNTS and not hi > lo and not deterministic else "interval"
             if deterministic:
                 ok = math.isclose(got, own, rel_tol=1e-9, abs_tol=1e-9)
-            elif metric in COUNTS:
+            elif test == "exact rate":  # the seeds do not spread (none had an event): not an interval of [0, 0]
                 ref = round(float((cell[metric] * cell["episodes"]).sum()))
                 ok = same_rate(round(got * m.episodes), int(m.episodes), ref, int(cell["episodes"].sum()), level)
             else:
@@ -117,8 +118,7 @@ def compare(mine, theirs, deterministic: bool, level: float = LEVEL):
                          "archived_mean": sum(values) / len(values) if values else math.nan,
                          "archived_min": min(values, default=math.nan),
                          "archived_max": max(values, default=math.nan), "interval_low": lo, "interval_high": hi,
-                         "same_seed_archived": own, "test": "exact rate" if metric in COUNTS else "interval",
-                         "within": bool(ok)})  # fmt: skip
+                         "same_seed_archived": own, "test": test, "within": bool(ok)})  # fmt: skip
     return pd.DataFrame(rows)
 
 
