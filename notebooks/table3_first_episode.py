@@ -20,8 +20,9 @@
 # and KL-regularised SAC end their first episode after 2-5% of the route. Figure 6: SIRL's first-episode
 # actions are distributed like the control prior's, the baselines' are not.
 #
-# Here: the first training episode of Table 1's route00 runs, and the executed actions of that episode
-# (for Residual RL: prior + residual, as executed) against the sparse expert's prior mean.
+# Here: the first training episode of every Table 1 run (each training route and seed: a unit per run), and the
+# executed actions of those episodes (for Residual RL: prior + residual, as executed) against the sparse expert's
+# prior mean.
 
 # %% tags=["parameters"]
 profile = "quick"  # smoke | quick | paper (configs/profiles.yaml); seeds and budgets: configs/studies/*.yaml
@@ -44,7 +45,7 @@ print(study)
 
 # %%
 study.compute(compute, backend, workers, ray_address)
-t3 = study.save(X.table3(study.training(), p.routes[0], seeds=p.seeds), "table3_first_episode")
+t3 = study.save(X.table3(study.training(), p.routes, seeds=p.seeds), "table3_first_episode")
 X.show(t3)
 
 # %% [markdown]

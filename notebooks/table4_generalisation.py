@@ -41,6 +41,7 @@ print(study, f"(models trained on {list(study.profile.generalise_from)}, driven 
 study.compute(compute, backend, workers, ray_address)
 evals = study.evals()
 t4 = study.save(X.table4(evals), "table4_generalisation")
+by_route = study.save(X.table4_by_route(evals), "table4_generalisation_by_route")  # each training route's models
 X.wide(t4)
 
 # %%

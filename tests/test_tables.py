@@ -491,3 +491,31 @@ def test_the_route_tables_group_the_policies_by_the_seeds_they_have_run(evals, t
     assert stacked([], ["policy"]).empty and list(stacked([], ["policy"]).columns) == ["policy"]
     verdicts = route_verdicts(tables)
     assert list(verdicts["policy"]) == ["v", "w"] and set(verdicts["train_route"]) == {"route01"}
+
+
+def test_table3_over_several_routes_has_a_unit_per_run_and_names_a_missing_one():
+    from sirl import experiments as X
+    from sirl import registry
+
+    rows = [{"method": m, "train_route": r, "train_seed": s, "sigma_psi": registry.get(m).sigma_psi_default(),
+             "episode": 0, "route_completion": 100.0 if r == "route00" else 50.0, "outside_route_lanes": 0.0,
+             "collisions": 0, "red_lights": 0} for m in ("sirl", "sac", "residual", "kl")
+            for r in ("route00", "route01") for s in (0, 1)]  # fmt: skip
+    t3 = X.table3(pd.DataFrame(rows), ("route00", "route01"), seeds=(0, 1)).set_index(["method", "metric"])
+    assert t3.loc[("sirl", "route_completion"), "n"] == 4 and t3.loc[("sirl", "route_completion"), "mean"] == 75.0
+    gone = pd.DataFrame([r for r in rows if (r["method"], r["train_route"], r["train_seed"]) != ("sac", "route01", 1)])
+    with pytest.raises(ValueError, match=r"no first training episode on route00/route01 for sac seed 1 on route01"):
+        X.table3(gone, ("route00", "route01"), seeds=(0, 1))
+
+
+def test_table4_by_route_gives_each_training_routes_models_on_test():
+    from sirl import experiments as X
+
+    rows = [{"method": "sirl", "train_route": r, "train_seed": s, "sigma_psi": 0.01, "eval_route": "test",
+             "total_reward": {"route00": 10.0, "route01": 20.0}[r] + s, "route_completion": 100.0}
+            for r in ("route00", "route01") for s in (0, 1)]  # fmt: skip
+    t = X.table4_by_route(pd.DataFrame(rows)).set_index(["train_route", "metric"])
+    assert t.loc[("route00", "total_reward"), "mean"] == 10.5 and t.loc[("route01", "total_reward"), "mean"] == 20.5
+    assert set(t["route"]) == {"test"} and (t["n"] == 2).all()
+    pooled = X.table4(pd.DataFrame(rows)).set_index("metric")
+    assert pooled.loc["total_reward", "mean"] == 15.5, "table4 pools them: a seed's episodes over the routes"

@@ -60,6 +60,7 @@ from sirl.experiments.tables import (
     table2_variance,
     table3,
     table4,
+    table4_by_route,
     tr_gain_over_sparse,
     wide,
     write_table,
@@ -75,7 +76,7 @@ __all__ = [
     "per_seed", "profile", "profiles", "red_light_context",
     "rl_only_evals",
     "safe_sirl_pooled", "safe_sirl_table", "safe_sirl_verdicts", "safety_ci_verdicts", "show",
-    "study", "study_specs", "summarise", "table1", "table2", "table2_variance", "table3", "table4",
+    "study", "study_specs", "summarise", "table1", "table2", "table2_variance", "table3", "table4", "table4_by_route",
     "target_entropy_table", "tr_gain_over_sparse", "variant_curves", "variant_table", "verdict", "wide", "write_table",
 ]  # fmt: skip
 

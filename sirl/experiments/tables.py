@@ -100,26 +100,40 @@ def table2(evals, sigmas: tuple[float, ...], train_episodes=None, route: str = "
     return out.sort_values(["sigma_psi", "metric"], ascending=[False, True]).reset_index(drop=True)
 
 
-def table3(train_episodes, route: str = "route00", seeds=None):
-    """Table 3: the first training episode on ``route`` of each learning method (RC %, outside route lanes %,
-    collisions, red lights), mean and 95% CI over seeds, with the paper's numbers (SIRL at its default sigma_psi).
+def table3(train_episodes, route: str | tuple[str, ...] = "route00", seeds=None):
+    """Table 3: the first training episode on ``route`` (a route, or several: then every run's first episode on
+    each of them, a unit per run) of each learning method (RC %, outside route lanes %, collisions, red lights),
+    mean and 95% CI, with the paper's numbers (SIRL at its default sigma_psi).
 
-    ``seeds``: the seeds every method must have a first episode for; a run whose budget ended before its first
-    episode did is an error naming it (the table would silently average fewer seeds).
+    ``seeds``: the seeds every method must have a first episode for on each route; a run whose budget ended before
+    its first episode did is an error naming it (the table would silently average fewer runs).
     """
     t = train_episodes
-    first = _default_sigma(t[(t["episode"] == 0) & (t["train_route"] == route)])
+    routes = (route,) if isinstance(route, str) else tuple(route)
+    first = _default_sigma(t[(t["episode"] == 0) & t["train_route"].isin(routes)])
     if seeds is not None:
-        have = set(zip(first["method"], first["train_seed"], strict=True))
-        missing = [f"{m} seed {s}" for m in registry.learners() for s in seeds if (m, s) not in have]
+        have = set(zip(first["method"], first["train_route"], first["train_seed"], strict=True))
+        missing = [f"{m} seed {s}" + ("" if len(routes) == 1 else f" on {r}") for m in registry.learners()
+                   for r in routes for s in seeds if (m, r, s) not in have]  # fmt: skip
         if missing:
             raise ValueError(
-                f"no first training episode on {route} for {', '.join(missing)}: its budget ended "
+                f"no first training episode on {'/'.join(routes)} for {', '.join(missing)}: its budget ended "
                 "before the episode did; allowed: a budget of at least the route's time limit"
             )
+    if len(routes) > 1:  # a unit per run: the route in its seed's place, so that summarise's units are runs
+        first = first.assign(train_seed=first["train_route"] + "/" + first["train_seed"].astype(str))
     out = summarise(first, ["method"], list(TABLE3_METRICS))
     out["paper"] = [paper()["table3"].get(m, (None,) * 4)[TABLE3_METRICS.index(k)]
                     for m, k in zip(out["method"], out["metric"], strict=True)]  # fmt: skip
+    return _ordered(out)
+
+
+def table4_by_route(evals):
+    """Table 4 per training route: TR and RC on ``test`` of the models of each training route (``train_route``),
+    mean and 95% CI over seeds (:func:`table4` pools them)."""
+    df = _default_sigma(evals[evals["eval_route"] == "test"])
+    out = summarise(df, ["method", "train_route"], ["total_reward", "route_completion"])
+    out.insert(2, "route", "test")
     return _ordered(out)
 
 
