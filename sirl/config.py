@@ -163,8 +163,14 @@ class RunConfig:
     agent: AgentConfig = field(default_factory=AgentConfig)
     evaluation: EvalConfig = field(default_factory=EvalConfig)
 
-    def __hash__(self) -> int:  # equal configurations hash equal (5 and 5.0 alike): usable as a grid's key
-        return hash(freeze(self.to_dict()))
+    def __eq__(self, other: object) -> bool:  # equal exactly where the keys' canonical forms are (1 and 1.0 differ)
+        return isinstance(other, RunConfig) and self._canonical_json() == other._canonical_json()
+
+    def __hash__(self) -> int:  # usable as a grid's key: two runs of one key are one
+        return hash(self._canonical_json())
+
+    def _canonical_json(self) -> str:
+        return json.dumps(self.canonical(), sort_keys=True)
 
     def env_args(self) -> dict[str, Any]:
         """The env's config as :func:`sirl.training.make_env` takes it: ``route``, ``traffic``, the town's other
@@ -228,7 +234,7 @@ class RunConfig:
         (:func:`sirl.common.runcode.code_version`: :data:`~sirl.common.runcode.RUN_CODE_VERSION`, or a grid's)."""
         from sirl.common import runcode
 
-        blob = json.dumps(self.canonical(), sort_keys=True) + (version or runcode.code_version())
+        blob = self._canonical_json() + (version or runcode.code_version())
         return hashlib.sha1(blob.encode()).hexdigest()[:12]
 
 

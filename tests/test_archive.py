@@ -337,6 +337,24 @@ def test_the_runs_a_study_keeps_the_weights_of_drive_once_restored(grid, tmp_pat
     run = tmp_path / "restored" / learner.name()
     assert (run / "policy.pt").is_file() and not (run / "model.zip").exists()
     assert evaluation_rows(run, episodes=1, seed=5) == evaluation_rows(cache / learner.name(), episodes=1, seed=5)
+    assert len(probes.rl_only_evals([learner], tmp_path / "restored", 3)) == 3, "new evaluations from the weights"
+
+
+def test_a_run_whose_weights_cannot_be_exported_is_archived_without_them(grid, tmp_path, monkeypatch, capsys):
+    import sirl.training
+
+    root, done, _ = grid
+    cache = tmp_path / "cache"
+    shutil.copytree(root / done[0].name(), cache / done[0].name())
+
+    def broken(*a, **k):
+        raise ValueError("unreadable model.zip")
+
+    monkeypatch.setattr(sirl.training, "export_policy", broken)
+    assert archive.save(done[:1], cache, tmp_path / "archive", {done[0].name()}) == [done[0].name()]
+    assert (tmp_path / "archive" / done[0].name() / "result.json.gz").is_file()
+    assert not (tmp_path / "archive" / done[0].name() / "policy.pt.gz").exists()
+    assert "its weights are not kept (ValueError: unreadable model.zip)" in capsys.readouterr().err
 
 
 def test_a_study_keeps_weights_of_its_profiles_routes_only(tmp_path):

@@ -159,3 +159,9 @@ def test_train_takes_a_learners_configuration_and_names_what_it_got(bad, tmp_pat
     with pytest.raises(InputError, match=r"config: bad value .*allowed: a learning method's sirl.config.RunConfig"):
         train(value, tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_configurations_are_equal_exactly_where_their_keys_are():
+    one, one_f = (spec("sirl", "route00", 0, 100, hyper={"gamma": g}) for g in (1, 1.0))
+    assert one.key() != one_f.key() and one != one_f and len({one, one_f}) == 2, "1 and 1.0 are two runs' keys"
+    assert spec("sirl", "route00", 0, 100, hyper={"gamma": 1}) == one

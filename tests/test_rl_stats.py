@@ -118,9 +118,16 @@ def test_paired_safety_counts_events_exactly_and_states_the_bounds_of_zeros():
     assert stats.paired_safety(ours, ref)["verdict"] == "inconclusive"
     events = {k: (0, 0) for k in stats.SAFETY_KINDS} | {"collisions_pedestrian": (11, 2), "episodes": 40}
     out = stats.paired_safety(ours, ref, events=events)
-    assert out["verdict"] == "less safe", "11 against 2 on the same 40 episodes: the exact interval lies above 1"
+    assert out["verdict"] == "inconclusive", "the seeds spread: their t-CI decides, not a test pooling them"
     assert "pedestrians 11/2 (ratio 5.5 [" in out["text"] and "red lights 0/0 (each at most 0.092 per episode)" in out[
         "text"]  # fmt: skip
+    even = _units(collisions_pedestrian=[0.55] * 4, driving_score=[60.0] * 4)  # every seed +0.45: a CI of width 0
+    assert stats.paired_safety(even, ref.assign(collisions_pedestrian=0.1))["verdict"] == "inconclusive"
+    assert stats.paired_safety(even, ref.assign(collisions_pedestrian=0.1), events=events)["verdict"] == "less safe"
+    few = {**events, "collisions_pedestrian": (2, 0), "episodes": 20}  # +0.1 on each of 2 seeds: 2 events against 0
+    twin = _units(collisions_pedestrian=[0.1, 0.1], driving_score=[60.0, 60])
+    assert stats.paired_safety(twin, _units(collisions_pedestrian=[0.0, 0.0], driving_score=[60.0, 60]),
+                               events=few)["verdict"] == "inconclusive", "2 against 0 is not shown worse"  # fmt: skip
     calm = stats.paired_safety(ref, ref, events={k: (0, 0) for k in stats.SAFETY_KINDS} | {"episodes": 40})
     assert calm["verdict"] == "no less safe" and "vehicles 0/0 (each at most" in calm["text"]
 

@@ -41,18 +41,26 @@ def test_compare_flags_a_learner_outside_the_interval_and_an_expert_unlike_its_o
     theirs = _runs([10.0, 11.0, 12.0])
     inside, outside = _runs([11.5], [0]), _runs([40.0], [0])
     assert V.compare(inside, theirs, deterministic=False).within.all()
-    assert not V.compare(outside, theirs, deterministic=False).within.any()
+    assert (V.compare(outside, theirs, deterministic=False).verdict == "outside").all()
     zeros = _runs([0.0, 0.0, 0.0])
     t = V.compare(_runs([0.05], [0]), zeros, deterministic=False).set_index("metric")
     assert t.loc["red_lights", "within"] and t.loc["red_lights", "test"] == "exact rate", "not a t-interval of zeros"
-    assert not t.loc["total_reward", "within"], "a TR of 0.05 against three 0.0: outside the interval [0, 0]"
+    assert t.loc["total_reward", "verdict"] == "not judged", "every seed 0.0: no spread to judge a TR of 0.05 by"
+    assert V.compare(_runs([0.0], [0]), zeros, deterministic=False).within.all(), "equal to seeds all alike"
     spread = V.compare(_runs([13.0], [0]), _runs([2.0, 13.0, 8.0]), deterministic=False).set_index("metric")
     assert spread.loc["collisions", "within"] and spread.loc["collisions", "test"] == "interval", (
         "seeds that spread are judged by the interval: a pooled Poisson test would call seed 0 itself outside"
     )
     t = V.compare(_runs([10.0], [0]), theirs, deterministic=True)
     assert t.within.all() and (t.same_seed_archived == 10.0).all() and (t.n_seeds == 3).all()
+    assert set(t.test) == {"equal"}
     assert not V.compare(_runs([11.0], [0]), theirs, deterministic=True).within.any(), "an expert must be equal"
+
+
+def test_a_route_the_archive_lacks_is_not_judged_not_passed():
+    mine = _runs([0.7], [0]).assign(eval_route="test")
+    t = V.compare(mine, _runs([0.0, 0.0, 0.0]), deterministic=False)
+    assert set(t.verdict) == {"not judged"} and set(t.test) == {"no archived seeds"} and not t.within.any()
 
 
 @pytest.mark.parametrize("bad", ["sirl:route00", "nope:route00:0", "sirl:route00:x"])
@@ -78,10 +86,11 @@ def test_a_recomputed_run_on_this_machine_lies_within_and_equals_its_archived_se
     table = V.verify(specs, [("sirl", "route03", 0), ("sparse-expert", "route03", 1)], root / "archive", tmp_path)
     assert set(table.method) == {"sirl", "sparse-expert"} and len(table) == 2 * len(V.METRICS)
     assert table.within.all() and (table.n_seeds == 2).all()
+    assert table.level.min() == pytest.approx(1 - 0.05 / len(V.METRICS)), "Bonferroni over the learner's numbers"
     assert (table.recomputed == table.same_seed_archived).all(), "same seed, same machine: the same numbers"
     lines = V.lines(table)
     assert len(lines) == len(table) and all(line.startswith("within ") for line in lines)
-    assert "total_reward" in lines[0] and "95% interval for a new seed" in lines[0]
+    assert "total_reward" in lines[0] and "99% interval for a new seed" in lines[0]
 
 
 def test_a_cell_with_one_archived_seed_is_refused_naming_it(archived, tmp_path):

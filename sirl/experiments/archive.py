@@ -86,7 +86,8 @@ def save(specs, runs: str | Path, archive: str | Path, weights: set[str] | froze
         src, dst = runs / s.name(), archive / s.name()
         if not (src / DONE).is_file():
             continue
-        if s.name() in weights:
+        same = not (dst / f"{DONE}.gz").is_file() or (dst / f"{DONE}.gz").read_bytes() == _gzip(src / DONE)
+        if s.name() in weights and same:  # the weights of the very run archived (not a rerun of its name)
             _export_weights(src)
         if (dst / f"{DONE}.gz").is_file():
             new = [f for f in _files(src) if not (dst / f"{f.name}.gz").is_file()]
@@ -113,15 +114,20 @@ def save(specs, runs: str | Path, archive: str | Path, weights: set[str] | froze
 
 def _export_weights(run: Path) -> None:
     """``run/policy.pt``, the actor weights of its ``model.zip`` (nothing where it has none, or has them already)."""
+    import sys
+
     from sirl.common.atomic import atomic_path
     from sirl.training import POLICY_FILE, export_policy
 
     if (run / POLICY_FILE).is_file() or not (run / "model.zip").is_file():
         return
-    with tempfile.TemporaryDirectory() as tmp:
-        export_policy(run, tmp)
-        with atomic_path(run / POLICY_FILE) as out:
-            shutil.copyfile(Path(tmp) / POLICY_FILE, out)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            export_policy(run, tmp)
+            with atomic_path(run / POLICY_FILE) as out:
+                shutil.copyfile(Path(tmp) / POLICY_FILE, out)
+    except Exception as e:  # a run's results are archived without its weights, never lost with them
+        print(f"sirl: archive: run {run.name!r}: its weights are not kept ({type(e).__name__}: {e})", file=sys.stderr)
 
 
 def _unzipped(path: Path) -> bytes:

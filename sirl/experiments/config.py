@@ -196,7 +196,7 @@ def load_study(name: str, profile_name: str, configs: Path = CONFIGS) -> Study:
             _fail(f"{path.name}: runs[{i}].methods", g.get("methods"), "a non-empty list of methods")
     weights = raw.get("weights", [])
     weights = list(p.routes[:1]) if weights == "first" else weights
-    if not isinstance(weights, list) or not set(weights) <= set(p.routes):
+    if not isinstance(weights, list) or not all(isinstance(w, str) and w in p.routes for w in weights):
         allowed = f"'first' or a list of the profile's routes {list(p.routes)}"
         _fail(f"{path.name}: weights", raw.get("weights"), allowed)
     return Study(name, p, raw["description"], raw["notebook"], params, tuple(groups), path, tuple(weights))

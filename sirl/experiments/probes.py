@@ -142,11 +142,13 @@ def _cached_per_run(specs, runs, file: str, drive, workers: int | None = 1):
 
     from sirl.evaluation import cached
     from sirl.runner import run_table
+    from sirl.training import POLICY_FILE
 
     jobs = []
     for s in specs:
         run_dir = Path(runs) / s.name()
-        computable = (run_dir / "result.json").exists() and not (s.learns and not (run_dir / "model.zip").exists())
+        model = (run_dir / "model.zip").exists() or (run_dir / POLICY_FILE).exists()  # a full run, or its weights
+        computable = (run_dir / "result.json").exists() and (model or not s.learns)
         if (run_dir / file).exists() or computable:  # else neither cached nor computable
             jobs.append((run_dir / file, partial(drive, s, run_dir)))
     cached(jobs, workers)

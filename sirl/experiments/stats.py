@@ -191,11 +191,14 @@ def paired_safety(ours, ref, confidence: float = 0.95, events: dict | None = Non
 
     Per kind (and for the driving score) the paired difference ours - ref over seeds, its mean and Student-t CI;
     per kind with ``events``, the exact interval of the rate ratio (:func:`rate_ratio_ci`). The verdict:
-    ``"less safe"`` where some kind is shown worse (its t-CI wholly above 0, or its exact interval wholly above 1)
-    or the driving score's t-CI lies wholly below 0; ``"no less safe"`` where no kind's mean is worse and the
-    driving score's is not lower (within :data:`TIE`): a reading of the point estimates, which for a kind with no
-    event on either side says nothing beyond the per-episode bound the text gives (:func:`poisson_upper`);
-    ``"inconclusive"`` otherwise. Returns ``{"verdict", "text", "diff": {kind: (mean, half)}}``.
+    ``"less safe"`` where some kind is shown worse or the driving score's t-CI lies wholly below 0. A kind is shown
+    worse by its t-CI over seeds lying wholly above 0 where the seeds' differences spread, and where they do not
+    (every seed the same difference: a CI of width 0 shows nothing) by the exact interval lying wholly above 1 (a
+    Poisson test pooling the seeds' episodes, which is not used where they spread: the seeds' rates differ).
+    ``"no less safe"`` where no kind's mean is worse and the driving score's is not lower (within :data:`TIE`): a
+    reading of the point estimates, which for a kind with no event on either side says nothing beyond the
+    per-episode bound the text gives (:func:`poisson_upper`). ``"inconclusive"`` otherwise.
+    Returns ``{"verdict", "text", "diff": {kind: (mean, half)}}``.
     """
     ours, ref = ours.sort_index(), ref.sort_index()
     if list(ours.index) != list(ref.index):
@@ -205,11 +208,13 @@ def paired_safety(ours, ref, confidence: float = 0.95, events: dict | None = Non
         mean, half, _ = mean_ci(ours[kind] - ref[kind], confidence)
         diff[kind] = (mean, half)
         low, _ = worse_side(kind, mean, half)
-        if np.isfinite(half) and low > TIE:
+        spread = np.isfinite(half) and half > TIE
+        if spread and low > TIE:
             less = True
         if worse_side(kind, mean, 0.0)[0] > TIE:
             worse_mean = True
-        if events is not None and kind in events and rate_verdict(*events[kind], confidence) == "worse":
+        exact = events is not None and kind in events and not spread
+        if exact and rate_verdict(*events[kind], confidence) == "worse":
             less = True
     verdict_ = "less safe" if less else "no less safe" if not worse_mean else "inconclusive"
     names = {**SAFETY_LABELS, "driving_score": "DS"}

@@ -89,12 +89,35 @@ def per_run(evals):
     return g[list(METRICS)].mean().join(g.size().rename("episodes")).reset_index()
 
 
+def _judge(metric: str, got: float, values: list, cell, m, own: float, deterministic: bool, level: float):
+    """``(test, verdict, low, high)`` of one recomputed number (see :func:`compare`)."""
+    lo, hi = prediction_interval(values, level)
+    if deterministic:
+        return "equal", "within" if math.isclose(got, own, rel_tol=1e-9, abs_tol=1e-9) else "outside", lo, hi
+    if len(values) < 2 or not math.isfinite(got):
+        return "no archived seeds", "not judged", lo, hi
+    if hi > lo:
+        return "interval", "within" if lo <= got <= hi else "outside", lo, hi
+    if metric in COUNTS:  # the seeds do not spread (none had an event): not an interval of [0, 0]
+        ref = round(float((cell[metric] * cell["episodes"]).sum()))
+        ok = same_rate(round(got * m.episodes), int(m.episodes), ref, int(cell["episodes"].sum()), level)
+        return "exact rate", "within" if ok else "outside", lo, hi
+    return "no spread", "within" if math.isclose(got, lo, rel_tol=1e-9, abs_tol=1e-9) else "not judged", lo, hi
+
+
 def compare(mine, theirs, deterministic: bool, level: float = LEVEL):
     """One row per evaluation route and metric: the recomputed run's mean (``mine``: :func:`per_run` of one run)
     against the archived seeds' (``theirs``: :func:`per_run` of its cell): their ``n_seeds``, mean, range and
-    prediction interval, the archived run of the same seed, the ``test`` and ``within`` (for :data:`COUNTS` whose
-    seeds do not spread: :func:`same_rate` of the events instead of the interval). ``deterministic`` (an expert):
-    within means equal to the archived run of the same seed."""
+    prediction interval at ``level``, the archived run of the same seed, the ``test`` and its ``verdict``
+    (``within``, ``outside`` or ``not judged``; ``within`` is True for the first alone):
+
+    - ``equal`` (``deterministic``, an expert): equal to the archived run of the same seed;
+    - ``interval``: inside the prediction interval, where the seeds spread;
+    - ``exact rate``: a count (:data:`COUNTS`) whose seeds do not spread (none had an event): :func:`same_rate`;
+    - ``no spread``: another number every archived seed gave alike (a route completion of 100 on every seed):
+      within where equal, else not judged (no spread to judge it by);
+    - ``no archived seeds``: fewer than two archived values on that route (or no number): not judged.
+    """
     import pandas as pd
 
     rows = []
@@ -103,22 +126,15 @@ def compare(mine, theirs, deterministic: bool, level: float = LEVEL):
         same = cell[cell.train_seed == m.train_seed]
         for metric in METRICS:
             values = list(cell[metric])
-            lo, hi = prediction_interval(values, level)
             own = float(same[metric].iloc[0]) if len(same) else math.nan
             got = float(m[metric])
-            test = "exact rate" if metric in COUNTS and not hi > lo and not deterministic else "interval"
-            if deterministic:
-                ok = math.isclose(got, own, rel_tol=1e-9, abs_tol=1e-9)
-            elif test == "exact rate":  # the seeds do not spread (none had an event): not an interval of [0, 0]
-                ref = round(float((cell[metric] * cell["episodes"]).sum()))
-                ok = same_rate(round(got * m.episodes), int(m.episodes), ref, int(cell["episodes"].sum()), level)
-            else:
-                ok = lo <= got <= hi
+            test, verdict, lo, hi = _judge(metric, got, values, cell, m, own, deterministic, level)
             rows.append({"eval_route": m.eval_route, "metric": metric, "recomputed": got, "n_seeds": len(values),
                          "archived_mean": sum(values) / len(values) if values else math.nan,
                          "archived_min": min(values, default=math.nan),
                          "archived_max": max(values, default=math.nan), "interval_low": lo, "interval_high": hi,
-                         "same_seed_archived": own, "test": test, "within": bool(ok)})  # fmt: skip
+                         "level": level, "same_seed_archived": own, "test": test, "verdict": verdict,
+                         "within": verdict == "within"})  # fmt: skip
     return pd.DataFrame(rows)
 
 
@@ -126,8 +142,12 @@ def verify(specs: list, picks: list[tuple[str, str, int]], archive: str | Path, 
            checkpoint_every: int | None = None):  # fmt: skip
     """Recompute each picked run of ``specs`` into ``runs`` (a cache of its own: an interrupted check resumes) and
     compare it with its cell's runs in ``archive`` (:func:`compare`); the table, a row per run, route and metric.
-    An :class:`InputError` where a cell has fewer than two archived seeds (no spread to lie in) or lacks the
-    picked seed's own archived run. ``checkpoint_every``: the recomputed runs' checkpoints (the profile's)."""
+
+    The check as a whole is at :data:`LEVEL`: each of the k numbers of the learners is judged at
+    ``1 - (1 - LEVEL) / k`` (Bonferroni), so that a correct reproduction fails it at most 5% of the time however
+    many numbers it compares. An :class:`InputError` where a cell has fewer than two archived seeds (no spread to
+    lie in), lacks the picked seed's own archived run, or a run drove no evaluation episode.
+    ``checkpoint_every``: the recomputed runs' checkpoints (the profile's)."""
     import tempfile
 
     import pandas as pd
@@ -135,7 +155,7 @@ def verify(specs: list, picks: list[tuple[str, str, int]], archive: str | Path, 
     from sirl.experiments import archive as store
     from sirl.runner import eval_episodes, execute, is_done
 
-    out = []
+    found = []
     for s in picked(specs, picks):
         cell = [x for x in specs if _cell(x) == _cell(s)]
         with tempfile.TemporaryDirectory() as tmp:
@@ -147,26 +167,38 @@ def verify(specs: list, picks: list[tuple[str, str, int]], archive: str | Path, 
                                  "least one other archived (compute the grid first)")  # fmt: skip
             theirs = per_run(eval_episodes(done, tmp))
         result = execute(s, runs, checkpoint_every=checkpoint_every)
-        mine = per_run(eval_episodes([s], runs))
-        table = compare(mine, theirs, deterministic=not s.learns)
+        evals = eval_episodes([s], runs)
+        if evals.empty:
+            raise InputError(f"{s.name()}: no evaluation episode; allowed: a run that drives some (eval_episodes >= 1)")
+        found.append((s, result, per_run(evals), theirs))
+    k = sum(len(mine) * len(METRICS) for s, _, mine, _ in found if s.learns)
+    level = 1 - (1 - LEVEL) / max(k, 1)
+    out = []
+    for s, result, mine, theirs in found:
+        table = compare(mine, theirs, deterministic=not s.learns, level=level)
         front = {"method": s.method, "variant": dict(s.tags).get("variant") or "", "route": s.route, "seed": s.seed,
                  "cpu": result.get("cpu"), "wall_s": result.get("wall_s")}  # fmt: skip
-        for k, v in reversed(front.items()):
-            table.insert(0, k, v)
+        for k_, v in reversed(front.items()):
+            table.insert(0, k_, v)
         out.append(table)
     return pd.concat(out, ignore_index=True)
 
 
 def lines(table) -> list[str]:
-    """The check, number by number, as ``make reproduce`` prints it."""
+    """The check, number by number, as ``make verify`` prints it."""
     out = []
     for _, r in table.iterrows():
         what = f"{r.method}{' ' + r.variant if r.variant else ''} {r.route} seed {r.seed} on {r.eval_route}"
+        how = {"equal": "an expert: equal to its archived run", "exact rate": "the exact test of its rate",
+               "no spread": "every archived seed alike", "no archived seeds": "too few archived seeds",
+               "interval": f"{100 * r.level:.4g}% interval for a new seed [{r.interval_low:.4g}, "
+                           f"{r.interval_high:.4g}]"}[r.test]  # fmt: skip
         spread = (f"archived {r.n_seeds} seeds: mean {r.archived_mean:.4g}, range [{r.archived_min:.4g}, "
-                  f"{r.archived_max:.4g}], " + ("the exact test of its rate" if r.test == "exact rate" else
-                  f"95% interval for a new seed [{r.interval_low:.4g}, {r.interval_high:.4g}]"))  # fmt: skip
-        out.append(f"{'within ' if r.within else 'OUTSIDE'} {what}: {r.metric} {r.recomputed:.4g} ({spread}; the "
-                   f"archived seed {r.seed}: {r.same_seed_archived:.4g})")  # fmt: skip
+                  f"{r.archived_max:.4g}], {how}")  # fmt: skip
+        out.append(
+            f"{r.verdict.upper() if r.verdict != 'within' else 'within'} {what}: {r.metric} "
+            f"{r.recomputed:.4g} ({spread}; the archived seed {r.seed}: {r.same_seed_archived:.4g})"
+        )
     return out
 
 
@@ -192,9 +224,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"python -m sirl.experiments.verify: error: {e}", file=sys.stderr)
         return 2
     print("\n".join(lines(table)))
-    outside = int((~table.within).sum())
-    print(f"{len(table) - outside} of {len(table)} recomputed numbers lie within the archived seeds' spread"
-          f"{'' if not outside else f'; {outside} do not'} (recomputed on {table.cpu.iloc[0]})")  # fmt: skip
+    outside, unjudged = int((table.verdict == "outside").sum()), int((table.verdict == "not judged").sum())
+    level = table.level.min()
+    print(f"{int(table.within.sum())} of {len(table)} recomputed numbers lie within the archived seeds' spread"
+          f"{f'; {outside} do not' if outside else ''}{f'; {unjudged} not judged' if unjudged else ''} (each "
+          f"learner's number at the {100 * level:.4g}% level, the check at {100 * LEVEL:g}%; recomputed on "
+          f"{table.cpu.iloc[0]})")  # fmt: skip
     if args.out:
         write_table(table, Path(args.out))
     return 1 if outside else 0
