@@ -39,7 +39,7 @@ RUN_CODE = ("envs/*.py", "experts/*.py", "agents/*.py", "fusion.py", "wrappers.p
 EPISODE_CODE = ("envs/*.py", "experts/*.py", "wrappers.py", "episode.py")  # what an expert's episode depends on
 
 RUN_CODE_VERSION = "8660cd65a9e2"  # bump by hand: see the module's docstring
-RUN_CODE_HASH = "b90fa85e12ec"  # files_hash(RUN_CODE) at which RUN_CODE_VERSION was last confirmed
+RUN_CODE_HASH = "f0ce2e941b21"  # files_hash(RUN_CODE) at which RUN_CODE_VERSION was last confirmed
 
 _FILES: dict[tuple[str, ...], str] = {}
 _VERSIONS: dict[tuple[str, ...], str] = {}
