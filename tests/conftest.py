@@ -46,16 +46,23 @@ class Runs:
         self.root, self.made = root, set()
 
     def __truediv__(self, name: str):
+        import contextlib
+        import io
+
         from sirl.cli import main
         from tests.helpers import QUICK_KW, Crash, quick_run, train
 
         out = self.root / name
         if name not in self.made:
-            if name == "crashed":
-                with pytest.raises(RuntimeError):
-                    train("sac", "route03", 30, 1, out, checkpoint_every=10, callbacks=[Crash(25)], **QUICK_KW)
-            else:
-                assert main(quick_run(out, *{"sac": ["sac"], "sirl": ["sirl", "--n-agents", "2"]}[name])) == 0
+            said = io.StringIO()  # not the output of the test that asked first (it may read its own with capsys)
+            with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+                if name == "crashed":
+                    with pytest.raises(RuntimeError):
+                        train("sac", "route03", 30, 1, out, checkpoint_every=10, callbacks=[Crash(25)], **QUICK_KW)
+                else:
+                    assert main(quick_run(out, *{"sac": ["sac"], "sirl": ["sirl", "--n-agents", "2"]}[name])) == 0, (
+                        said.getvalue()
+                    )
             self.made.add(name)
         return out
 
