@@ -17,3 +17,4 @@ runs:
     sigma_psi: {param: sigmas, read_as: variance}
 profiles:
   smoke: {parameters: {sigmas: [0.1, 0.01]}}
+  paper: {seeds: [0, 1, 2]}  # 10 values at 3 seeds (0.01 is Table 1's SIRL): 27 runs of 30k steps, not 45
