@@ -14,7 +14,7 @@ unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: setup test test-all lint format bench experts-table models quickstart reproduce readme lock clean lab tables verify \
 	reproduce-table1 reproduce-table2 reproduce-table3 reproduce-table4 reproduce-fig5 reproduce-fig6 \
-	beyond-target-entropy beyond-fusion-space ablation safe-sirl safe-sirl-confirm beyond-grid
+	beyond-target-entropy beyond-fusion-space ablation safe-sirl safe-sirl-confirm ship-safe-sirl beyond-grid
 
 setup: $(STAMP)
 
@@ -108,6 +108,13 @@ ablation: setup
 # evaluation episodes; hours on 2 cores). data/PROFILE/safe_sirl.csv and safe_sirl_routes.csv.
 safe-sirl: setup
 	$(call notebook,safe_sirl)
+
+# The confirmed safe SIRL shipped: the actor weights of the confirmation's route00 runs (seeds 5-9) from the runs
+# cache where they were computed (the archive keeps no model), as models/route00_safe_sirl_final_sS/, and a GIF of
+# seed 5's beside the sparse expert on one episode (env seed 3, outside every evaluation range).
+ship-safe-sirl: setup
+	$(BIN)/python -m sirl.experiments.ship safe_sirl_confirm --profile paper --route route00 --runs-dir $(or $(RUNS_DIR),runs) \
+		--variant "safe sirl (final)" --out models --gif figures/route00_safe_sirl_beside_sparse_expert.gif --seed 3
 
 # The safe-SIRL confirmation (configs/studies/safe_sirl_confirm.yaml, fixed before its runs): 60 runs at the paper's
 # scale, always in the paper profile (its grid: python -m sirl.experiments safe_sirl_confirm --profile paper);
