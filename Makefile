@@ -151,9 +151,12 @@ tables: setup
 	done; done; echo "make tables took $$(( $$(date +%s) - start )) s"
 
 # The generated blocks of the README (results, claims, experts table) and of the study pages (the ablation, the
-# safe-SIRL tables) from data/quick and data/experts.
+# safe-SIRL tables): the paper's tables from data/README_PROFILE (quick until the paper-scale archive is complete),
+# the studies beyond the paper from data/quick, the experts from data/experts.
+README_PROFILE ?= quick
 readme: setup
-	$(BIN)/python -m sirl.experiments.report README.md docs/results.md docs/beyond/safe-sirl.md
+	$(BIN)/python -m sirl.experiments.report README.md docs/results.md docs/beyond/safe-sirl.md \
+		--data data/$(README_PROFILE) --beyond data/quick
 
 # The main job: every table and figure of the paper in PROFILE (default quick), then the quickstart tour.
 reproduce: setup

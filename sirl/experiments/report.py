@@ -296,17 +296,20 @@ def ablation_block(data_dir: str | Path) -> str:
     return markdown_table(rows)
 
 
-def blocks(data_dir: str | Path = "data/quick", experts_dir: str | Path = "data/experts") -> dict[str, str]:
-    """Every generated block's text."""
+def blocks(data_dir: str | Path = "data/quick", experts_dir: str | Path = "data/experts",
+           beyond_dir: str | Path | None = None) -> dict[str, str]:  # fmt: skip
+    """Every generated block's text: the paper's tables (results, claims) from ``data_dir``, the studies beyond
+    the paper (the ablation, safe SIRL) from ``beyond_dir`` (default ``data_dir``: their profile can differ)."""
+    b = data_dir if beyond_dir is None else beyond_dir
     return {"results": results_block(data_dir), "claims": claims_block(data_dir), "experts": experts_block(experts_dir),
-            "ablation": ablation_block(data_dir), "safe_sirl": safe_sirl_block(data_dir),
-            "safe_sirl_heldout": safe_sirl_block(data_dir, "safe_sirl_heldout"),
-            "safe_sirl_fresh": safe_sirl_block(data_dir, "safe_sirl_fresh"),
-            "safe_sirl_routes": safe_sirl_block(data_dir, "safe_sirl_routes"),
-            "safe_sirl_pooled": pooled_block(data_dir),
-            "safe_sirl_penalised": penalised_block(data_dir),
-            "safe_sirl_mechanisms": mechanisms_block(data_dir),
-            "safe_sirl_gaps": gaps_block(data_dir)}  # fmt: skip
+            "ablation": ablation_block(b), "safe_sirl": safe_sirl_block(b),
+            "safe_sirl_heldout": safe_sirl_block(b, "safe_sirl_heldout"),
+            "safe_sirl_fresh": safe_sirl_block(b, "safe_sirl_fresh"),
+            "safe_sirl_routes": safe_sirl_block(b, "safe_sirl_routes"),
+            "safe_sirl_pooled": pooled_block(b),
+            "safe_sirl_penalised": penalised_block(b),
+            "safe_sirl_mechanisms": mechanisms_block(b),
+            "safe_sirl_gaps": gaps_block(b)}  # fmt: skip
 
 
 README_BLOCKS = ("results", "claims", "experts")
@@ -333,9 +336,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("files", nargs="*", default=["README.md"], help="files with generated blocks (default: README.md)")
     p.add_argument("--data", default="data/quick", help="the profile's tables (default: data/quick)")
     p.add_argument("--experts", default="data/experts", help="the experts table (default: data/experts)")
+    p.add_argument("--beyond", default=None, help="the studies beyond the paper's tables (default: --data's)")
     p.add_argument("--check", action="store_true", help="exit 1 if a block is stale; write nothing")
     args = p.parse_args(argv)
-    made, rc = blocks(args.data, args.experts), 0
+    made, rc = blocks(args.data, args.experts, args.beyond), 0
     for path in map(Path, args.files):
         text = path.read_text()
         found = {m.group(2) for m in BLOCK.finditer(text)}
