@@ -195,7 +195,8 @@ def _execute(s: RunSpec, run_dir: Path, position: int | None, checkpoint_every: 
     result = {"schema": SCHEMA, "run_code_version": runcode.code_version(), "config": s.config.to_dict(),
               "tags": dict(s.tags), "key": s.key(), "name": s.name(), "training_episodes": n_train,
               "eval_episodes": len(eval_rows), "wall_s": round(time.perf_counter() - t0, 2),
-              "torch_threads": threads.training_threads(), "cpu": cpu_model()}  # fmt: skip
+              "torch_threads": threads.training_threads(), "cpu": cpu_model(), "commit": runcode.source_commit(),
+              "precision": s.config.agent.hyper.get("precision", "fp32") if s.learns else None}  # fmt: skip
     if trained_in is not None:
         result["trained_in"] = trained_in
     write_json_atomic(done, result)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -86,6 +87,7 @@ def test_a_learning_run_writes_its_files(tmp_path):
     (result,) = run_grid([s], tmp_path, workers=1, progress=False)
     run = tmp_path / s.name()
     assert result["training_episodes"] == 2 and result["eval_episodes"] == 2
+    assert re.fullmatch(r"[0-9a-f]{12}(\+changes)?", result["commit"]) and result["precision"] == "fp32", result
     for f in ("episodes.csv", "eval.csv", "model.zip", "first_episode_actions.csv", "run.json"):
         assert (run / f).stat().st_size > 0, f
     acts = pd.read_csv(run / "first_episode_actions.csv")

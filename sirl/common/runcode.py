@@ -39,7 +39,7 @@ RUN_CODE = ("envs/*.py", "experts/*.py", "agents/*.py", "fusion.py", "wrappers.p
 EPISODE_CODE = ("envs/*.py", "experts/*.py", "wrappers.py", "episode.py")  # what an expert's episode depends on
 
 RUN_CODE_VERSION = "8660cd65a9e2"  # bump by hand: see the module's docstring
-RUN_CODE_HASH = "f0ce2e941b21"  # files_hash(RUN_CODE) at which RUN_CODE_VERSION was last confirmed
+RUN_CODE_HASH = "b502d144d714"  # files_hash(RUN_CODE) at which RUN_CODE_VERSION was last confirmed
 
 _FILES: dict[tuple[str, ...], str] = {}
 _VERSIONS: dict[tuple[str, ...], str] = {}
@@ -65,6 +65,21 @@ def use_version(version: str, patterns: tuple[str, ...] = RUN_CODE) -> None:
     """Make keys in this process with ``version`` (a grid's worker: the version of the process that made the grid,
     so that the names it computes are those the grid looks for)."""
     _VERSIONS[patterns] = version
+
+
+def source_commit() -> str | None:
+    """The git commit of the checkout the package runs from (12 hex digits, ``+changes`` where its tracked files
+    differ from it), for a run's provenance; None outside a git checkout or without git."""
+    import subprocess
+
+    try:
+        head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                              text=True, timeout=10, check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("+changes" if dirty else "") if head else None
 
 
 def key_of(d: dict, patterns: tuple[str, ...] = RUN_CODE) -> str:

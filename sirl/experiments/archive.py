@@ -293,7 +293,8 @@ if __name__ == "__main__":
 
 def coverage(specs, archive: str | Path):
     """What of ``specs`` the archive holds: a row per run (its name, method, variant, route, seed, env steps,
-    evaluation routes and episodes, whether it is archived, and where it is, the CPU and wall time it ran with)."""
+    evaluation routes and episodes, whether it is archived, and where it is, the CPU, wall time, commit and precision
+    it ran with; the commit is recorded by runs finished since 2026-12-25, the archive's git log has the others')."""
 
     import pandas as pd
 
@@ -304,5 +305,6 @@ def coverage(specs, archive: str | Path):
         rows.append({"run": s.name(), "method": s.method, "variant": dict(s.tags).get("variant"), "route": s.route,
                      "seed": s.seed, "steps": s.steps, "eval_routes": " ".join(s.routes),
                      "eval_episodes": s.eval_episodes, "archived": found is not None, "cpu": result.get("cpu"),
-                     "wall_s": result.get("wall_s")})  # fmt: skip
+                     "wall_s": result.get("wall_s"), "commit": result.get("commit"),
+                     "precision": result.get("precision")})  # fmt: skip
     return pd.DataFrame(rows)
