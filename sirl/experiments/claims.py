@@ -83,6 +83,8 @@ def _by_second_episode(curves, episodes, ours: str) -> tuple[str, str]:
     parts, verdicts = [], []
     for route, g in curves[curves["method"] == ours].groupby("train_route"):
         if route not in level.index.get_level_values(0):
+            parts.append(f"{route}: no sparse-expert evaluation to compare with")
+            verdicts.append("inconclusive")
             continue
         lv = level.loc[route]
         second = (g[g["episode"] == 1].set_index("train_seed")["total_reward"] - lv).dropna()
