@@ -67,8 +67,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print("\n".join(f"wrote {d}" for d in done))
     if args.gif:
-        return sirl_main(["render", "--run", str(done[0]), "--beside", "sparse-expert", "--seed", str(args.seed),
-                          "--out", args.gif])  # fmt: skip
+        from sirl import registry
+
+        return sirl_main(["render", "--run", str(done[0]), "--beside", registry.role("prior"), "--seed",
+                          str(args.seed), "--out", args.gif])  # fmt: skip
     return 0
 
 
