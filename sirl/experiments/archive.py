@@ -86,8 +86,8 @@ def save(specs, runs: str | Path, archive: str | Path, weights: set[str] | froze
         src, dst = runs / s.name(), archive / s.name()
         if not (src / DONE).is_file():
             continue
-        same = not (dst / f"{DONE}.gz").is_file() or (dst / f"{DONE}.gz").read_bytes() == _gzip(src / DONE)
-        if s.name() in weights and same:  # the weights of the very run archived (not a rerun of its name)
+        if s.name() in weights and (not (dst / f"{DONE}.gz").is_file()  # the weights of the very run archived
+                                    or (dst / f"{DONE}.gz").read_bytes() == _gzip(src / DONE)):  # fmt: skip
             _export_weights(src)
         if (dst / f"{DONE}.gz").is_file():
             new = [f for f in _files(src) if not (dst / f"{f.name}.gz").is_file()]
